@@ -1,0 +1,7 @@
+"""`python -m gaitbounce` runs the command line."""
+
+import sys
+
+from gaitbounce.cli import main
+
+sys.exit(main())

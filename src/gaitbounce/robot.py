@@ -1,0 +1,685 @@
+"""TerminatorBot from its URDF: Pinocchio model, batched kinematics, centre of mass, Eq. 2 load, IK.
+
+Frame (the paper's): origin at the front centre of the body, y forward along the body, z up,
+x lateral (+x is the robot's right). The resting ground plane is z = -r; the back contact point is
+at y = -l. A joint vector `q` is the left arm's (shoulder roll, shoulder pitch, elbow flexion) in
+rad with shape (..., 3); the right arm mirrors the left in the plane x = 0, which is how the paper
+treats gaits ("considered only symmetric gaits").
+
+Pinocchio is the kinematic reference. The batched functions here run a vectorised numpy copy of
+Pinocchio's joint placements and axes for the left arm (tests hold it to Pinocchio within 1e-12 m)
+so that a population of gaits needs no per-sample Python loop.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from gaitbounce.errors import RobotModelError, UnreachableTargetError
+
+SIDES = ("left", "right")
+ARM_JOINTS = ("shoulder_roll", "shoulder_pitch", "elbow_flex")
+ROOT_LINK = "body"
+MIRROR = np.array([-1.0, 1.0, 1.0])  # x -> -x: the left arm's points seen on the right arm
+_SYMMETRY_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Robot parameters derived from the URDF (SI units).
+
+    Attributes:
+        body_radius_m: r, radius of the body cylinder; the resting ground is at z = -r.
+        body_length_m: l, length of the body; the back contact point is at y = -l.
+        tip_width_m: b, width of the fingertip cylinder (Bekker's wheel width, Eq. 1).
+        tip_diameter_m: D, diameter of the fingertip cylinder (Eq. 1 and Eq. 4).
+        total_mass_kg: mass of body and both arms.
+        body_mass_kg: mass of the root link `body`.
+        arm_mass_kg: mass of one arm (shoulder to fingertip).
+        upper_arm_length_m: shoulder pitch axis to elbow.
+        forearm_length_m: elbow to fingertip contact frame.
+        upper_arm_radius_m: radius of the upper-arm collision cylinder.
+        forearm_radius_m: radius of the forearm collision cylinder.
+        shoulder_position_m: left shoulder roll joint position in the model frame.
+        joint_lower_rad: lower limits of (roll, pitch, elbow).
+        joint_upper_rad: upper limits of (roll, pitch, elbow).
+        joint_velocity_limit_rad_s: URDF velocity limits of (roll, pitch, elbow).
+        gravity_m_s2: magnitude of gravity used for loads.
+        neutral_com_m: centre of mass with q = 0.
+
+    """
+
+    body_radius_m: float
+    body_length_m: float
+    tip_width_m: float
+    tip_diameter_m: float
+    total_mass_kg: float
+    body_mass_kg: float
+    arm_mass_kg: float
+    upper_arm_length_m: float
+    forearm_length_m: float
+    upper_arm_radius_m: float
+    forearm_radius_m: float
+    shoulder_position_m: tuple[float, float, float]
+    joint_lower_rad: tuple[float, float, float]
+    joint_upper_rad: tuple[float, float, float]
+    joint_velocity_limit_rad_s: tuple[float, float, float]
+    gravity_m_s2: float
+    neutral_com_m: tuple[float, float, float]
+
+    @property
+    def weight_n(self) -> float:
+        """Weight of the whole robot, N."""
+        return self.total_mass_kg * self.gravity_m_s2
+
+
+@dataclass(frozen=True)
+class ArmKinematics:
+    """Left-arm points and the whole-robot centre of mass for a batch of configurations (m)."""
+
+    fingertip: np.ndarray
+    elbow: np.ndarray
+    center_of_mass: np.ndarray
+
+
+def default_urdf_path() -> Path:
+    """Return the path of the shipped TerminatorBot URDF."""
+    return Path(str(resources.files("gaitbounce") / "data" / "terminatorbot.urdf"))
+
+
+class Robot:
+    """TerminatorBot: Pinocchio model, collision geometry and batched symmetric-arm kinematics.
+
+    Build with `Robot.from_urdf(path)` or `Robot.default()`. Attributes `model`, `data`,
+    `collision_model` (SRDF pairs removed) and `visual_model` are the Pinocchio objects; `params`
+    holds the derived parameters.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        collision_model: pin.GeometryModel,
+        visual_model: pin.GeometryModel,
+        params: RobotParams,
+        urdf_path: Path | None = None,
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.collision_model = collision_model
+        self.visual_model = visual_model
+        self.params = params
+        self.urdf_path = urdf_path
+        self._chain = _LeftArmChain(model)
+        self._lower = np.array(params.joint_lower_rad)
+        self._upper = np.array(params.joint_upper_rad)
+
+    @classmethod
+    def from_urdf(cls, path: str | Path, srdf_path: str | Path | None = None) -> Robot:
+        """Load the robot from a URDF file.
+
+        Args:
+            path: the URDF file.
+            srdf_path: SRDF listing link pairs that must not count as collisions; by default the
+                file of the same name with suffix `.srdf` next to the URDF, when it exists.
+
+        Raises:
+            RobotModelError: the file is missing or malformed, or lacks the expected links, joints,
+                frames or geometry, or has a wrong joint type or a non-positive mass.
+
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise RobotModelError(f"URDF file not found: {path}")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as err:
+            raise RobotModelError(f"cannot read URDF {path}: {err}") from err
+        if srdf_path is None:
+            candidate = path.with_suffix(".srdf")
+            srdf_path = candidate if candidate.is_file() else None
+        srdf_text = None
+        if srdf_path is not None:
+            srdf_path = Path(srdf_path)
+            if not srdf_path.is_file():
+                raise RobotModelError(f"SRDF file not found: {srdf_path}")
+            srdf_text = srdf_path.read_text(encoding="utf-8")
+        return cls.from_urdf_string(text, srdf_text, source=str(path), base_dir=path.parent)
+
+    @classmethod
+    def from_urdf_string(
+        cls,
+        urdf_text: str,
+        srdf_text: str | None = None,
+        *,
+        source: str = "<string>",
+        base_dir: Path | None = None,
+    ) -> Robot:
+        """Load the robot from URDF text (and optional SRDF text); see `from_urdf`."""
+        _check_urdf_structure(urdf_text, source)
+        try:
+            model = pin.buildModelFromXML(urdf_text, pin.JointModelFreeFlyer())
+            dirs = [str(base_dir)] if base_dir is not None else []
+            collision = pin.buildGeomFromUrdfString(model, urdf_text, pin.COLLISION, None, dirs)
+            visual = pin.buildGeomFromUrdfString(model, urdf_text, pin.VISUAL, None, dirs)
+        except (ValueError, RuntimeError) as err:
+            raise RobotModelError(f"Pinocchio cannot build a model from {source}: {err}") from err
+        collision.addAllCollisionPairs()
+        if srdf_text is not None:
+            try:
+                pin.removeCollisionPairsFromXML(model, collision, srdf_text, False)
+            except (ValueError, RuntimeError) as err:
+                raise RobotModelError(f"cannot apply SRDF to {source}: {err}") from err
+        params = _derive_params(model, collision, source)
+        path = Path(source) if source != "<string>" else None
+        return cls(model, collision, visual, params, urdf_path=path)
+
+    @classmethod
+    def default(cls) -> Robot:
+        """Return the shipped TerminatorBot (a fresh object: its own Pinocchio data)."""
+        return _default_robot()
+
+    # ----------------------------------------------------------------- batched kinematics
+    def kinematics(self, q: np.ndarray) -> ArmKinematics:
+        """Left fingertip and elbow positions and the robot's centre of mass in one pass.
+
+        Args:
+            q: (..., 3) left-arm joint angles, rad (the right arm mirrors them).
+
+        Returns:
+            ArmKinematics with arrays of shape (..., 3), m, in the model frame.
+
+        """
+        q = _as_joint_array(q)
+        tip, elbow, arm_com = self._chain.points(q.reshape(-1, 3))
+        com = self._chain.com_from_arm(arm_com)
+        shape = q.shape
+        return ArmKinematics(tip.reshape(shape), elbow.reshape(shape), com.reshape(shape))
+
+    def fingertip_position(self, q: np.ndarray) -> np.ndarray:
+        """Left fingertip contact point (frame `left_fingertip`), (..., 3) m."""
+        return self.kinematics(q).fingertip
+
+    def elbow_position(self, q: np.ndarray) -> np.ndarray:
+        """Left elbow (frame `left_elbow`), (..., 3) m."""
+        return self.kinematics(q).elbow
+
+    def center_of_mass(self, q: np.ndarray) -> np.ndarray:
+        """Centre of mass of the whole robot (body and both mirrored arms), (..., 3) m."""
+        return self.kinematics(q).center_of_mass
+
+    def in_contact(self, tip_position_m: np.ndarray) -> np.ndarray:
+        """True where the fingertip is below the resting ground plane z = -r (the paper's alpha)."""
+        return np.asarray(tip_position_m)[..., 2] < -self.params.body_radius_m
+
+    def fingertip_load(self, q: np.ndarray) -> np.ndarray:
+        """Static load on each fingertip, N (Eq. 2, read as a moment balance).
+
+        The body rests on its back contact point (y = -l) and on the two fingertips. Moments about
+        the back contact give the tips together m g (y_com + l) / (y_tip + l); each carries half,
+        clamped to [0, m g / 2] (a tip at or behind the back contact carries the whole half).
+        A tip above the ground (z >= -r) carries nothing.
+
+        Args:
+            q: (..., 3) left-arm joint angles, rad.
+
+        Returns:
+            (...) load per fingertip, N.
+
+        """
+        kin = self.kinematics(q)
+        return self.load_from_points(kin.fingertip, kin.center_of_mass)
+
+    def load_from_points(self, tip_m: np.ndarray, com_m: np.ndarray) -> np.ndarray:
+        """Eq. 2 from already computed fingertip and centre-of-mass positions (..., 3) m -> N."""
+        p = self.params
+        half_weight = 0.5 * p.weight_n
+        lever_tip = tip_m[..., 1] + p.body_length_m
+        lever_com = com_m[..., 1] + p.body_length_m
+        safe = np.where(lever_tip > 1e-9, lever_tip, 1.0)
+        load = np.where(lever_tip > 1e-9, half_weight * lever_com / safe, half_weight)
+        load = np.clip(load, 0.0, half_weight)
+        return np.where(self.in_contact(tip_m), load, 0.0)
+
+    def fingertip_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Translational Jacobian of the left fingertip in the model frame, (..., 3, 3) m/rad.
+
+        Column k is d(fingertip)/d(q_k); equal to the linear rows of Pinocchio's frame Jacobian
+        in LOCAL_WORLD_ALIGNED.
+        """
+        q = _as_joint_array(q)
+        jac = self._chain.tip_jacobian(q.reshape(-1, 3))
+        return jac.reshape((*q.shape, 3))
+
+    def within_limits(self, q: np.ndarray) -> np.ndarray:
+        """True where every joint angle lies within its URDF limits, (...,) bool."""
+        q = np.asarray(q, dtype=float)
+        return np.all((q >= self._lower - 1e-12) & (q <= self._upper + 1e-12), axis=-1)
+
+    # ----------------------------------------------------------------- inverse kinematics
+    def inverse_kinematics(
+        self, target_m: np.ndarray, q_init: np.ndarray | None = None, tol_m: float = 1e-6
+    ) -> np.ndarray:
+        """Joint angles that put the left fingertip at `target_m`.
+
+        Damped least squares on the fingertip Jacobian within the joint limits, from `q_init`
+        (if given) and then a fixed list of seeds; the first seed that converges wins, so the
+        answer is deterministic. The result is checked by forward kinematics.
+
+        Args:
+            target_m: (3,) or (..., 3) fingertip target in the model frame, m.
+            q_init: optional (3,) or (..., 3) first guess, rad.
+            tol_m: accepted fingertip error, m.
+
+        Returns:
+            Joint angles, same shape as `target_m`, rad.
+
+        Raises:
+            UnreachableTargetError: no solution within the joint limits reaches a target.
+
+        """
+        q, ok, residual = self.inverse_kinematics_batch(target_m, q_init, tol_m)
+        if not np.all(ok):
+            target = np.asarray(target_m, dtype=float)
+            bad = np.argwhere(~np.atleast_1d(ok))
+            first = tuple(bad[0]) if target.ndim > 1 else ()
+            t = target[first] if target.ndim > 1 else target
+            res = np.atleast_1d(residual)[tuple(bad[0])]
+            raise UnreachableTargetError(
+                f"fingertip target ({t[0]:.4f}, {t[1]:.4f}, {t[2]:.4f}) m is out of reach within "
+                f"the joint limits (closest approach {res * 1000:.1f} mm; "
+                f"{len(bad)} of {np.size(ok)} targets unreachable)",
+                target_m=target,
+                residual_m=residual,
+            )
+        return q
+
+    def inverse_kinematics_batch(
+        self, target_m: np.ndarray, q_init: np.ndarray | None = None, tol_m: float = 1e-6
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Batched IK that reports failures instead of raising.
+
+        Returns:
+            (q, ok, residual): q (..., 3) rad (best attempt where not ok), ok (...) bool,
+            residual (...) fingertip error in m.
+
+        """
+        target = np.asarray(target_m, dtype=float)
+        if target.shape[-1:] != (3,) or not np.all(np.isfinite(target)):
+            raise UnreachableTargetError(
+                f"IK target must be finite with shape (..., 3), got shape {target.shape}",
+                target_m=target,
+            )
+        flat = target.reshape(-1, 3)
+        seeds = [np.radians(s) for s in _IK_SEEDS]
+        if q_init is not None:
+            init = np.broadcast_to(np.asarray(q_init, dtype=float), target.shape).reshape(-1, 3)
+            seeds.insert(0, init)
+        best_q = np.zeros_like(flat)
+        best_res = np.full(len(flat), np.inf)
+        todo = np.arange(len(flat))
+        for seed in seeds:
+            if len(todo) == 0:
+                break
+            start = np.broadcast_to(seed, flat.shape)[todo]
+            q, res = self._dls(flat[todo], np.clip(start, self._lower, self._upper))
+            better = res < best_res[todo]
+            best_q[todo[better]] = q[better]
+            best_res[todo[better]] = res[better]
+            todo = todo[best_res[todo] > tol_m]
+        ok = best_res <= tol_m
+        shape = target.shape[:-1]
+        return best_q.reshape(target.shape), ok.reshape(shape), best_res.reshape(shape)
+
+    def _dls(self, target: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Damped least squares iterations with joint-limit clipping; returns (q, residual m)."""
+        q = q.copy()
+        active = np.arange(len(q))
+        for _ in range(_IK_ITERATIONS):
+            tip, _, _ = self._chain.points(q[active])
+            err = target[active] - tip
+            moving = np.linalg.norm(err, axis=1) > 1e-10
+            active, err = active[moving], err[moving]
+            if len(active) == 0:
+                break
+            jac = self._chain.tip_jacobian(q[active])
+            # Damping shrinks with the error (Levenberg): bounded steps near singular poses far
+            # from the target, quadratic convergence close to it.
+            damping2 = 1e-2 * np.sum(err**2, axis=1)[:, None, None] + 1e-14
+            jjt = jac @ np.swapaxes(jac, 1, 2) + damping2 * np.eye(3)
+            step = np.einsum("nji,nj->ni", jac, np.linalg.solve(jjt, err[..., None])[..., 0])
+            norm = np.linalg.norm(step, axis=1, keepdims=True)
+            step *= np.minimum(1.0, 0.5 / np.maximum(norm, 1e-12))
+            q[active] = np.clip(q[active] + step, self._lower, self._upper)
+        tip, _, _ = self._chain.points(q)
+        return q, np.linalg.norm(target - tip, axis=1)
+
+    # ----------------------------------------------------------------- Pinocchio helpers
+    def full_configuration(self, q: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
+        """Pinocchio configuration (nq,) for symmetric arm angles q (3,) rad.
+
+        Args:
+            q: left-arm joint angles, rad; the right arm gets the same values (mirrored axes).
+            base: optional free-flyer pose [x, y, z, qx, qy, qz, qw]; identity by default.
+
+        """
+        full = pin.neutral(self.model)
+        if base is not None:
+            full[:7] = base
+        for side in SIDES:
+            for k, name in enumerate(ARM_JOINTS):
+                idx = self.model.joints[self.model.getJointId(f"{side}_{name}")].idx_q
+                full[idx] = q[k]
+        return full
+
+    def frame_id(self, name: str) -> int:
+        """Pinocchio frame id of `name`."""
+        return self.model.getFrameId(name)
+
+
+_IK_ITERATIONS = 100
+
+# Seeds (deg) for IK: first the stance the paper's gaits start from (tip on the ground ahead).
+_IK_SEEDS = (
+    (20.0, 20.0, 70.0),
+    (0.0, 0.0, 45.0),
+    (45.0, -20.0, 60.0),
+    (-30.0, 30.0, 60.0),
+    (60.0, 40.0, 120.0),
+    (90.0, -60.0, 30.0),
+    (0.0, -90.0, 30.0),
+    (-90.0, 60.0, 100.0),
+    (150.0, 0.0, 60.0),
+    (0.0, 90.0, -60.0),
+)
+
+
+class _LeftArmChain:
+    """Vectorised numpy forward kinematics of the left arm, read off the Pinocchio model."""
+
+    def __init__(self, model: pin.Model) -> None:
+        data = model.createData()
+        q0 = pin.neutral(model)
+        pin.forwardKinematics(model, data, q0)
+        ids = [model.getJointId(f"left_{name}") for name in ARM_JOINTS]
+        root = model.parents[ids[0]]
+        self.root_rotation = data.oMi[root].rotation.copy()
+        self.root_translation = data.oMi[root].translation.copy()
+        self.placement_rotation = []
+        self.placement_translation = []
+        self.axes = []
+        for k, jid in enumerate(ids):
+            expected_parent = root if k == 0 else ids[k - 1]
+            if model.parents[jid] != expected_parent:
+                raise RobotModelError(
+                    f"joint left_{ARM_JOINTS[k]} must be the child of "
+                    f"{model.names[expected_parent]}, found {model.names[model.parents[jid]]}"
+                )
+            placement = model.jointPlacements[jid]
+            self.placement_rotation.append(placement.rotation.copy())
+            self.placement_translation.append(placement.translation.copy())
+            self.axes.append(_revolute_axis(model, jid))
+        last = ids[-1]
+        self.elbow_frame = _frame_in_joint(model, "left_elbow", last)
+        self.tip_frame = _frame_in_joint(model, "left_fingertip", last)
+        # Inertia of each arm joint's subtree body (fixed links merged by Pinocchio).
+        self.masses = np.array([model.inertias[j].mass for j in ids])
+        self.levers = np.array([model.inertias[j].lever for j in ids])
+        self.root_mass = model.inertias[root].mass
+        root_lever = model.inertias[root].lever
+        self.root_com = self.root_rotation @ root_lever + self.root_translation
+        self.total_mass = self.root_mass + 2.0 * self.masses.sum()
+        self.joint_ids = ids
+
+    def _transforms(self, q: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """World rotations (N, 3, 3) and positions (N, 3) of the three left-arm joints."""
+        n = len(q)
+        rot = np.broadcast_to(self.root_rotation, (n, 3, 3))
+        pos = np.broadcast_to(self.root_translation, (n, 3))
+        rots, poss = [], []
+        for k in range(3):
+            pos = pos + rot @ self.placement_translation[k]
+            rot = rot @ self.placement_rotation[k] @ _rotation(self.axes[k], q[:, k])
+            rots.append(rot)
+            poss.append(pos)
+        return rots, poss
+
+    def points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Fingertip, elbow and mass-weighted arm COM sum for q (N, 3)."""
+        rots, poss = self._transforms(q)
+        r3, p3 = rots[2], poss[2]
+        tip = p3 + r3 @ self.tip_frame
+        elbow = p3 + r3 @ self.elbow_frame
+        arm_moment = sum(self.masses[k] * (poss[k] + rots[k] @ self.levers[k]) for k in range(3))
+        return tip, elbow, arm_moment
+
+    def com_from_arm(self, arm_moment: np.ndarray) -> np.ndarray:
+        """Whole-robot COM from the left arm's mass moment, using the right arm as its mirror."""
+        both = arm_moment + arm_moment * MIRROR
+        return (self.root_mass * self.root_com + both) / self.total_mass
+
+    def tip_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """(N, 3, 3) translational Jacobian of the fingertip."""
+        rots, poss = self._transforms(q)
+        tip = poss[2] + rots[2] @ self.tip_frame
+        cols = [np.cross(rots[k] @ self.axes[k], tip - poss[k]) for k in range(3)]
+        return np.stack(cols, axis=-1)
+
+
+def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues rotation matrices (N, 3, 3) about a unit axis by angles (N,) rad."""
+    c, s = np.cos(angle)[:, None, None], np.sin(angle)[:, None, None]
+    x, y, z = axis
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def _revolute_axis(model: pin.Model, jid: int) -> np.ndarray:
+    """Unit rotation axis of revolute joint `jid` in its own frame (from its motion subspace)."""
+    joint = model.joints[jid]
+    if joint.nq != 1 or joint.nv != 1 or "Revolute" not in _joint_kind(joint):
+        raise RobotModelError(
+            f"joint {model.names[jid]} must be revolute, found {joint.shortname()}"
+        )
+    jdata = joint.createData()
+    joint.calc(jdata, np.zeros(1))
+    motion = np.asarray(jdata.S).reshape(6)
+    if np.linalg.norm(motion[:3]) > 1e-12:
+        raise RobotModelError(f"joint {model.names[jid]} must be revolute (it translates)")
+    return motion[3:] / np.linalg.norm(motion[3:])
+
+
+def _joint_kind(joint: pin.JointModel) -> str:
+    name = joint.shortname()
+    return "Revolute" if name in ("JointModelRX", "JointModelRY", "JointModelRZ") else name
+
+
+def _frame_in_joint(model: pin.Model, name: str, jid: int) -> np.ndarray:
+    """Position of frame `name` in the frame of joint `jid` (it must hang off that joint)."""
+    if not model.existFrame(name):
+        raise RobotModelError(f"URDF has no frame (link) named {name!r}")
+    frame = model.frames[model.getFrameId(name)]
+    if frame.parentJoint != jid:
+        raise RobotModelError(
+            f"frame {name!r} must be attached to joint {model.names[jid]}, "
+            f"found {model.names[frame.parentJoint]}"
+        )
+    return frame.placement.translation.copy()
+
+
+def _as_joint_array(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1:] != (3,):
+        raise RobotModelError(f"joint array must have shape (..., 3), got {q.shape}")
+    return q
+
+
+# ------------------------------------------------------------------------- URDF checks
+def _check_urdf_structure(text: str, source: str) -> None:
+    """Reject a URDF that Pinocchio would misread, naming what is wrong."""
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as err:
+        raise RobotModelError(f"malformed XML in {source}: {err}") from err
+    if root.tag != "robot":
+        raise RobotModelError(f"{source}: the root element must be <robot>, found <{root.tag}>")
+    links = {link.get("name"): link for link in root.findall("link")}
+    joints = {joint.get("name"): joint for joint in root.findall("joint")}
+    children = {j.find("child").get("link") for j in joints.values() if j.find("child") is not None}
+    roots = [name for name in links if name not in children]
+    if roots != [ROOT_LINK]:
+        raise RobotModelError(f"{source}: the root link must be {ROOT_LINK!r}, found {roots}")
+    for side in SIDES:
+        for name in ARM_JOINTS:
+            jname = f"{side}_{name}"
+            joint = joints.get(jname)
+            if joint is None:
+                raise RobotModelError(f"{source}: missing arm joint {jname!r}")
+            if joint.get("type") != "revolute":
+                raise RobotModelError(
+                    f"{source}: joint {jname!r} must be revolute, found {joint.get('type')!r}"
+                )
+            limit = joint.find("limit")
+            if limit is None:
+                raise RobotModelError(f"{source}: joint {jname!r} has no <limit>")
+            for key in ("lower", "upper", "velocity"):
+                _finite_attr(limit, key, f"{source}: joint {jname!r} limit")
+            if float(limit.get("lower")) >= float(limit.get("upper")):
+                raise RobotModelError(f"{source}: joint {jname!r} has lower >= upper limit")
+        for frame in (f"{side}_elbow", f"{side}_fingertip", f"{side}_fingertip_link"):
+            if frame not in links:
+                raise RobotModelError(f"{source}: missing link/frame {frame!r}")
+    for name, link in links.items():
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        mass = inertial.find("mass")
+        value = _finite_attr(mass, "value", f"{source}: link {name!r} mass")
+        if value <= 0.0:
+            raise RobotModelError(f"{source}: link {name!r} has non-positive mass {value} kg")
+    for name in (ROOT_LINK, "left_fingertip_link", "right_fingertip_link"):
+        geom = links[name].find("collision/geometry/cylinder")
+        if geom is None:
+            raise RobotModelError(f"{source}: link {name!r} needs a <cylinder> collision geometry")
+        for key in ("radius", "length"):
+            if _finite_attr(geom, key, f"{source}: link {name!r} cylinder") <= 0.0:
+                raise RobotModelError(f"{source}: link {name!r} cylinder {key} must be > 0")
+
+
+def _finite_attr(element: ET.Element | None, key: str, where: str) -> float:
+    if element is None or element.get(key) is None:
+        raise RobotModelError(f"{where}: missing attribute {key!r}")
+    try:
+        value = float(element.get(key))
+    except ValueError as err:
+        raise RobotModelError(f"{where}: {key}={element.get(key)!r} is not a number") from err
+    if not math.isfinite(value):
+        raise RobotModelError(f"{where}: {key}={value} is not finite")
+    return value
+
+
+def _cylinder(collision: pin.GeometryModel, link: str, source: str) -> tuple[float, float, object]:
+    """(radius, length, placement) of the first cylinder collision geometry of `link`."""
+    for obj in collision.geometryObjects:
+        if obj.name.startswith(f"{link}_") and hasattr(obj.geometry, "halfLength"):
+            return obj.geometry.radius, 2.0 * obj.geometry.halfLength, obj.placement
+    raise RobotModelError(f"{source}: link {link!r} has no cylinder collision geometry")
+
+
+def _derive_params(model: pin.Model, collision: pin.GeometryModel, source: str) -> RobotParams:
+    """Read r, l, b, D, masses, link lengths and limits off the built model."""
+    chain = _LeftArmChain(model)
+    _check_mirror_symmetry(model, source)
+    radius, length, body_pose = _cylinder(collision, ROOT_LINK, source)
+    axis = body_pose.rotation[:, 2]
+    centre = body_pose.translation
+    if (
+        abs(abs(axis[1]) - 1.0) > 1e-6
+        or abs(centre[1] + length / 2) > 1e-6
+        or (abs(centre[0]) > 1e-6 or abs(centre[2]) > 1e-6)
+    ):
+        raise RobotModelError(
+            f"{source}: the body cylinder must lie along y with its front face at the origin "
+            f"(centre (0, -l/2, 0)); found centre {np.round(centre, 6).tolist()}"
+        )
+    tip_radius, tip_width, _ = _cylinder(collision, "left_fingertip_link", source)
+    upper_radius = _cylinder(collision, "left_upper_arm", source)[0]
+    fore_radius = _cylinder(collision, "left_forearm", source)[0]
+    ids = chain.joint_ids
+    upper_len = float(np.linalg.norm(chain.placement_translation[2]))
+    fore_len = float(np.linalg.norm(chain.tip_frame))
+    shoulder = chain.root_rotation @ chain.placement_translation[0] + chain.root_translation
+    lower = tuple(float(model.lowerPositionLimit[model.joints[j].idx_q]) for j in ids)
+    upper = tuple(float(model.upperPositionLimit[model.joints[j].idx_q]) for j in ids)
+    velocity = tuple(float(model.velocityLimit[model.joints[j].idx_v]) for j in ids)
+    _, _, arm_moment = chain.points(np.zeros((1, 3)))
+    neutral_com = chain.com_from_arm(arm_moment)[0]
+    return RobotParams(
+        body_radius_m=float(radius),
+        body_length_m=float(length),
+        tip_width_m=float(tip_width),
+        tip_diameter_m=float(2.0 * tip_radius),
+        total_mass_kg=float(chain.total_mass),
+        body_mass_kg=float(chain.root_mass),
+        arm_mass_kg=float(chain.masses.sum()),
+        upper_arm_length_m=upper_len,
+        forearm_length_m=fore_len,
+        upper_arm_radius_m=float(upper_radius),
+        forearm_radius_m=float(fore_radius),
+        shoulder_position_m=tuple(float(v) for v in shoulder),
+        joint_lower_rad=lower,
+        joint_upper_rad=upper,
+        joint_velocity_limit_rad_s=velocity,
+        gravity_m_s2=float(np.linalg.norm(model.gravity.linear)),
+        neutral_com_m=tuple(float(v) for v in neutral_com),
+    )
+
+
+def _check_mirror_symmetry(model: pin.Model, source: str) -> None:
+    """The right arm must mirror the left in x = 0 (same q -> mirrored pose): the paper's gaits."""
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        q = pin.neutral(model)
+        angles = rng.uniform(-1.0, 1.0, 3)
+        for side in SIDES:
+            for k, name in enumerate(ARM_JOINTS):
+                q[model.joints[model.getJointId(f"{side}_{name}")].idx_q] = angles[k]
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        for frame in ("fingertip", "elbow"):
+            left = data.oMf[model.getFrameId(f"left_{frame}")].translation
+            right = data.oMf[model.getFrameId(f"right_{frame}")].translation
+            if np.linalg.norm(left * MIRROR - right) > _SYMMETRY_TOL:
+                raise RobotModelError(
+                    f"{source}: the right arm must mirror the left in x = 0 (symmetric gaits); "
+                    f"right_{frame} is {np.linalg.norm(left * MIRROR - right) * 1000:.3f} mm off"
+                )
+    for k, name in enumerate(ARM_JOINTS):
+        left = model.inertias[model.getJointId(f"left_{name}")]
+        right = model.inertias[model.getJointId(f"right_{name}")]
+        if abs(left.mass - right.mass) > _SYMMETRY_TOL:
+            raise RobotModelError(
+                f"{source}: left and right {ARM_JOINTS[k]} masses differ "
+                f"({left.mass} vs {right.mass} kg); the arms must be mirror images"
+            )
+
+
+@cache
+def _default_robot_parts() -> tuple[str, str | None]:
+    path = default_urdf_path()
+    srdf = path.with_suffix(".srdf")
+    return path.read_text(), srdf.read_text() if srdf.is_file() else None
+
+
+def _default_robot() -> Robot:
+    urdf, srdf = _default_robot_parts()
+    robot = Robot.from_urdf_string(urdf, srdf, source=str(default_urdf_path()))
+    return robot

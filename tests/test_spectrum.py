@@ -1,0 +1,117 @@
+"""Tests for the frequency transform F (Eq. 5)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gaitbounce.errors import GaitbounceError
+from gaitbounce.spectrum import N_RESAMPLE, SPECTRUM_BINS, bounce_spectrum
+
+
+def sinusoid(n_samples: int, amplitude: float, cycles: int, mean: float = 0.0) -> np.ndarray:
+    """One gait cycle sampled with both its ends, as the sampler produces it."""
+    t = np.linspace(0.0, 1.0, n_samples)
+    return mean + amplitude * np.sin(2 * np.pi * cycles * t)
+
+
+def test_spectrum_has_the_papers_128_bins():
+    assert SPECTRUM_BINS == 128
+    assert N_RESAMPLE == 256
+    assert bounce_spectrum(np.zeros((2, 3, 50))).shape == (2, 3, 128)
+
+
+@pytest.mark.parametrize(
+    ("n_samples", "cycles"), [(300, 1), (300, 2), (300, 3), (173, 1), (173, 2)]
+)
+def test_sinusoid_peaks_at_its_cycle_count_with_its_amplitude(n_samples, cycles):
+    spectrum = bounce_spectrum(sinusoid(n_samples, 0.2, cycles))
+    assert int(np.argmax(spectrum)) == cycles
+    assert spectrum[cycles] == pytest.approx(0.2, rel=1e-3)
+    others = np.delete(spectrum, cycles)
+    assert others.max() < 1e-3 * 0.2
+
+
+def test_spectrum_equals_the_dft_formula_when_no_interpolation_is_needed():
+    # 257 samples span the cycle in 256 steps, so the resampling points are the samples 0..255.
+    rng = np.random.default_rng(1)
+    signal = rng.normal(size=257)
+    j = np.arange(256)
+    k = np.arange(128)[:, None]
+    dft = (signal[:256] * np.exp(-2j * np.pi * k * j / 256)).sum(axis=1)
+    expected = np.abs(dft) / 256 * np.where(k[:, 0] == 0, 1.0, 2.0)
+    assert np.allclose(bounce_spectrum(signal), expected, rtol=1e-10, atol=1e-12)
+
+
+def test_constant_lands_in_bin_zero():
+    spectrum = bounce_spectrum(np.full(90, 0.3))
+    assert spectrum[0] == pytest.approx(0.3, rel=1e-12)
+    assert np.all(np.abs(spectrum[1:]) < 1e-12)
+
+
+def test_mean_and_oscillation_separate():
+    spectrum = bounce_spectrum(sinusoid(300, 0.1, 4, mean=0.25))
+    assert spectrum[0] == pytest.approx(0.25, rel=1e-3)
+    assert spectrum[4] == pytest.approx(0.1, rel=2e-3)
+
+
+def test_spectrum_does_not_depend_on_how_densely_the_gait_is_sampled():
+    sparse = bounce_spectrum(sinusoid(150, 0.2, 2))
+    dense = bounce_spectrum(sinusoid(400, 0.2, 2))
+    assert np.allclose(sparse, dense, atol=1e-3 * 0.2)
+
+
+def test_padded_rows_give_the_same_spectrum_as_unpadded_rows():
+    rows = [sinusoid(300, 0.2, 3), sinusoid(173, 0.1, 1, mean=0.05), np.array([0.4]), np.array([])]
+    padded = np.full((len(rows), 300), np.nan)  # padding is never read, even NaN
+    for i, row in enumerate(rows):
+        padded[i, : row.size] = row
+    lengths = np.array([row.size for row in rows])
+    batch = bounce_spectrum(padded, lengths)
+    for i, row in enumerate(rows):
+        alone = bounce_spectrum(row) if row.size else np.zeros(128)
+        assert np.array_equal(batch[i], alone)
+
+
+def test_batch_equals_per_row():
+    rng = np.random.default_rng(7)
+    signals = rng.uniform(0.0, 0.5, (3, 4, 60))
+    lengths = rng.integers(0, 61, (3, 4))
+    batch = bounce_spectrum(signals, lengths)
+    assert batch.shape == (3, 4, 128)
+    for index in np.ndindex(3, 4):
+        row = signals[index][: lengths[index]]
+        expected = bounce_spectrum(row) if row.size else np.zeros(128)
+        assert np.allclose(batch[index], expected, rtol=1e-14, atol=1e-15)
+
+
+def test_single_sample_row_is_a_constant():
+    spectrum = bounce_spectrum(np.array([[0.7, 9.0, 9.0]]), lengths=[1])
+    assert spectrum[0, 0] == pytest.approx(0.7, rel=1e-12)
+    assert np.all(np.abs(spectrum[0, 1:]) < 1e-12)
+
+
+def test_empty_row_gives_zeros():
+    assert np.array_equal(bounce_spectrum(np.ones((2, 5)), lengths=[0, 0]), np.zeros((2, 128)))
+    assert np.array_equal(bounce_spectrum(np.ones((2, 0))), np.zeros((2, 128)))
+
+
+def test_nan_in_a_valid_sample_is_rejected():
+    with pytest.raises(GaitbounceError, match="NaN or inf"):
+        bounce_spectrum(np.array([0.0, np.nan, 0.0]))
+
+
+@pytest.mark.parametrize("lengths", [[4], [-1], [2.5]])
+def test_lengths_outside_the_samples_are_rejected(lengths):
+    with pytest.raises(GaitbounceError, match="lengths"):
+        bounce_spectrum(np.zeros((1, 3)), lengths=lengths)
+
+
+def test_lengths_of_the_wrong_shape_are_rejected():
+    with pytest.raises(GaitbounceError, match="batch shape"):
+        bounce_spectrum(np.zeros((2, 3)), lengths=[1, 2, 3])
+
+
+def test_a_scalar_signal_is_rejected():
+    with pytest.raises(GaitbounceError, match="sample axis"):
+        bounce_spectrum(1.0)
