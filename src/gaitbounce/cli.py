@@ -1,18 +1,20 @@
 """The `gaitbounce` command line.
 
-Each subcommand is a pair of functions: `_add_<name>(parser)` declares its arguments and
-`_run_<name>(args)` does the work and returns the exit code. `COMMANDS` lists them. A command that
+The subcommands live in `gaitbounce.commands`, one module per concept; each module's `COMMANDS`
+lists `(name, help, add_arguments, run)`. A command that
 fails prints one line `error: ...` on stderr and exits non-zero; `--debug` shows the traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 from gaitbounce._version import __version__
+from gaitbounce.commands import Command
 from gaitbounce.errors import GaitbounceError
 
 EXIT_ERROR = 1
@@ -28,68 +30,22 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
-def _add_urdf_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--urdf", metavar="PATH", default=None, help="robot URDF (default: the shipped robot)"
-    )
+# Modules under gaitbounce.commands, in the order their commands appear in --help.
+MODULES = ("robot", "model", "culling", "evolution", "viewing", "classification", "sweeping")
 
 
-def _load_robot(args: argparse.Namespace):
-    from gaitbounce.robot import Robot
-
-    return Robot.from_urdf(args.urdf) if args.urdf else Robot.default()
-
-
-# ------------------------------------------------------------------------------- robot
-def _add_robot(parser: argparse.ArgumentParser) -> None:
-    _add_urdf_option(parser)
-
-
-def _run_robot(args: argparse.Namespace) -> int:
-    robot = _load_robot(args)
-    print(robot_summary(robot))
-    return 0
-
-
-def robot_summary(robot) -> str:
-    """Human-readable table of the robot's derived parameters (lengths in mm, masses in kg)."""
-    import math
-
-    p = robot.params
-    com = p.neutral_com_m
-    lo = ", ".join(f"{math.degrees(v):.0f}" for v in p.joint_lower_rad)
-    hi = ", ".join(f"{math.degrees(v):.0f}" for v in p.joint_upper_rad)
-    source = robot.urdf_path or "shipped URDF"
-    rows = [
-        ("URDF", str(source)),
-        ("body radius r", f"{p.body_radius_m * 1000:.1f} mm"),
-        ("body length l", f"{p.body_length_m * 1000:.1f} mm"),
-        ("fingertip width b", f"{p.tip_width_m * 1000:.1f} mm"),
-        ("fingertip diameter D", f"{p.tip_diameter_m * 1000:.1f} mm"),
-        ("upper arm length", f"{p.upper_arm_length_m * 1000:.1f} mm"),
-        ("forearm length", f"{p.forearm_length_m * 1000:.1f} mm"),
-        ("forearm radius", f"{p.forearm_radius_m * 1000:.1f} mm"),
-        (
-            "shoulder (left)",
-            "(" + ", ".join(f"{v * 1000:.1f}" for v in p.shoulder_position_m) + ") mm",
-        ),
-        ("body mass", f"{p.body_mass_kg:.3f} kg"),
-        ("arm mass (each)", f"{p.arm_mass_kg:.3f} kg"),
-        ("total mass", f"{p.total_mass_kg:.3f} kg"),
-        ("neutral-pose COM", "(" + ", ".join(f"{v * 1000:.2f}" for v in com) + ") mm"),
-        ("joint lower limits", f"({lo}) deg"),
-        ("joint upper limits", f"({hi}) deg"),
-    ]
-    width = max(len(name) for name, _ in rows)
-    return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)
-
-
-# ------------------------------------------------------------------------------- registry
-Command = tuple[str, str, Callable[[argparse.ArgumentParser], None], Callable[..., int]]
-
-COMMANDS: list[Command] = [
-    ("robot", "print the robot's parameters derived from the URDF", _add_robot, _run_robot),
-]
+def commands() -> list[Command]:
+    """Every subcommand, collected from the `gaitbounce.commands` modules that exist."""
+    found: list[Command] = []
+    for name in MODULES:
+        try:
+            module = importlib.import_module(f"gaitbounce.commands.{name}")
+        except ModuleNotFoundError as err:
+            if err.name != f"gaitbounce.commands.{name}":
+                raise
+            continue
+        found.extend(module.COMMANDS)
+    return found
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -101,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"gaitbounce {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name, help_text, add, _ in COMMANDS:
+    for name, help_text, add, _ in commands():
         add(sub.add_parser(name, help=help_text, description=help_text))
     return parser
 
@@ -113,7 +69,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE
-    run = {name: run for name, _, _, run in COMMANDS}[args.command]
+    run = {name: run for name, _, _, run in commands()}[args.command]
     try:
         return run(args)
     except GaitbounceError as err:

@@ -1,0 +1,50 @@
+"""Subcommands of the `gaitbounce` CLI, one module per concept, and their shared options.
+
+Each module defines `COMMANDS`, a list of `(name, help, add_arguments, run)`:
+`add_arguments(parser)` declares the options and `run(args)` does the work and returns the exit
+code. `gaitbounce.cli` collects them in `MODULES` order.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from gaitbounce.robot import Robot
+
+Command = tuple[str, str, Callable[[argparse.ArgumentParser], None], Callable[..., int]]
+
+
+def add_soils_option(parser: argparse.ArgumentParser) -> None:
+    """Add `--soils KEYS` (comma-separated keys or names, in Eq. 5 order)."""
+    parser.add_argument(
+        "--soils",
+        default=None,
+        help="comma-separated soil keys or names, in Eq. 5 order (default: the six of the paper)",
+    )
+
+
+def load_soils_arg(args: argparse.Namespace, robot: Robot) -> list:
+    """Soils named by `--soils`, or the six default soils for this robot's fingertip."""
+    from gaitbounce.soils import default_soils, resolve_soils
+
+    if getattr(args, "soils", None):
+        return resolve_soils(args.soils)
+    p = robot.params
+    return default_soils(width_m=p.tip_width_m, diameter_m=p.tip_diameter_m)
+
+
+def add_urdf_option(parser: argparse.ArgumentParser) -> None:
+    """Add `--urdf PATH` (default: the shipped TerminatorBot URDF)."""
+    parser.add_argument(
+        "--urdf", metavar="PATH", default=None, help="robot URDF (default: the shipped robot)"
+    )
+
+
+def load_robot(args: argparse.Namespace) -> Robot:
+    """The robot named by `--urdf`, or the shipped one."""
+    from gaitbounce.robot import Robot
+
+    return Robot.from_urdf(args.urdf) if args.urdf else Robot.default()

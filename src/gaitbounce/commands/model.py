@@ -1,0 +1,105 @@
+"""`gaitbounce soils` and `gaitbounce evaluate`: the soil library and one gait's objectives."""
+
+from __future__ import annotations
+
+import argparse
+
+from gaitbounce.commands import (
+    Command,
+    add_soils_option,
+    add_urdf_option,
+    load_robot,
+    load_soils_arg,
+)
+
+
+# ------------------------------------------------------------------------------- soils
+def _add_soils(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--file", metavar="PATH", default=None, help="extra soil file (TOML or CSV) to include"
+    )
+
+
+def _run_soils(args: argparse.Namespace) -> int:
+    import math
+
+    from gaitbounce.soils import DEFAULT_SOIL_KEYS, load_soils
+
+    library = load_soils(args.file)
+    header = ("key", "name", "n", "k_c kN/m^(n+1)", "k_phi kN/m^(n+2)", "c kPa", "phi deg", "")
+    rows = [header]
+    for key, soil in library.items():
+        if soil.rigid:
+            rows.append((key, soil.name, "-", "-", "-", "-", "-", "rigid"))
+            continue
+        rows.append(
+            (
+                key,
+                soil.name,
+                f"{soil.n:g}",
+                f"{soil.k_c / 1000:g}",
+                f"{soil.k_phi / 1000:g}",
+                f"{soil.cohesion_pa / 1000:g}",
+                f"{math.degrees(soil.friction_angle_rad):.1f}",
+                "default" if key in DEFAULT_SOIL_KEYS else "",
+            )
+        )
+    widths = [max(len(row[c]) for row in rows) for c in range(len(header))]
+    for row in rows:
+        print("  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())
+    return 0
+
+
+# ------------------------------------------------------------------------------- evaluate
+def _add_evaluate(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("gait", metavar="GAIT", help="gait JSON file or preset (swimming, probe)")
+    add_soils_option(parser)
+    parser.add_argument(
+        "--plot", metavar="DIR", default=None, help="write bounce, spectrum and tip-path PNGs here"
+    )
+    add_urdf_option(parser)
+
+
+def _run_evaluate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from gaitbounce.evaluator import Evaluator
+    from gaitbounce.gait import resolve_gait
+
+    robot = load_robot(args)
+    gait = resolve_gait(args.gait, robot)
+    gait.check_limits(robot)
+    soils = load_soils_arg(args, robot)
+    evaluation = Evaluator(robot, soils).evaluate_gait(gait)
+    values = evaluation.row(0)
+    traj = evaluation.trajectory
+    print(f"gait: {gait.name}  ({traj.duration_s[0]:.2f} s, {traj.lengths[0]} samples)")
+    print("soils: " + ", ".join(soil.name for soil in soils))
+    print(f"discriminability (Eq. 5)  {values['discriminability']:.4e} rad^2")
+    print(f"distance (Eq. 6)          {values['distance'] * 1000:.1f} mm per cycle")
+    print(f"probe (Eq. 7)             {values['probe'] * 1e6:.1f} mm^2")
+    print(f"energy (Eq. 8)            {values['energy']:.3f} J")
+    if args.plot:
+        from gaitbounce.plots import plot_bounce, plot_spectra, plot_tip_path
+
+        out = Path(args.plot)
+        stem = "".join(c if c.isalnum() or c in "-_" else "_" for c in gait.name) or "gait"
+        written = [
+            plot_bounce(evaluation, soils, 0, out / f"{stem}_bounce.png"),
+            plot_spectra(evaluation, soils, 0, out / f"{stem}_spectra.png"),
+            plot_tip_path(evaluation, robot, 0, out / f"{stem}_tip_path.png"),
+        ]
+        for path in written:
+            print(f"wrote {path}")
+    return 0
+
+
+COMMANDS: list[Command] = [
+    ("soils", "print the soil library (Bekker parameters, units)", _add_soils, _run_soils),
+    (
+        "evaluate",
+        "evaluate a gait (JSON file or preset) on soils: objectives and plots",
+        _add_evaluate,
+        _run_evaluate,
+    ),
+]

@@ -1,0 +1,255 @@
+"""The model layer: genomes -> objective values (and the intermediate arrays behind them).
+
+One call runs the whole pipeline of DESIGN.md on a population at once: decode -> cull (or clip to
+the joint limits) -> constant-speed trajectory at the sensor rate -> batched kinematics ->
+contact and load (Eq. 2) -> Bekker sinkage per soil (Eq. 1) -> bounce (Eq. 3, 4) -> 128-bin
+spectra -> objectives (Eq. 5-8). No Python loop runs over gaits or samples.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from gaitbounce import objectives as obj
+from gaitbounce.bounce import BOUNCE_MODELS, bounce, contact
+from gaitbounce.errors import ConfigError, GaitError
+from gaitbounce.gait import (
+    N_VIAS,
+    Gait,
+    Trajectory,
+    decode_genomes,
+    encode_vias,
+    joint_limits_deg,
+    sample_trajectory,
+    validate_genomes,
+)
+from gaitbounce.robot import Robot
+from gaitbounce.soils import Soil, sinkage_table
+from gaitbounce.spectrum import bounce_spectrum
+
+__all__ = ["Evaluation", "Evaluator", "EvaluatorSettings"]
+
+
+@dataclass(frozen=True)
+class EvaluatorSettings:
+    """Settings of the limb/terrain model and the objectives (SI units).
+
+    Attributes:
+        joint_speed_rad_s: omega, speed of the fastest-moving joint on every segment, rad/s,
+            in (0, 10]. Default 1.0: half the URDF velocity limit (2 rad/s), a margin for the
+            PD controller that keeps the speed constant.
+        sample_rate_hz: f, bounce sensor rate, Hz, in (0, 10000]. Default 50 Hz, a typical
+            tiltmeter / inclinometer output rate (and a 25 fps video at two features per frame).
+        bounce_model: "geometric" (default) or "paper", the reading of Eq. 4 (see
+            `gaitbounce.bounce`).
+        energy_noncontact_j_per_rad: e_n of Eq. 8, J/rad, >= 0 (default 0.1).
+        energy_contact_j_per_rad: e_c of Eq. 8, J/rad, >= 0 (default 0.4).
+
+    Raises:
+        ConfigError: a value of the wrong type or outside its range (the message names it).
+
+    """
+
+    joint_speed_rad_s: float = 1.0
+    sample_rate_hz: float = 50.0
+    bounce_model: str = "geometric"
+    energy_noncontact_j_per_rad: float = obj.DEFAULT_ENERGY_NONCONTACT_J_PER_RAD
+    energy_contact_j_per_rad: float = obj.DEFAULT_ENERGY_CONTACT_J_PER_RAD
+
+    def __post_init__(self) -> None:
+        ranges = {
+            "joint_speed_rad_s": (0.0, 10.0, False, "rad/s"),
+            "sample_rate_hz": (0.0, 10000.0, False, "Hz"),
+            "energy_noncontact_j_per_rad": (0.0, math.inf, True, "J/rad"),
+            "energy_contact_j_per_rad": (0.0, math.inf, True, "J/rad"),
+        }
+        for field, (low, high, closed, unit) in ranges.items():
+            value = getattr(self, field)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigError(f"{field} must be a number in {unit}, got {value!r}")
+            value = float(value)
+            above = value >= low if closed else value > low
+            if not (math.isfinite(value) and above and value <= high):
+                bracket = "[" if closed else "("
+                raise ConfigError(
+                    f"{field} = {value!r} {unit} is out of range; allowed {bracket}{low:g}, "
+                    f"{high:g}]"
+                )
+            object.__setattr__(self, field, value)
+        if self.bounce_model not in BOUNCE_MODELS:
+            raise ConfigError(
+                f"bounce_model must be one of {list(BOUNCE_MODELS)}, got {self.bounce_model!r}"
+            )
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, object]) -> EvaluatorSettings:
+        """Build settings from a mapping (e.g. a TOML table), rejecting unknown keys.
+
+        Raises:
+            ConfigError: not a mapping, an unknown key (the valid ones are listed) or a bad value.
+
+        """
+        if not isinstance(values, Mapping):
+            raise ConfigError(f"evaluator settings must be a table, got {type(values).__name__}")
+        known = [f.name for f in fields(cls)]
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise ConfigError(f"unknown evaluator setting(s) {unknown}; valid: {known}")
+        return cls(**values)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Result of `Evaluator.evaluate` for P gaits and T soils.
+
+    Attributes:
+        objectives: (P,) arrays keyed "discriminability" (rad^2), "distance" (m),
+            "probe" (m^2), "energy" (J).
+        genomes: (P, 27) the genomes as evaluated (after culling and clipping).
+        soil_names: names of the T soils, in order.
+        vias: (P, 9, 3) rad, when intermediates were kept (else None).
+        trajectory: the sampled `Trajectory` (q (P, S, 3), mask, lengths, times).
+        fingertip: (P, S, 3) m; center_of_mass: (P, S, 3) m.
+        contact: (P, S) bool alpha; load: (P, S) N per fingertip (Eq. 2).
+        sinkage: (T, P, S) m (Eq. 1); bounce: (T, P, S) rad (Eq. 3, 4);
+        spectra: (T, P, 128) rad.
+
+    """
+
+    objectives: dict[str, np.ndarray]
+    genomes: np.ndarray
+    soil_names: tuple[str, ...]
+    vias: np.ndarray | None = None
+    trajectory: Trajectory | None = None
+    fingertip: np.ndarray | None = None
+    center_of_mass: np.ndarray | None = None
+    contact: np.ndarray | None = None
+    load: np.ndarray | None = None
+    sinkage: np.ndarray | None = None
+    bounce: np.ndarray | None = None
+    spectra: np.ndarray | None = None
+
+    def row(self, index: int) -> dict[str, float]:
+        """Objective values of gait `index` as plain floats."""
+        return {key: float(value[index]) for key, value in self.objectives.items()}
+
+
+class Evaluator:
+    """Maps genomes to objective values: robot + soils + settings, the GA's only model call.
+
+    Args:
+        robot: the robot.
+        soils: T >= 2 soils, in the order Eq. 5 compares them (consecutive pairs).
+        settings: `EvaluatorSettings`; default settings when None.
+        cull: optional `genomes (P, 27) -> genomes (P, 27)` applied before fitness (e.g. the
+            collision culling agents). Without it, absolute via angles beyond the joint limits
+            are clipped to the limits (whole degrees, see `joint_limits_deg`) and the clipped
+            genomes are the ones evaluated and returned; clipping is also applied after `cull`,
+            as a safety net.
+
+    Raises:
+        ConfigError: fewer than two soils, a non-Soil item, or settings of the wrong type.
+
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        soils: Sequence[Soil],
+        settings: EvaluatorSettings | None = None,
+        cull: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
+        soils = tuple(soils)
+        if len(soils) < 2 or not all(isinstance(s, Soil) for s in soils):
+            raise ConfigError(
+                f"the evaluator needs at least two Soil objects (Eq. 5 compares consecutive "
+                f"soils), got {len(soils)}"
+            )
+        settings = EvaluatorSettings() if settings is None else settings
+        if not isinstance(settings, EvaluatorSettings):
+            raise ConfigError(f"settings must be EvaluatorSettings, got {type(settings).__name__}")
+        self.robot = robot
+        self.soils = soils
+        self.settings = settings
+        self.cull = cull
+        self._lower_deg, self._upper_deg = joint_limits_deg(robot)
+
+    def clip_to_limits(self, genomes: np.ndarray) -> np.ndarray:
+        """Clip each absolute via angle to the joint limits and re-encode, (P, 27) int."""
+        vias = np.cumsum(genomes.reshape(-1, N_VIAS + 1, 3), axis=1)
+        return encode_vias(np.clip(vias, self._lower_deg, self._upper_deg))
+
+    def evaluate(self, genomes: object, keep_intermediates: bool = False) -> Evaluation:
+        """Evaluate a population of genomes on every soil.
+
+        Args:
+            genomes: (P, 27) or (27,) integers, degrees; a 1-D genome is a batch of one.
+            keep_intermediates: also return vias, trajectory, kinematics, contact, load,
+                sinkage, bounce and spectra (memory grows with T x P x S).
+
+        Returns:
+            The `Evaluation`.
+
+        Raises:
+            GaitError: malformed genomes, or a cull function that returns a wrong shape.
+
+        """
+        g = validate_genomes(genomes)
+        if self.cull is not None:
+            culled = validate_genomes(self.cull(g), "genomes returned by cull")
+            if culled.shape != g.shape:
+                raise GaitError(f"cull must return shape {g.shape}, got {culled.shape}")
+            g = culled
+        g = self.clip_to_limits(g)
+        p = self.robot.params
+        s = self.settings
+        vias = decode_genomes(g)
+        traj = sample_trajectory(vias, s.joint_speed_rad_s, s.sample_rate_hz)
+        kin = self.robot.kinematics(traj.q)
+        tip, com = kin.fingertip, kin.center_of_mass
+        alpha = contact(tip, p.body_radius_m) & traj.mask
+        load = np.where(traj.mask, self.robot.load_from_points(tip, com), 0.0)
+        sinkage, _ = sinkage_table(load, p.tip_width_m, p.tip_diameter_m, self.soils)
+        b = bounce(tip, sinkage, p.body_radius_m, p.body_length_m, p.tip_diameter_m, s.bounce_model)
+        b = np.where(traj.mask, b, 0.0)
+        spectra = bounce_spectrum(b, traj.lengths)
+        tip_y = tip[..., 1]
+        values = {
+            "discriminability": obj.discriminability(spectra),
+            "distance": obj.distance(tip_y, alpha, traj.mask),
+            "probe": obj.probe(tip_y, alpha, traj.mask),
+            "energy": obj.energy(
+                traj.q,
+                alpha,
+                traj.mask,
+                s.energy_noncontact_j_per_rad,
+                s.energy_contact_j_per_rad,
+            ),
+        }
+        names = tuple(soil.name for soil in self.soils)
+        if not keep_intermediates:
+            return Evaluation(objectives=values, genomes=g, soil_names=names)
+        return Evaluation(
+            objectives=values,
+            genomes=g,
+            soil_names=names,
+            vias=vias,
+            trajectory=traj,
+            fingertip=tip,
+            center_of_mass=com,
+            contact=alpha,
+            load=load,
+            sinkage=sinkage,
+            bounce=b,
+            spectra=spectra,
+        )
+
+    def evaluate_gait(self, gait: Gait) -> Evaluation:
+        """Evaluate one gait, keeping the intermediate arrays (a batch of one)."""
+        if not isinstance(gait, Gait):
+            raise GaitError(f"evaluate_gait needs a Gait, got {type(gait).__name__}")
+        return self.evaluate(gait.genome, keep_intermediates=True)

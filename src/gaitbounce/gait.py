@@ -1,0 +1,611 @@
+"""Gait encoding (the paper's section IV-A), presets and constant-joint-speed trajectories.
+
+A gait is one integer row of `GENOME_LENGTH` = 27 genes, in degrees: the start joint angles
+(roll, pitch, elbow) of the left arm, then `N_VIAS` = 8 joint deltas of 3 genes each ("a starting
+position and a series of directional vectors that specify joint changes"). The right arm mirrors
+the left ("symmetric gaits"), so one 3-vector describes both arms. Decoding takes cumulative sums:
+via 0 is the start, via i the start plus deltas 1..i, in rad. A delta of (0, 0, 0) is an undefined
+via: it takes no time and changes nothing, so evolution can grow or shrink the number of vias.
+
+Trajectories (`sample_trajectory`) interpolate linearly in joint space at constant joint speed, as
+the robot's PD controller does: each segment lasts max_j |delta_j| / omega, so the joint that moves
+most runs at omega and the others proportionally slower; the cycle is sampled at the bounce
+sensor's rate.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from gaitbounce.errors import GaitError
+
+if TYPE_CHECKING:
+    from gaitbounce.robot import Robot
+
+__all__ = [
+    "DELTA_RANGE_DEG",
+    "GENOME_LENGTH",
+    "N_VIAS",
+    "PRESETS",
+    "START_REGION_M",
+    "Gait",
+    "Trajectory",
+    "decode_genomes",
+    "encode_vias",
+    "joint_limits_deg",
+    "random_genomes",
+    "resolve_gait",
+    "sample_trajectory",
+    "validate_genomes",
+]
+
+N_VIAS = 8
+"""Via points after the start ("All gaits contained 8 via points")."""
+
+GENOME_LENGTH = 3 + 3 * N_VIAS
+"""Genes per gait: start (3) + 8 deltas x 3, integer degrees."""
+
+DELTA_RANGE_DEG = 15
+"""A newly defined via's joint deltas are drawn uniformly from [-15, 15] deg (integers)."""
+
+START_REGION_M = ((-0.100, -0.060), (0.030, 0.080), (-0.047, -0.041))
+"""Cartesian box (x, y, z ranges, m) from which random starts are drawn for the left arm.
+
+x in [-100, -60] mm: to the left of the body, clear of its 37.5 mm radius, so the fingertip lies
+outside the body; y in [30, 80] mm: ahead of the shoulders (y = -25 mm), where a swimming stroke
+begins and the arm is extended enough (reach >= 92 mm) to keep the elbow mostly below 90 deg of
+flexion; z in [-47, -41] mm: 3.5 to 9.5 mm below the resting ground z = -r = -37.5 mm, so the tip
+stays in contact after the IK angles are rounded to whole degrees (rounding moves the tip by at
+most about 2 mm). About 95 % of the box is reachable within the joint limits.
+"""
+
+_INT_LIMIT_TOL_DEG = 1e-3
+
+
+# ------------------------------------------------------------------------------ genomes
+def validate_genomes(genomes: object, field: str = "genomes") -> np.ndarray:
+    """Check and normalise genomes to an (P, 27) int64 array.
+
+    Args:
+        genomes: (27,) or (P, 27) integers, degrees; one 1-D genome becomes a batch of one.
+        field: name used in error messages.
+
+    Returns:
+        A new (P, 27) int64 array.
+
+    Raises:
+        GaitError: wrong shape, booleans, or non-integer (or non-finite) values.
+
+    """
+    arr = np.asarray(genomes)
+    if arr.dtype == bool:
+        raise GaitError(f"{field} must be integers (degrees), got booleans")
+    if arr.dtype == object or not (
+        np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)
+    ):
+        raise GaitError(f"{field} must be an array of integers (degrees), got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.floating):
+        if not np.all(np.isfinite(arr)) or not np.all(arr == np.round(arr)):
+            raise GaitError(f"{field} must hold whole degrees; found non-integer values")
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != GENOME_LENGTH:
+        raise GaitError(
+            f"{field} must have shape ({GENOME_LENGTH},) or (P, {GENOME_LENGTH}) "
+            f"(start 3 + {N_VIAS} vias x 3), got {np.shape(genomes)}"
+        )
+    return arr.astype(np.int64)
+
+
+def decode_genomes(genomes: object) -> np.ndarray:
+    """Decode genomes into absolute via joint angles (the start, then cumulative sums).
+
+    Args:
+        genomes: (P, 27) or (27,) integers, degrees.
+
+    Returns:
+        (P, 9, 3) via joint angles of the left arm, rad: via 0 is the start.
+
+    Raises:
+        GaitError: see `validate_genomes`.
+
+    """
+    g = validate_genomes(genomes).reshape(-1, N_VIAS + 1, 3)
+    return np.radians(np.cumsum(g, axis=1, dtype=np.int64).astype(float))
+
+
+def encode_vias(vias_deg: object) -> np.ndarray:
+    """Encode absolute via angles (integer degrees) as genomes: the inverse of `decode_genomes`.
+
+    Args:
+        vias_deg: (P, 9, 3) or (9, 3) absolute via joint angles, integer degrees.
+
+    Returns:
+        (P, 27) int64 genomes: the start, then the differences between consecutive vias.
+
+    Raises:
+        GaitError: wrong shape or non-integer values.
+
+    """
+    v = np.asarray(vias_deg)
+    if v.ndim == 2:
+        v = v[None]
+    if v.ndim != 3 or v.shape[1:] != (N_VIAS + 1, 3):
+        raise GaitError(f"vias_deg must have shape (P, {N_VIAS + 1}, 3), got {np.shape(vias_deg)}")
+    v = validate_genomes(v.reshape(len(v), -1), "vias_deg").reshape(v.shape)
+    deltas = np.diff(v, axis=1)
+    return np.concatenate([v[:, 0], deltas.reshape(len(v), -1)], axis=1)
+
+
+def joint_limits_deg(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """Joint limits as whole degrees: the integer angles a genome may reach.
+
+    The URDF quotes limits to 6 decimals in rad (2.356194 rad = 134.99999 deg), so a whole degree
+    within 0.001 deg of a limit counts as the limit itself.
+
+    Returns:
+        (lower, upper): (3,) int64 arrays, degrees.
+
+    """
+    lo = np.degrees(np.asarray(robot.params.joint_lower_rad))
+    hi = np.degrees(np.asarray(robot.params.joint_upper_rad))
+    lower = np.ceil(lo - _INT_LIMIT_TOL_DEG).astype(np.int64)
+    upper = np.floor(hi + _INT_LIMIT_TOL_DEG).astype(np.int64)
+    return lower, upper
+
+
+def random_genomes(
+    robot: Robot,
+    count: int,
+    rng: np.random.Generator,
+    pose_is_free: Callable[[np.ndarray], np.ndarray] | None = None,
+    region_m: tuple[tuple[float, float], ...] = START_REGION_M,
+    max_rounds: int = 50,
+) -> np.ndarray:
+    """Draw random genomes with the paper's initialisation.
+
+    Start: a point drawn uniformly in `region_m` (default `START_REGION_M`, fingertip on the
+    ground outside the body), batched IK, angles rounded to whole degrees; a start is kept only if
+    the rounded pose still touches the ground (z < -r), lies within the joint limits and passes
+    `pose_is_free`. Rejected starts are redrawn in further batches.
+
+    Vias: the number of defined vias is uniform on 1..8; which of the 8 positions are defined is
+    a uniformly random subset of that size; each defined via's three deltas are uniform integers
+    in [-15, 15] deg (`DELTA_RANGE_DEG`; a draw of (0, 0, 0) is redrawn so that a defined via
+    moves); the other vias are (0, 0, 0).
+
+    Args:
+        robot: the robot (IK, ground height, joint limits).
+        count: number of genomes, >= 0.
+        rng: the run's random generator.
+        pose_is_free: optional `q (N, 3) rad -> (N,) bool`, True where the pose is collision-free
+            (e.g. `gaitbounce.collision.collides_exact` negated); None skips the check.
+        region_m: ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)) of the start box, m.
+        max_rounds: batches of candidate starts tried before giving up.
+
+    Returns:
+        (count, 27) int64 genomes, degrees.
+
+    Raises:
+        GaitError: count is negative, or too few starts in the region survive the checks.
+
+    """
+    if isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 0:
+        raise GaitError(f"count must be an integer >= 0, got {count!r}")
+    lower, upper = joint_limits_deg(robot)
+    box = np.asarray(region_m, dtype=float)
+    if box.shape != (3, 2) or np.any(box[:, 0] > box[:, 1]):
+        raise GaitError(f"region_m must be three (low, high) ranges in m, got {region_m!r}")
+    starts: list[np.ndarray] = []
+    have = 0
+    for _ in range(max_rounds):
+        if have >= count:
+            break
+        n = max(2 * (count - have), 16)
+        target = rng.uniform(box[:, 0], box[:, 1], size=(n, 3))
+        q, ok, _ = robot.inverse_kinematics_batch(target)
+        q_deg = np.round(np.degrees(q)).astype(np.int64)
+        q_rad = np.radians(q_deg.astype(float))
+        keep = ok & np.all((q_deg >= lower) & (q_deg <= upper), axis=1)
+        keep &= robot.in_contact(robot.fingertip_position(q_rad))
+        if pose_is_free is not None and keep.any():
+            free = np.asarray(pose_is_free(q_rad[keep]), dtype=bool)
+            idx = np.flatnonzero(keep)
+            keep[idx[~free]] = False
+        starts.append(q_deg[keep])
+        have += int(keep.sum())
+    if have < count:
+        raise GaitError(
+            f"only {have} of {count} random starts in region_m={region_m} are reachable, on the "
+            f"ground and collision-free after {max_rounds} rounds; widen or move the region"
+        )
+    start = np.concatenate(starts)[:count] if count else np.zeros((0, 3), np.int64)
+
+    n_defined = rng.integers(1, N_VIAS + 1, size=count)
+    # A random subset of that size: rank uniform keys per row, keep the n smallest.
+    rank = np.argsort(np.argsort(rng.random((count, N_VIAS)), axis=1), axis=1)
+    defined = rank < n_defined[:, None]
+    deltas = rng.integers(-DELTA_RANGE_DEG, DELTA_RANGE_DEG + 1, size=(count, N_VIAS, 3))
+    still_zero = defined & ~deltas.any(axis=2)
+    while still_zero.any():
+        deltas[still_zero] = rng.integers(
+            -DELTA_RANGE_DEG, DELTA_RANGE_DEG + 1, size=(int(still_zero.sum()), 3)
+        )
+        still_zero = defined & ~deltas.any(axis=2)
+    deltas = np.where(defined[..., None], deltas, 0)
+    return np.concatenate([start, deltas.reshape(count, -1)], axis=1).astype(np.int64)
+
+
+# ------------------------------------------------------------------------------ Gait
+@dataclass(frozen=True, eq=False)
+class Gait:
+    """One gait: a read-only genome plus a name and free-form metadata.
+
+    Attributes:
+        genome: (27,) int64, degrees, read-only: start angles then 8 deltas x 3.
+        name: a label, e.g. "swimming".
+        metadata: read-only mapping of JSON-compatible extras (e.g. objective values).
+
+    Raises:
+        GaitError: the genome is malformed or the name is not a string.
+
+    """
+
+    genome: np.ndarray
+    name: str = "gait"
+    metadata: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        genome = validate_genomes(self.genome, "genome")
+        if genome.shape[0] != 1 or np.ndim(self.genome) != 1:
+            raise GaitError(f"genome must be one row of {GENOME_LENGTH} integers")
+        genome = genome[0].copy()
+        genome.setflags(write=False)
+        object.__setattr__(self, "genome", genome)
+        if not isinstance(self.name, str):
+            raise GaitError(f"name must be a string, got {self.name!r}")
+        if not isinstance(self.metadata, Mapping):
+            raise GaitError(f"metadata must be a mapping, got {type(self.metadata).__name__}")
+        object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Gait):
+            return NotImplemented
+        return (
+            np.array_equal(self.genome, other.genome)
+            and self.name == other.name
+            and dict(self.metadata) == dict(other.metadata)
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.genome.tobytes(), self.name))
+
+    @property
+    def vias_rad(self) -> np.ndarray:
+        """(9, 3) absolute via joint angles, rad."""
+        return decode_genomes(self.genome)[0]
+
+    @property
+    def vias_deg(self) -> np.ndarray:
+        """(9, 3) absolute via joint angles, integer degrees."""
+        return np.cumsum(self.genome.reshape(N_VIAS + 1, 3), axis=0)
+
+    def check_limits(self, robot: Robot) -> None:
+        """Raise `GaitError` naming the first via and joint beyond the robot's joint limits."""
+        _check_vias_within_limits(self.vias_deg, robot, f"gait {self.name!r}")
+
+    # ---------------------------------------------------------------- JSON
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict: {"name", "genome" (27 ints, deg), "metadata"}."""
+        return {
+            "name": self.name,
+            "genome": [int(v) for v in self.genome],
+            "metadata": dict(self.metadata),
+        }
+
+    def to_json(self, path: str | Path) -> None:
+        """Write the gait as JSON atomically (temporary file in the same folder + `os.replace`).
+
+        Raises:
+            GaitError: the file cannot be written or the metadata is not JSON-serialisable.
+
+        """
+        path = Path(path)
+        try:
+            text = json.dumps(self.to_dict(), indent=2) + "\n"
+        except (TypeError, ValueError) as err:
+            raise GaitError(f"gait metadata is not JSON-serialisable: {err}") from err
+        _atomic_write_text(path, text)
+
+    @classmethod
+    def from_dict(cls, data: object, robot: Robot | None = None, where: str = "gait") -> Gait:
+        """Build a gait from a decoded JSON object, validating every field.
+
+        Args:
+            data: mapping with "genome" (27 ints, deg) and optional "name", "metadata".
+            robot: when given, absolute via angles must lie within its joint limits.
+            where: label for error messages (e.g. the file name).
+
+        Raises:
+            GaitError: not an object, unknown or missing keys, wrong genome length, floats or
+                booleans among the genes, or vias beyond the joint limits.
+
+        """
+        if not isinstance(data, dict):
+            raise GaitError(f"{where}: expected a JSON object, got {type(data).__name__}")
+        unknown = sorted(set(data) - {"name", "genome", "metadata"})
+        if unknown:
+            raise GaitError(f"{where}: unknown key(s) {unknown}; allowed: name, genome, metadata")
+        if "genome" not in data:
+            raise GaitError(f"{where}: missing key 'genome' ({GENOME_LENGTH} integers, degrees)")
+        genome = data["genome"]
+        if not isinstance(genome, list):
+            raise GaitError(f"{where}: genome must be a list of {GENOME_LENGTH} integers")
+        if len(genome) != GENOME_LENGTH:
+            raise GaitError(
+                f"{where}: genome must have {GENOME_LENGTH} integers (start 3 + {N_VIAS} vias x 3),"
+                f" got {len(genome)}"
+            )
+        for i, gene in enumerate(genome):
+            if isinstance(gene, bool) or not isinstance(gene, int):
+                raise GaitError(f"{where}: genome[{i}] must be an integer (degrees), got {gene!r}")
+        name = data.get("name", "gait")
+        if not isinstance(name, str):
+            raise GaitError(f"{where}: name must be a string, got {name!r}")
+        metadata = data.get("metadata", {})
+        if not isinstance(metadata, dict):
+            raise GaitError(f"{where}: metadata must be an object, got {metadata!r}")
+        gait = cls(np.array(genome, dtype=np.int64), name=name, metadata=metadata)
+        if robot is not None:
+            _check_vias_within_limits(gait.vias_deg, robot, where)
+        return gait
+
+    @classmethod
+    def from_json(cls, path: str | Path, robot: Robot | None = None) -> Gait:
+        """Read a gait from a JSON file written by `to_json`.
+
+        Args:
+            path: the JSON file.
+            robot: when given, absolute via angles must lie within its joint limits.
+
+        Raises:
+            GaitError: the file is missing or unreadable, is not valid JSON, or a field is wrong
+                (see `from_dict`).
+
+        """
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as err:
+            raise GaitError(f"cannot read gait file {path}: {err}") from err
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise GaitError(f"{path}: malformed JSON: {err}") from err
+        return cls.from_dict(data, robot=robot, where=str(path))
+
+    # ---------------------------------------------------------------- presets
+    @classmethod
+    def preset(cls, name: str, robot: Robot | None = None) -> Gait:
+        """Return a built-in gait: "swimming" (the paper's Fig. 2) or "probe".
+
+        Both are designed with IK on Cartesian fingertip waypoints (`PRESETS`), rounded to whole
+        degrees. "swimming": the tip starts ahead of the body in the air, drives down to 57.5 mm
+        below the ground (lifting the body), pulls back 70 mm in contact along a line through the
+        back contact point (so the hard-floor bounce, Eq. 3, stays flat at ~13.6 deg), lifts off
+        and returns through the air to the start.
+        "probe": the tip goes straight down and retraces its path back up, so it travels ~0.
+
+        Args:
+            name: preset name.
+            robot: the robot to design for; default `Robot.default()`.
+
+        Raises:
+            GaitError: unknown name (lists the valid ones), or a waypoint out of reach.
+
+        """
+        if name not in PRESETS:
+            raise GaitError(f"unknown gait preset {name!r}; valid presets: {', '.join(PRESETS)}")
+        if robot is None:
+            from gaitbounce.robot import Robot
+
+            robot = Robot.default()
+        waypoints = np.asarray(PRESETS[name], dtype=float)
+        q, ok, residual = robot.inverse_kinematics_batch(waypoints, np.radians([50, -40, 60]))
+        if not np.all(ok):
+            bad = int(np.flatnonzero(~ok)[0])
+            raise GaitError(
+                f"preset {name!r}: waypoint {bad} {waypoints[bad].tolist()} m is out of reach "
+                f"for this robot ({residual[bad] * 1000:.1f} mm off)"
+            )
+        vias_deg = np.round(np.degrees(q)).astype(np.int64)
+        genome = encode_vias(vias_deg)[0]
+        return cls(genome, name=name, metadata={"preset": name})
+
+
+def _line(a: tuple[float, ...], b: tuple[float, ...], n: int) -> list[tuple[float, ...]]:
+    """N points from a (excluded) to b (included) on a straight line."""
+    return [
+        tuple(ai + (bi - ai) * k / n for ai, bi in zip(a, b, strict=True)) for k in range(1, n + 1)
+    ]
+
+
+_SW_AIR_FRONT = (-0.060, 0.060, -0.025)
+_SW_DOWN = (-0.060, 0.035, -0.095)
+# On the line through the back contact point (y = -l, z = -r) and _SW_DOWN, so B_nc (Eq. 3)
+# stays constant while the tip pulls back: the flat top of the paper's Fig. 3.
+_SW_BACK = (-0.060, -0.035, -0.0782)
+_SW_AIR_BACK = (-0.060, -0.020, -0.025)
+_PR_TOP = (-0.060, 0.040, -0.025)
+_PR_BOTTOM = (-0.060, 0.040, -0.090)
+
+PRESETS: dict[str, tuple[tuple[float, float, float], ...]] = {
+    # Fig. 2: (A) forward in the air, (B) rotate down to lift the body, (C) pull back, lift off.
+    "swimming": (
+        _SW_AIR_FRONT,
+        *_line(_SW_AIR_FRONT, _SW_DOWN, 2),
+        *_line(_SW_DOWN, _SW_BACK, 3),
+        _SW_AIR_BACK,
+        *_line(_SW_AIR_BACK, _SW_AIR_FRONT, 2),
+    ),
+    # Straight down and back up the same path: ground contact with no net fingertip travel.
+    "probe": (
+        _PR_TOP,
+        *_line(_PR_TOP, _PR_BOTTOM, 4),
+        *_line(_PR_BOTTOM, _PR_TOP, 4),
+    ),
+}
+"""Fingertip waypoints (9 per preset, m, left arm) from which `Gait.preset` designs the gaits."""
+
+
+def resolve_gait(arg: str | Path, robot: Robot | None = None) -> Gait:
+    """Turn a command-line GAIT argument into a gait: a JSON file path or a preset name.
+
+    Raises:
+        GaitError: neither an existing file nor a preset name (lists the presets), or the file
+            is invalid.
+
+    """
+    text = str(arg)
+    if text in PRESETS:
+        return Gait.preset(text, robot)
+    path = Path(text)
+    if path.is_file():
+        return Gait.from_json(path, robot)
+    raise GaitError(
+        f"{text!r} is neither a gait JSON file nor a preset; presets: {', '.join(PRESETS)}"
+    )
+
+
+def _check_vias_within_limits(vias_deg: np.ndarray, robot: Robot, where: str) -> None:
+    lower, upper = joint_limits_deg(robot)
+    bad = np.argwhere((vias_deg < lower) | (vias_deg > upper))
+    if len(bad):
+        via, joint = (int(v) for v in bad[0])
+        names = ("shoulder_roll", "shoulder_pitch", "elbow_flex")
+        raise GaitError(
+            f"{where}: via {via} {names[joint]} = {int(vias_deg[via, joint])} deg is beyond the "
+            f"joint limits [{lower[joint]}, {upper[joint]}] deg"
+        )
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as handle:
+                handle.write(text)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError as err:
+        raise GaitError(f"cannot write {path}: {err}") from err
+
+
+# ------------------------------------------------------------------------------ trajectory
+@dataclass(frozen=True)
+class Trajectory:
+    """Joint trajectories of a population, sampled at the sensor rate and padded to one length.
+
+    Attributes:
+        q: (P, S, 3) left-arm joint angles, rad; padding repeats the final via.
+        mask: (P, S) bool, True on valid samples (the first lengths[p] of each row).
+        lengths: (P,) int, valid samples per gait (>= 1).
+        duration_s: (P,) cycle duration, s (sum of segment durations).
+        segment_duration_s: (P, 8) duration of each via-to-via segment, s.
+        time_s: (S,) sample times k / f, s.
+        sample_rate_hz: sensor rate f, Hz.
+        joint_speed_rad_s: joint speed omega, rad/s.
+
+    """
+
+    q: np.ndarray
+    mask: np.ndarray
+    lengths: np.ndarray
+    duration_s: np.ndarray
+    segment_duration_s: np.ndarray
+    time_s: np.ndarray
+    sample_rate_hz: float
+    joint_speed_rad_s: float
+
+
+def sample_trajectory(
+    vias_rad: np.ndarray, joint_speed_rad_s: float, sample_rate_hz: float
+) -> Trajectory:
+    """Interpolate via points linearly in joint space at constant joint speed and sample them.
+
+    Segment i (via i-1 -> via i) lasts max_j |delta_ij| / omega; a zero delta takes no time. The
+    cycle lasts T = sum of segments; samples are taken at t_k = k / f for k = 0 .. floor(T f), so
+    a gait has floor(T f) + 1 samples (a motionless gait has one) and the first sample is the
+    start pose. A tail shorter than one sensor period (< 1/f s, < omega/f rad) is not sampled, as
+    a sensor running at f would not sample it either. Example: one 30 deg segment at 1 rad/s and
+    50 Hz lasts 0.5236 s and gives floor(26.18) + 1 = 27 samples.
+
+    Args:
+        vias_rad: (P, 9, 3) absolute via joint angles, rad (see `decode_genomes`).
+        joint_speed_rad_s: omega, speed of the fastest joint on every segment, rad/s, > 0.
+        sample_rate_hz: f, the bounce sensor's sampling rate, Hz, > 0.
+
+    Returns:
+        The padded `Trajectory`; S = max over gaits of the sample count.
+
+    Raises:
+        GaitError: wrong shape, non-finite angles, or non-positive speed or rate.
+
+    """
+    vias = np.asarray(vias_rad, dtype=float)
+    if vias.ndim != 3 or vias.shape[1] < 1 or vias.shape[2] != 3:
+        raise GaitError(f"vias_rad must have shape (P, V, 3), got {vias.shape}")
+    if not np.all(np.isfinite(vias)):
+        raise GaitError("vias_rad must be finite (rad)")
+    for value, name, unit in (
+        (joint_speed_rad_s, "joint_speed_rad_s", "rad/s"),
+        (sample_rate_hz, "sample_rate_hz", "Hz"),
+    ):
+        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            raise GaitError(f"{name} must be a finite number > 0 {unit}, got {value!r}")
+    n_pop = vias.shape[0]
+    delta = np.diff(vias, axis=1)  # (P, V-1, 3)
+    seg = np.max(np.abs(delta), axis=2, initial=0.0) / joint_speed_rad_s  # (P, V-1)
+    ends = np.cumsum(seg, axis=1)  # (P, V-1) end time of each segment
+    total = ends[:, -1] if ends.shape[1] else np.zeros(n_pop)
+    lengths = np.floor(total * sample_rate_hz + 1e-9).astype(np.int64) + 1
+    n_samples = int(lengths.max()) if n_pop else 1
+    time = np.arange(n_samples) / sample_rate_hz  # (S,)
+    if delta.shape[1] == 0:
+        q = np.broadcast_to(vias[:, :1], (n_pop, n_samples, 3)).copy()
+    else:
+        # Segment of each sample: how many segment ends lie at or before t (broadcast, no loop).
+        index = np.sum(time[None, :, None] >= ends[:, None, :], axis=2)
+        index = np.minimum(index, delta.shape[1] - 1)  # (P, S); t >= T stays on the last one
+        starts = ends - seg
+        t0 = np.take_along_axis(starts, index, axis=1)
+        dur = np.take_along_axis(seg, index, axis=1)
+        frac = np.clip((time[None, :] - t0) / np.where(dur > 0, dur, 1.0), 0.0, 1.0)
+        frac = np.where(dur > 0, frac, 1.0)
+        base = np.take_along_axis(vias[:, :-1], index[..., None], axis=1)
+        step = np.take_along_axis(delta, index[..., None], axis=1)
+        q = base + frac[..., None] * step
+    mask = np.arange(n_samples)[None, :] < lengths[:, None]
+    return Trajectory(
+        q=q,
+        mask=mask,
+        lengths=lengths,
+        duration_s=total,
+        segment_duration_s=seg,
+        time_s=time,
+        sample_rate_hz=float(sample_rate_hz),
+        joint_speed_rad_s=float(joint_speed_rad_s),
+    )

@@ -1,0 +1,184 @@
+"""Figures of one evaluated gait: bounce per soil (the paper's Fig. 4), spectra and tip path.
+
+Every function reads an `Evaluation` made with intermediates (`keep_intermediates=True`, as
+`Evaluator.evaluate_gait` does), draws with matplotlib's Agg backend (no display needed) and
+writes a PNG atomically (temporary file + `os.replace`).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from gaitbounce.errors import GaitbounceError
+
+if TYPE_CHECKING:
+    from gaitbounce.evaluator import Evaluation
+    from gaitbounce.robot import Robot
+    from gaitbounce.soils import Soil
+
+__all__ = ["plot_bounce", "plot_spectra", "plot_tip_path"]
+
+
+def _figure():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _needs(evaluation: Evaluation, index: int, *names: str) -> int:
+    for name in names:
+        if getattr(evaluation, name) is None:
+            raise GaitbounceError(
+                f"the evaluation has no {name!r}; evaluate with keep_intermediates=True"
+            )
+    count = len(evaluation.genomes)
+    if not isinstance(index, int | np.integer) or not 0 <= index < count:
+        raise GaitbounceError(f"index must be an integer in [0, {count - 1}], got {index!r}")
+    return int(index)
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+        os.close(fd)
+        try:
+            fig.savefig(tmp, format="png", dpi=120)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError as err:
+        raise GaitbounceError(f"cannot write figure {path}: {err}") from err
+    finally:
+        _figure().close(fig)
+    return path
+
+
+def _labels(evaluation: Evaluation, soils: Sequence[Soil] | None) -> list[str]:
+    if soils is None:
+        return list(evaluation.soil_names)
+    return [soil.name for soil in soils]
+
+
+def plot_bounce(
+    evaluation: Evaluation, soils: Sequence[Soil] | None, index: int, path: str | Path
+) -> Path:
+    """Bounce B (Eq. 3, 4) per soil against time over one gait cycle, in degrees.
+
+    Args:
+        evaluation: an evaluation with intermediates.
+        soils: the soils evaluated, for the legend (None: the evaluation's soil names).
+        index: which gait of the batch.
+        path: PNG file to write.
+
+    Returns:
+        The written path.
+
+    Raises:
+        GaitbounceError: intermediates missing, index out of range, or the file not writable.
+
+    """
+    i = _needs(evaluation, index, "bounce", "trajectory")
+    traj = evaluation.trajectory
+    n = int(traj.lengths[i])
+    t = traj.time_s[:n]
+    plt = _figure()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, b in zip(_labels(evaluation, soils), evaluation.bounce[:, i, :n], strict=True):
+        ax.plot(t, np.degrees(b), label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("gait bounce B (deg)")
+    ax.set_title("Gait bounce per soil (Eq. 4)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_spectra(
+    evaluation: Evaluation,
+    soils: Sequence[Soil] | None,
+    index: int,
+    path: str | Path,
+    bins: int = 32,
+) -> Path:
+    """Bounce spectrum F (the 128-bin vector of Eq. 5) per soil; the first `bins` bins shown.
+
+    Args:
+        evaluation: an evaluation with intermediates.
+        soils: the soils, for the legend (None: the evaluation's soil names).
+        index: which gait of the batch.
+        path: PNG file to write.
+        bins: number of leading bins to draw (cycles per gait), 1..128.
+
+    Returns:
+        The written path.
+
+    Raises:
+        GaitbounceError: intermediates missing, index out of range, or the file not writable.
+
+    """
+    i = _needs(evaluation, index, "spectra")
+    spectra = evaluation.spectra[:, i, :]
+    bins = int(np.clip(bins, 1, spectra.shape[-1]))
+    plt = _figure()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    k = np.arange(bins)
+    for label, f in zip(_labels(evaluation, soils), spectra, strict=True):
+        ax.plot(k, np.degrees(f[:bins]), marker=".", label=label)
+    ax.set_xlabel("frequency (cycles per gait)")
+    ax.set_ylabel("amplitude (deg)")
+    ax.set_title("Bounce spectra per soil (F of Eq. 5)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_tip_path(evaluation: Evaluation, robot: Robot, index: int, path: str | Path) -> Path:
+    """Left fingertip path in the y-z plane (mm), contact samples marked, ground line z = -r.
+
+    Args:
+        evaluation: an evaluation with intermediates.
+        robot: the robot (for r and l).
+        index: which gait of the batch.
+        path: PNG file to write.
+
+    Returns:
+        The written path.
+
+    Raises:
+        GaitbounceError: intermediates missing, index out of range, or the file not writable.
+
+    """
+    i = _needs(evaluation, index, "fingertip", "contact", "trajectory")
+    n = int(evaluation.trajectory.lengths[i])
+    tip = evaluation.fingertip[i, :n] * 1000.0
+    alpha = evaluation.contact[i, :n]
+    r = robot.params.body_radius_m * 1000.0
+    plt = _figure()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(tip[:, 1], tip[:, 2], color="0.6", lw=1, label="fingertip path")
+    ax.scatter(tip[alpha, 1], tip[alpha, 2], s=8, color="tab:red", label="in contact")
+    ax.scatter(tip[~alpha, 1], tip[~alpha, 2], s=8, color="tab:blue", label="in the air")
+    ax.plot(tip[0, 1], tip[0, 2], "k^", label="start")
+    ax.axhline(-r, color="k", lw=1, ls="--", label="ground z = -r")
+    ax.set_xlabel("y, forward (mm)")
+    ax.set_ylabel("z, up (mm)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title("Fingertip path (left arm)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    return _save(fig, path)
