@@ -1,6 +1,13 @@
-"""gaitbounce: evolve gaits whose gait bounce tells soils apart (Larson et al., Eq. 1-8)."""
+"""gaitbounce: evolve gaits whose gait bounce tells soils apart (Larson et al., Eq. 1-8).
+
+The model (robot, soils, gaits, evaluator, culling) is imported eagerly; the heavier layers
+(GA runner, viewer, classifier) load on first use of one of their names (`_LAZY`).
+"""
+
+import importlib
 
 from gaitbounce._version import __version__
+from gaitbounce.collision import collides_exact, cull_genomes, make_culler
 from gaitbounce.errors import (
     ConfigError,
     GaitbounceError,
@@ -9,17 +16,75 @@ from gaitbounce.errors import (
     SoilError,
     UnreachableTargetError,
 )
+from gaitbounce.evaluator import Evaluation, Evaluator, EvaluatorSettings
+from gaitbounce.gait import Gait, Trajectory, decode_genomes, encode_vias, random_genomes
+from gaitbounce.objectives import OBJECTIVE_KEYS, OBJECTIVE_SETS, scalar_fitness
 from gaitbounce.robot import ArmKinematics, Robot, RobotParams
+from gaitbounce.soils import Soil, bekker_sinkage, default_soils, get_soil, load_soils
+from gaitbounce.spectrum import bounce_spectrum
+
+_LAZY = {
+    "GASettings": "gaitbounce.ga",
+    "GeneticAlgorithm": "gaitbounce.ga",
+    "Termination": "gaitbounce.ga",
+    "EVOLVE_OBJECTIVES": "gaitbounce.runner",
+    "RunConfig": "gaitbounce.runner",
+    "register_objective": "gaitbounce.runner",
+    "resolve_config": "gaitbounce.runner",
+    "run_evolution": "gaitbounce.runner",
+    "reproduce": "gaitbounce.reproduce",
+    "ParallelEvaluator": "gaitbounce.parallel",
+    "NOISE_FREE": "gaitbounce.noise",
+    "NoiseSettings": "gaitbounce.noise",
+    "simulate_trials": "gaitbounce.noise",
+    "ClassificationResult": "gaitbounce.classify",
+    "TerrainClassifier": "gaitbounce.classify",
+    "classify_gait": "gaitbounce.classify",
+    "robust_discriminability": "gaitbounce.classify",
+    "export_html": "gaitbounce.viewer",
+    "gait_motion": "gaitbounce.viewer",
+}
+
+
+def __getattr__(name: str) -> object:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'gaitbounce' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
+    "OBJECTIVE_KEYS",
+    "OBJECTIVE_SETS",
     "ArmKinematics",
     "ConfigError",
+    "Evaluation",
+    "Evaluator",
+    "EvaluatorSettings",
+    "Gait",
     "GaitError",
     "GaitbounceError",
     "Robot",
     "RobotModelError",
     "RobotParams",
+    "Soil",
     "SoilError",
+    "Trajectory",
     "UnreachableTargetError",
     "__version__",
+    "bekker_sinkage",
+    "bounce_spectrum",
+    "decode_genomes",
+    "default_soils",
+    "encode_vias",
+    "get_soil",
+    "load_soils",
+    "random_genomes",
+    "scalar_fitness",
+    "collides_exact",
+    "cull_genomes",
+    "make_culler",
+    *_LAZY,
 ]

@@ -1,26 +1,48 @@
 """Culling agents (paper section IV.C): the paper's three point checks and an exact Coal agent.
 
-The paper culls a via whose pose makes the arms meet ("arm-arm"), puts a point of the arm inside
-the body ("in-body") or folds the elbow through full flexion ("self-collision"). Its point checks
-look only at the fingertip and the elbow; the paper itself notes that "for true collision detection,
-it must be verified the line segment from the elbow to the fingertip (i.e. the forearm) does not
-penetrate the body". The exact agent does that and more, with Coal:
+The paper culls a via whose pose makes the arms meet ("arm-arm": the fingertip or the elbow
+crosses the sagittal plane x = 0), puts a point of the arm inside the body ("in-body": the
+fingertip or the elbow nearer the body's axis than r, within its length) or folds the elbow past
+full flexion ("self-collision": q3 > +90 deg). Its point checks look only at the fingertip and the
+elbow; the paper itself notes that "for true collision detection, it must be verified the line
+segment from the elbow to the fingertip (i.e. the forearm) does not penetrate the body". The
+exact agent (`collides_exact`) does that and more, with Coal:
 
-* the forearm is a capsule built here (segment elbow -> fingertip, radius `forearm_radius_m`;
-  URDF has no `<capsule>`), the upper arm and the fingertip are their URDF cylinders;
-* each left link is checked against the body cylinder, against every link of the mirrored right
-  arm, and the upper arm against its own fingertip. Adjacent links and the body / upper-arm pair
-  (the body is hollowed around the upper arm) are excluded, as in the SRDF.
+* the forearm is a capsule built here (segment elbow frame -> fingertip frame, radius
+  `forearm_radius_m`; `<capsule>` is not valid URDF), the upper arm, the fingertip and the body
+  are their URDF cylinders;
+* each arm link is checked against the body cylinder, against every link of the mirrored arm,
+  and the upper arm against its own fingertip. Adjacent links and the body / upper-arm pair (the
+  body is hollowed around the upper arm) are excluded by the SRDF.
 
-Speed: a vectorised numpy bound clears most (pose, pair) checks before Coal runs. Each shape is
-enclosed in a capsule; a pair is cleared when the capsules' axis segments are farther apart than
-the radii (the body counts as a capsule of radius r around its axis, y in [-l, 0]), when a shape
-lies wholly in front of or behind the body (the slab -l <= y <= 0), or, for the other arm, when
-both shapes lie wholly at x < 0 (the mirror image then lies at x > 0). The bound never clears a
-colliding pair; Coal decides the rest.
+The exact agent has no elbow-angle rule: on the shipped URDF the elbow flexes to 150 deg and the
+fingertip stays clear of its own upper arm, so the paper's 90 deg rule is available as the agent
+"self_collision" but is not part of `DEFAULT_AGENTS`.
+
+Coal path: Pinocchio's `computeCollisionsInParallel` on a one-data `GeometryPool` (one thread,
+stopping at a pose's first collision). Every collision request has `enable_contact = True`: with
+the default requests Coal, warm-started by the previous pose of a batch, reports a few colliding
+poses as free (about 0.17 % of uniformly random poses of this robot, among them deep forearm-body
+penetrations; see the tests). An independent numpy oracle agrees with this path on 100,000
+random poses outside a 1e-6 m band.
+
+Speed: a vectorised numpy bound clears most poses before Coal runs. `ExactChecker.clearance`
+gives, per pair, a lower bound on the distance between the two shapes (each shape enclosed in
+the capsule on its axis segment; against the body, also the gap to its end planes; a shape and
+its own mirror image, exactly twice the shape's distance from the plane x = 0); a pose whose
+pairs all have more than `_BOUND_MARGIN_M` of clearance is free, Coal decides the rest. The
+swept check needs no sample that a bound proves free: along a straight joint-space motion a
+pair's distance changes by at most `ExactChecker.reach` (joint changes times distances from the
+joint axes), so a stretch of the motion between two checked samples is free when their
+clearances add up to more than its reach; `ExactChecker.swept_collides` bisects the sample grid
+until every stretch is proved free or a sample collides. The verdicts are those of checking
+every sample with Coal (`scripts/bench_cull.py` compares with a naive per-pose loop).
 
 Culling (`cull_genomes`) walks the 8 vias of each genome in order, as the encoding of section IV.A
-implies: a culled via's delta becomes (0, 0, 0) and the next delta applies to the last kept pose.
+implies: a via whose pose collides, or whose straight joint-space motion from the last kept pose
+collides at any sample (`swept`, every `step_deg`), is culled: its delta becomes (0, 0, 0) and the
+next delta applies to the last kept pose. Whether the GA writes the culled genomes back
+(Lamarckian) or keeps the originals is its choice (`CullResult.population`).
 """
 
 from __future__ import annotations
@@ -34,6 +56,7 @@ from dataclasses import dataclass
 import coal
 import numpy as np
 import pinocchio as pin
+import scipy.sparse
 
 from gaitbounce.errors import ConfigError, GaitError, RobotModelError
 from gaitbounce.gait import N_VIAS, joint_limits_deg, validate_genomes
@@ -43,10 +66,16 @@ PAPER_AGENTS = ("arm_arm", "in_body", "self_collision")
 AGENTS = (*PAPER_AGENTS, "exact")
 LIMITS = "limits"
 SWEPT_SUFFIX = " (swept)"
-DEFAULT_STEP_DEG = 2.0
+DEFAULT_AGENTS = ("exact",)
+"""Agents a culler uses unless told otherwise: the exact (Coal) agent alone."""
+DEFAULT_STEP_DEG = 1.0
+"""Swept-check sampling step, deg: finer than the sensor samples at the default speed and rate
+(1 rad/s at 50 Hz moves the fastest joint 1.15 deg per sample)."""
 FULL_FLEXION_RAD = math.pi / 2
 
 _BOUND_MARGIN_M = 1e-5  # the bound clears a pair only with this much room to spare
+_STATE_CHUNK = 2048  # poses per `_state` call (larger batches fall out of cache)
+_SWEPT_DENSE = 1024  # the swept bisection checks all samples left once there are this few
 
 # Shapes of one (left) arm, in this order everywhere below.
 _UPPER, _FORE, _TIP = 0, 1, 2
@@ -188,13 +217,20 @@ class _Shape:
 
 @dataclass
 class ExactStats:
-    """Counters of the exact agent (for benchmarks): poses seen, pair checks done by Coal."""
+    """Counters of the exact agent (for benchmarks): poses seen, pair checks done by Coal.
+
+    `swept_samples` counts the interior samples of the swept motions checked with the swept
+    bound, `swept_samples_checked` those it could not skip (they also count in `poses`).
+    """
 
     poses: int = 0
     poses_cleared_by_bound: int = 0
     coal_pose_checks: int = 0
     coal_pair_checks: int = 0
     coal_seconds: float = 0.0
+    swept_motions: int = 0
+    swept_samples: int = 0
+    swept_samples_checked: int = 0
 
 
 class ExactChecker:
@@ -204,7 +240,7 @@ class ExactChecker:
     """
 
     def __init__(self, robot: Robot) -> None:
-        self.robot = robot
+        # No reference to `robot` itself: the cache below is keyed weakly on it.
         p = robot.params
         self.body_radius = p.body_radius_m
         self.body_length = p.body_length_m
@@ -225,12 +261,13 @@ class ExactChecker:
         self.body_transform = coal.Transform3s(body.placement.rotation, body.placement.translation)
         shapes = [
             self._shape("upper_arm", upper, ids),
-            self._forearm_capsule(model, ids),
+            self._forearm_capsule(robot),
             self._shape("fingertip", tip, ids),
         ]
         self.shapes = shapes
         self.request = coal.CollisionRequest()
-        # Known trap: without contacts Coal misses rare deep forearm-body penetrations.
+        # Known trap: without contacts Coal (warm-started by the previous pose) misses rare
+        # collisions, deep forearm-body penetrations among them.
         self.request.enable_contact = True
         self.request.num_max_contacts = 1
         self._body_fn = {
@@ -247,6 +284,7 @@ class ExactChecker:
         for data in self._pool.getGeometryDatas():
             for req in data.collisionRequests:
                 req.enable_contact = True  # the trap above, on Pinocchio's requests
+        self._setup_clearance()
         self._neutral = pin.neutral(model)
         self._idx_q = [
             model.joints[model.getJointId(f"{side}_{name}")].idx_q
@@ -271,23 +309,33 @@ class ExactChecker:
             float(geom.radius),
         )
 
-    def _forearm_capsule(self, model: pin.Model, ids: list[int]) -> _Shape:
+    @staticmethod
+    def _forearm_capsule(robot: Robot) -> _Shape:
         """Capsule on the segment elbow -> fingertip (both frames hang off the elbow joint)."""
-        rotation, translation, half = forearm_capsule_placement(self.robot, "left")
-        radius = self.robot.params.forearm_radius_m
-        return _Shape("forearm", coal.Capsule(radius, half), 2, rotation, translation, half, radius)
+        rotation, translation, half = forearm_capsule_placement(robot, "left")
+        radius = robot.params.forearm_radius_m
+        return _Shape(
+            "forearm", coal.Capsule(radius, 2.0 * half), 2, rotation, translation, half, radius
+        )
 
     # ---------------------------------------------------------------- placements and bound
     def joint_frames(self, q: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """World rotations (N, 3, 3) and origins (N, 3) of the three left arm joints."""
+        """World rotations (N, 3, 3) and origins (N, 3) of the three left arm joints.
+
+        R_k = R_(k-1) P_k (I + sin q_k K_k + (1 - cos q_k) K_k^2) (Rodrigues), written so that
+        every product is a batch times a constant 3 x 3 matrix (one BLAS call each).
+        """
         n = len(q)
         rot = np.broadcast_to(np.eye(3), (n, 3, 3))
         pos = np.zeros((n, 3))
         rots, poss = [], []
         for k in range(3):
             placement = self._placements[k]
-            pos = pos + rot @ placement.translation
-            rot = rot @ placement.rotation @ _rodrigues(self._axes[k], q[:, k])
+            pos = pos + _apply(rot, placement.translation)
+            base = _times(rot, placement.rotation)
+            skew = _skew(self._axes[k])
+            s, c = np.sin(q[:, k])[:, None, None], np.cos(q[:, k])[:, None, None]
+            rot = base + s * _times(base, skew) + (1.0 - c) * _times(base, skew @ skew)
             rots.append(rot)
             poss.append(pos)
         return rots, poss
@@ -295,8 +343,10 @@ class ExactChecker:
     def shape_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World rotations (N, 3 shapes, 3, 3) and centres (N, 3 shapes, 3) of the left shapes."""
         rots, poss = self.joint_frames(q)
-        rot = np.stack([rots[s.joint] @ s.rotation for s in self.shapes], axis=1)
-        pos = np.stack([poss[s.joint] + rots[s.joint] @ s.translation for s in self.shapes], 1)
+        rot = np.stack([_times(rots[s.joint], s.rotation) for s in self.shapes], axis=1)
+        pos = np.stack(
+            [poss[s.joint] + _apply(rots[s.joint], s.translation) for s in self.shapes], axis=1
+        )
         return rot, pos
 
     def bound(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -313,27 +363,488 @@ class ExactChecker:
         axis = rot[..., :, 2]  # Coal's cylinders and capsules lie along local z
         a = pos - half[:, None] * axis
         b = pos + half[:, None] * axis
+        # Axis-aligned boxes of the capsules (N, 3 shapes, 3): cheap tests first, the segment
+        # distance only where they cannot decide.
+        lo = np.minimum(a, b) - radius[:, None]
+        hi = np.maximum(a, b) + radius[:, None]
         r, length = self.body_radius, self.body_length
         m = _BOUND_MARGIN_M
         cols = []
         body_a = np.array([0.0, -length, 0.0])
         body_b = np.zeros(3)
         for i in _BODY_PAIRS:
-            d = _segment_distance(a[:, i], b[:, i], body_a, body_b)
-            ymin = np.minimum(a[:, i, 1], b[:, i, 1]) - radius[i]
-            ymax = np.maximum(a[:, i, 1], b[:, i, 1]) + radius[i]
-            clear = (d > r + radius[i] + m) | (ymin > m) | (ymax < -length - m)
+            clear = (lo[:, i, 1] > m) | (hi[:, i, 1] < -length - m)
+            clear |= (hi[:, i, 0] < -r - m) | (lo[:, i, 0] > r + m)
+            clear |= (hi[:, i, 2] < -r - m) | (lo[:, i, 2] > r + m)
+            _refine(clear, r + radius[i] + m, a[:, i], b[:, i], body_a, body_b)
             cols.append(~clear)
-        xmax = np.maximum(a[..., 0], b[..., 0]) + radius  # (N, 3)
-        left_only = xmax < -m
+        left_only = hi[..., 0] < -m  # (N, 3): the shape lies wholly at x < 0
         for i, j in _CROSS_PAIRS:
-            d = _segment_distance(a[:, i], b[:, i], a[:, j] * MIRROR, b[:, j] * MIRROR)
-            clear = (left_only[:, i] & left_only[:, j]) | (d > radius[i] + radius[j] + m)
+            clear = left_only[:, i] & left_only[:, j]
+            clear |= _boxes_apart(lo[:, i], hi[:, i], lo[:, j] * MIRROR, hi[:, j] * MIRROR, m)
+            _refine(
+                clear,
+                radius[i] + radius[j] + m,
+                a[:, i],
+                b[:, i],
+                a[:, j] * MIRROR,
+                b[:, j] * MIRROR,
+            )
             cols.append(~clear)
         for i, j in _SELF_PAIRS:
-            d = _segment_distance(a[:, i], b[:, i], a[:, j], b[:, j])
-            cols.append(~(d > radius[i] + radius[j] + m))
+            clear = _boxes_apart(lo[:, i], hi[:, i], lo[:, j], hi[:, j], m)
+            _refine(clear, radius[i] + radius[j] + m, a[:, i], b[:, i], a[:, j], b[:, j])
+            cols.append(~clear)
         return rot, pos, np.stack(cols, axis=1)
+
+    # ---------------------------------------------------------------- clearance and swept bound
+    def _setup_clearance(self) -> None:
+        """Constants of `_state` and `reach` (see their docstrings)."""
+        shapes = self.shapes
+        # Every point of the arm, in any joint's frame, is a fixed linear combination of the 27
+        # products f = (1, cos q0, sin q0) x (1, cos q1, sin q1) x (1, cos q2, sin q2): pushing a
+        # point x of joint k's frame into its parent gives t_k + P_k (a a^T) x +
+        # cos q_k P_k (I - a a^T) x + sin q_k P_k [a]x x (Rodrigues). `_push_coefficients`
+        # tracks those combinations; `_state` gets every coordinate it needs from one product
+        # of a constant sparse (rows, 27) matrix with the (27, N) `_features`.
+        ends = [
+            (
+                s.translation - s.half_length * s.rotation[:, 2],
+                s.translation + s.half_length * s.rotation[:, 2],
+            )
+            for s in shapes
+        ]
+        world = {}  # (shape, end) -> (3, 27) coefficients in the world frame
+        framed = {}  # (shape, end, k) -> coefficients in joint k's frame (k < shape's joint)
+        for i, s in enumerate(shapes):
+            for e in (0, 1):
+                coef = np.zeros((3, 3, 3, 3))
+                coef[:, 0, 0, 0] = ends[i][e]
+                for k in range(s.joint, -1, -1):
+                    if k < s.joint:
+                        framed[i, e, k] = coef.reshape(3, 27).copy()
+                    coef = self._push_coefficients(coef, k)
+                world[i, e] = coef.reshape(3, 27)
+        centre = {i: 0.5 * (world[i, 0] + world[i, 1]) for i in range(len(shapes))}
+        delta = {i: world[i, 1] - world[i, 0] for i in range(len(shapes))}
+        constant = np.zeros((3, 27))
+        body_a, body_d = constant.copy(), constant.copy()
+        body_a[1, 0], body_d[1, 0] = -self.body_length, self.body_length
+        mirror = np.diag(MIRROR)
+        # Pairs by how their clearance is bounded (rows of `bound`: body, cross, self pairs):
+        # "segment": distance between the axis segments minus radii (Ericson's algorithm);
+        # "sphere": distance between the centres minus the radii of enclosing spheres (pairs
+        # that are far apart on every gait seen: the upper arm and the mirrored or own fingertip);
+        # "mirror": a shape and its own mirror image.
+        kinds = []
+        for i in _BODY_PAIRS:
+            kinds.append(("segment", world[i, 0], delta[i], body_a, body_d, i, None))
+        for i, j in _CROSS_PAIRS:
+            if i == j:
+                kinds.append(("mirror", None, None, None, None, i, j))
+            elif {i, j} == {_UPPER, _TIP}:
+                kinds.append(("sphere", centre[i] - mirror @ centre[j], None, None, None, i, j))
+            else:
+                a2, d2 = mirror @ world[j, 0], mirror @ delta[j]
+                kinds.append(("segment", world[i, 0], delta[i], a2, d2, i, j))
+        for i, j in _SELF_PAIRS:
+            kinds.append(("sphere", centre[i] - centre[j], None, None, None, i, j))
+        seg = [k for k in kinds if k[0] == "segment"]
+        sph = [k for k in kinds if k[0] == "sphere"]
+        self.n_pairs = len(kinds)
+        self._pair_rows = {
+            kind: np.array([n for n, k in enumerate(kinds) if k[0] == kind], dtype=int)
+            for kind in ("segment", "sphere", "mirror")
+        }
+        # Dot products over xyz: left * right, xyz-major blocks so each is a slice of the product
+        left, right = [], []
+        for pairs in (
+            [(d1, d2) for _, _, d1, _, d2, _, _ in seg],  # b = d1 . d2
+            [(d1, a1 - a2) for _, a1, d1, a2, _, _, _ in seg],  # c = d1 . r
+            [(d2, a1 - a2) for _, a1, _, a2, d2, _, _ in seg],  # f = d2 . r
+            [(a1 - a2, a1 - a2) for _, a1, _, a2, _, _, _ in seg],  # |r|^2
+            [(dc, dc) for _, dc, _, _, _, _, _ in sph],  # |centre difference|^2
+        ):
+            left += [u for u, _ in pairs]
+            right += [v for _, v in pairs]
+        n_dots = len(left)
+
+        def xyz_major(rows: list[np.ndarray]) -> np.ndarray:
+            return np.stack(rows, axis=1).reshape(-1, 27) if rows else np.zeros((0, 27))
+
+        radius = np.array([s.radius for s in shapes])
+        length = np.array([2.0 * s.half_length for s in shapes])
+        capsule = np.array([isinstance(s.geometry, coal.Capsule) for s in shapes])
+        # Extents: the mirror pairs along x, the body pairs along y (centre and axis component)
+        ext = [(0, k[5]) for k in kinds if k[0] == "mirror"] + [(1, i) for i in _BODY_PAIRS]
+        ext_c = np.array([centre[i][axis] for axis, i in ext]).reshape(-1, 27)
+        ext_d = np.array([delta[i][axis] for axis, i in ext]).reshape(-1, 27)
+        # Distances from joint axes (`reach`): the components of a point in joint k's frame
+        # along two unit vectors across axis k.
+        self._var = [(i, k) for k in (1, 0) for i in range(len(shapes)) if shapes[i].joint > k]
+        across = [
+            _rotation_to(self._axes[k])[:, u] @ framed[i, e, k]
+            for e in (0, 1)
+            for u in (0, 1)
+            for i, k in self._var
+        ]
+        blocks = [xyz_major(left), xyz_major(right), ext_c, ext_d, np.array(across).reshape(-1, 27)]
+        sizes = np.cumsum([0] + [len(b) for b in blocks])
+        self._slices = [slice(int(sizes[k]), int(sizes[k + 1])) for k in range(len(blocks))]
+        linear = np.vstack(blocks)
+        linear[np.abs(linear) < 1e-15 * max(1.0, np.abs(linear).max())] = 0.0
+        self._linear = scipy.sparse.csr_array(linear)
+        self._n_dots = n_dots
+        self._n_seg = len(seg)
+        first = np.array([k[5] for k in seg], dtype=int)
+        second = [k[6] for k in seg]
+        self._seg_a = (length[first] ** 2)[:, None]
+        self._seg_e = (
+            np.array([self.body_length if j is None else length[j] for j in second])[:, None] ** 2
+        )
+        self._seg_radius = (
+            radius[first] + np.array([self.body_radius if j is None else radius[j] for j in second])
+        )[:, None]
+        # enclosing spheres about the centres: capsule h + rho, cylinder sqrt(h^2 + rho^2)
+        sphere = np.where(capsule, 0.5 * length + radius, np.hypot(0.5 * length, radius))
+        self._sphere_radius = np.array([sphere[k[5]] + sphere[k[6]] for k in sph])[:, None]
+        ext_shapes = np.array([i for _, i in ext], dtype=int)
+        self._ext_length = np.where(capsule[ext_shapes], np.inf, length[ext_shapes])[:, None]
+        self._ext_radius = radius[ext_shapes][:, None]
+        self._n_mirror = len(self._pair_rows["mirror"])
+        self._var_radius = np.array([radius[i] for i, _ in self._var])[:, None]
+        self._setup_reach()
+
+    def _push_coefficients(self, coef: np.ndarray, k: int) -> np.ndarray:
+        """Move (3, 3, 3, 3) coefficients of a point from joint k's frame into its parent's."""
+        placement, a = self._placements[k], self._axes[k]
+        outer, rot = np.outer(a, a), placement.rotation
+        out = np.zeros_like(coef)
+        src = [slice(None)] * 4
+        for f, w in enumerate((rot @ outer, rot @ (np.eye(3) - outer), rot @ _skew(a))):
+            dst = [slice(None)] * 4
+            src[1 + k] = 0
+            dst[1 + k] = f
+            out[tuple(dst)] += np.einsum("ij,j...->i...", w, coef[tuple(src)])
+        out[:, 0, 0, 0] += placement.translation
+        return out
+
+    def _features(self, q: np.ndarray) -> np.ndarray:
+        """(27, N) products (1, cos q0, sin q0) x (1, cos q1, sin q1) x (1, cos q2, sin q2)."""
+        q_rows = np.asarray(q, dtype=float).T
+        trig = np.empty((3, 3, q_rows.shape[1]))
+        trig[:, 0] = 1.0
+        np.cos(q_rows, out=trig[:, 1])
+        np.sin(q_rows, out=trig[:, 2])
+        pair = (trig[0][:, None] * trig[1][None]).reshape(9, 1, -1)
+        return (pair * trig[2][None]).reshape(27, -1)
+
+    def _state(self, q: np.ndarray) -> np.ndarray:
+        """(n_state, N): the `clearance` rows, then the measured axis distances of `reach`.
+
+        Every coordinate needed (dot-product factors of the pairs, shape centres and extents,
+        off-axis components in the joint frames) is one row of a constant sparse matrix times
+        the (27, N) `_features`; the rest is elementwise on (pairs, N) arrays.
+        """
+        y = self._linear @ self._features(q)
+        n = y.shape[1]
+        left, right, ext_c, ext_d, off = (y[s] for s in self._slices)
+        prod = left * right
+        nd = self._n_dots
+        dots = prod[:nd] + prod[nd : 2 * nd]
+        dots += prod[2 * nd :]
+        ns = self._n_seg
+        b, c, f, rr = dots[:ns], dots[ns : 2 * ns], dots[2 * ns : 3 * ns], dots[3 * ns : 4 * ns]
+        a, e = self._seg_a, self._seg_e
+        # Ericson, Real-Time Collision Detection, 5.1.9, on the segments a1 + s d1, a2 + t d2
+        # (r = a1 - a2): s minimises the distance between the lines (clamped; any s if they
+        # are parallel), then t the distance from that point (clamped), then s again for a
+        # clamped t; |r + s d1 - t d2|^2 expanded in the dot products.
+        denom = a * e - b * b
+        np.maximum(denom, 1e-300, out=denom)
+        s = b * f
+        s -= c * e
+        s /= denom
+        np.clip(s, 0.0, 1.0, out=s)
+        t = b * s
+        t += f
+        t /= e
+        tc = np.clip(t, 0.0, 1.0)
+        s2 = b * tc
+        s2 -= c
+        s2 /= a
+        np.clip(s2, 0.0, 1.0, out=s2)
+        s = np.where(t != tc, s2, s)
+        dist2 = a * s
+        dist2 += 2.0 * (c - b * tc)
+        dist2 *= s
+        dist2 += rr
+        dist2 += tc * (e * tc - 2.0 * f)
+        np.maximum(dist2, 0.0, out=dist2)
+        out = np.empty((self.n_state, n))
+        rows = self._pair_rows
+        out[rows["segment"]] = np.sqrt(dist2) - self._seg_radius
+        out[rows["sphere"]] = np.sqrt(dots[4 * ns :]) - self._sphere_radius
+        # exact half-extents: capsule |d| / 2 + rho, cylinder |d| / 2 + rho sqrt(1 - (d/L)^2)
+        side = ext_d / self._ext_length
+        side *= side
+        np.subtract(1.0, side, out=side)
+        np.maximum(side, 0.0, out=side)
+        np.sqrt(side, out=side)
+        side *= self._ext_radius
+        extent = np.abs(ext_d)
+        extent *= 0.5
+        extent += side
+        nm = self._n_mirror
+        out[rows["mirror"]] = 2.0 * (np.abs(ext_c[:nm]) - extent[:nm])
+        half = 0.5 * self.body_length
+        ends = np.abs(ext_c[nm:] + half)
+        ends -= half
+        ends -= extent[nm:]
+        nb = len(_BODY_PAIRS)
+        np.maximum(out[:nb], ends, out=out[:nb])
+        nv = len(self._var)
+        if nv:
+            off = off * off
+            sq = off.reshape(2, 2, nv, n).sum(axis=1).max(axis=0)
+            out[self.n_pairs :] = np.sqrt(sq) + self._var_radius
+        return out
+
+    def _setup_reach(self) -> None:
+        """Constants of `reach` (see there); also the rows of the state after the clearance."""
+        shapes = self.shapes
+        lengths = [float(np.linalg.norm(p.translation)) for p in self._placements]
+        rho = np.zeros((len(shapes), 3))  # static bounds on the distance from each joint's axis
+        for i, s in enumerate(shapes):
+            ends = np.array(
+                [
+                    s.translation - s.half_length * s.rotation[:, 2],
+                    s.translation + s.half_length * s.rotation[:, 2],
+                ]
+            )
+            far = float(np.max(np.linalg.norm(ends, axis=1))) + s.radius
+            for k in range(s.joint + 1):
+                if k == s.joint:
+                    off_axis = np.cross(ends, self._axes[k])
+                    rho[i, k] = float(np.max(np.linalg.norm(off_axis, axis=1))) + s.radius
+                else:
+                    rho[i, k] = sum(lengths[k + 1 : s.joint + 1]) + far
+        # The first joint turns the arm about an axis parallel to the body's (y): a point's
+        # distance from the body's axis then changes at most at |offset| per rad.
+        axis0 = self._placements[0].rotation @ self._axes[0]
+        t0 = self._placements[0].translation
+        roll_offset = None
+        if np.linalg.norm(np.cross(axis0, [0.0, 1.0, 0.0])) < 1e-12:
+            roll_offset = float(np.linalg.norm(t0 - (t0 @ axis0) * axis0))
+        n_var = len(self._var)
+        reach = np.zeros((self.n_pairs, 3))
+        use = np.zeros((self.n_pairs, n_var))
+        row = 0
+        for i in _BODY_PAIRS:
+            reach[row] = rho[i]
+            if roll_offset is not None and roll_offset < rho[i, 0]:
+                reach[row, 0] = roll_offset
+            for v, (vi, vk) in enumerate(self._var):
+                use[row, v] = vi == i and not (vk == 0 and roll_offset is not None)
+            row += 1
+        for i, j in _CROSS_PAIRS:
+            reach[row] = rho[i] + rho[j]
+            for v, (vi, _) in enumerate(self._var):
+                use[row, v] = (vi == i) + (vi == j)
+            row += 1
+        for i, j in _SELF_PAIRS:
+            inner, outer = sorted((i, j), key=lambda n: shapes[n].joint)
+            reach[row] = np.where(np.arange(3) > shapes[inner].joint, rho[outer], 0.0)
+            row += 1
+        self._reach = reach
+        self._var_use = use
+        self._var_static = np.array([rho[i, k] for i, k in self._var])[:, None]
+        self._var_joint = np.array([k for _, k in self._var])
+        growth = np.zeros((n_var, 3))
+        for v, (i, k) in enumerate(self._var):
+            growth[v, k + 1 : shapes[i].joint + 1] = rho[i, k + 1 : shapes[i].joint + 1]
+        self._var_growth = growth
+        self.n_state = self.n_pairs + n_var
+        # A pose whose exact verdict is unknown: no clearance, no measured distance.
+        self._unknown = np.concatenate([np.full(self.n_pairs, -np.inf), np.full(n_var, np.inf)])
+
+    def unknown_state(self, n: int) -> np.ndarray:
+        """(n_state, n) state of poses not measured: no swept bound ever relies on them."""
+        return np.repeat(self._unknown[:, None], n, axis=1)
+
+    def clearance(self, q: np.ndarray) -> np.ndarray:
+        """Lower bounds on the distance between the shapes of each pair, (n_pairs, N) m.
+
+        Rows in the order of `bound` (`_BODY_PAIRS`, `_CROSS_PAIRS`, `_SELF_PAIRS`). Each shape
+        is enclosed in the capsule on its axis segment, and a row is the distance between the
+        two capsules (segment distance minus radii: negative where they overlap), except:
+        against the body (a capsule of radius r on its axis), the larger of that and the gap to
+        the body's end planes y = 0 and y = -l; a shape and its own mirror image, 2 x (the
+        shape's distance from the plane x = 0), exact from its extent along x; the upper arm
+        against the mirrored or its own fingertip (far apart on every gait seen), the distance
+        between the centres minus the radii of enclosing spheres. Every true distance is at
+        least its row (tested against Coal's distances), so a pose whose rows all exceed the
+        margin is free.
+        """
+        return self._state(q)[: self.n_pairs]
+
+    def reach(self, dq: np.ndarray, state_a: np.ndarray, state_b: np.ndarray) -> np.ndarray:
+        """(n_pairs, K) m: how much each pair's distance can change along straight motions.
+
+        A point p moved by the joint-space motion dq travels at most sum_k |dq_k| rho_k, rho_k
+        its largest distance from joint k's axis on the way. For a shape on joint J, rho_J is
+        fixed (the shape does not move in joint J's frame); for k < J a static bound is the sum
+        of the link lengths from joint k to J plus the shape's reach from joint J, and the pose
+        states tighten it: the distance from axis k, measured at both ends (d_a, d_b), changes
+        on the way at most by g = sum_(j > k) |dq_j| rho_j, so rho_k <= (d_a + d_b + g) / 2.
+        A pair's distance changes by at most both shapes' travel (the mirrored arm moves by the
+        same dq; within one arm, only the joints between the two shapes count). Against the
+        body, the first joint turns the arm about an axis parallel to the body's, which changes a
+        point's distance from the body's axis by at most the axes' offset per rad.
+
+        Args:
+            dq: (3, K) joint changes of the motions, rad (signs ignored).
+            state_a: (n_state, K) `_state` of the poses where they start.
+            state_b: (n_state, K) `_state` of the poses where they end.
+
+        """
+        dq = np.abs(dq)
+        out = self._reach @ dq
+        if len(self._var):
+            p = self.n_pairs
+            grow = self._var_growth @ dq
+            measured = 0.5 * (state_a[p:] + state_b[p:] + grow)
+            saving = np.maximum(self._var_static - measured, 0.0) * dq[self._var_joint]
+            out -= self._var_use @ saving
+        return out * (1.0 + 1e-9)
+
+    def verdicts(
+        self, q: np.ndarray, chains: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(hit (N,) bool, state (n_state, N)) for q (N, 3) rad.
+
+        The state holds the `clearance` rows and the measured axis distances (`reach`); Coal
+        checks the poses where the clearance of some pair does not exceed the margin. With
+        `chains` ((N,) non-negative, non-decreasing labels: each chain's poses in order), only
+        a chain's poses up to its first collision matter: Coal first checks each chain's first
+        open pose, then the open poses of the chains where that one is free; the poses after a
+        chain's first collision are reported colliding without Coal.
+        """
+        if len(q) == 0:
+            return np.zeros(0, dtype=bool), np.zeros((self.n_state, 0))
+        if len(q) <= _STATE_CHUNK:
+            state = self._state(q)
+        else:  # chunks that stay in cache
+            state = np.concatenate(
+                [self._state(q[k : k + _STATE_CHUNK]) for k in range(0, len(q), _STATE_CHUNK)],
+                axis=1,
+            )
+        hit = np.zeros(len(q), dtype=bool)
+        rows = np.flatnonzero((state[: self.n_pairs] <= _BOUND_MARGIN_M).any(axis=0))
+        self.stats.poses += len(q)
+        self.stats.poses_cleared_by_bound += len(q) - len(rows)
+        if len(rows) == 0:
+            return hit, state
+        if chains is None:
+            hit[rows] = self._coal(q[rows])
+            return hit, state
+        label = chains[rows]  # non-decreasing: each chain's poses are in order
+        first = np.ones(len(rows), dtype=bool)
+        first[1:] = label[1:] != label[:-1]
+        lead, rest = rows[first], rows[~first]
+        hit[lead] = self._coal(q[lead])
+        stopped = np.zeros(int(label[-1]) + 1, dtype=bool)
+        stopped[label[first][hit[lead]]] = True
+        moot = stopped[chains[rest]]
+        hit[rest[moot]] = True  # after the chain's first collision: never used
+        rest = rest[~moot]
+        if len(rest):
+            hit[rest] = self._coal(q[rest])
+        return hit, state
+
+    def _coal(self, q: np.ndarray) -> np.ndarray:
+        """Pinocchio's pooled Coal verdicts for q (N, 3) rad."""
+        start = time.process_time()
+        try:
+            found = pin.computeCollisionsInParallel(
+                self.threads, self._pool, self.full_configurations(q), True
+            )
+        except RuntimeError as err:  # pragma: no cover - Coal reports a numerical failure
+            raise GaitError(f"Coal failed on a batch of {len(q)} poses: {err}") from err
+        self.stats.coal_pose_checks += len(q)
+        self.stats.coal_seconds += time.process_time() - start
+        return np.asarray(found, dtype=bool)
+
+    def swept_collides(
+        self,
+        start_deg: np.ndarray,
+        end_deg: np.ndarray,
+        start_state: np.ndarray,
+        end_state: np.ndarray,
+        step_deg: float = DEFAULT_STEP_DEG,
+    ) -> np.ndarray:
+        """(K,) bool: some interior sample of `swept_poses(start, end, step)` collides.
+
+        The verdict of checking every sample, found by bisection on the sample grid: samples
+        i0 < i1 of a motion with n steps lie dq (i1 - i0) / n apart in joint space, so between
+        them each pair's distance stays above (c_i0 + c_i1 - reach) / 2 (c the clearances at
+        the two samples, reach from `reach`). Where that exceeds the margin for every pair, the
+        samples between them are free and skipped; otherwise the middle sample is checked
+        (bound, then Coal) and both halves are examined in turn. A motion is reported as soon
+        as a checked sample collides.
+
+        Args:
+            start_deg: (K, 3) poses the motions start from, deg.
+            end_deg: (K, 3) poses they end at, deg.
+            start_state: (n_state, K) `verdicts` state of the start poses.
+            end_state: (n_state, K) state of the end poses.
+            step_deg: sampling step, deg.
+
+        """
+        start = np.asarray(start_deg, dtype=float)
+        delta = np.asarray(end_deg, dtype=float) - start
+        size = np.abs(delta).T
+        largest = np.maximum(np.maximum(size[0], size[1]), size[2])
+        n = np.maximum(np.ceil(largest / step_deg - 1e-9), 1).astype(int)  # as `swept_poses`
+        dq = np.radians(size) / n  # (3, K) per sample step
+        hit = np.zeros(len(start), dtype=bool)
+        self.stats.swept_motions += len(start)
+        self.stats.swept_samples += int(np.sum(n - 1))
+        m = np.arange(len(start))
+        i0 = np.zeros(len(start), dtype=int)
+        i1 = n.copy()
+        s0 = np.asarray(start_state, dtype=float)
+        s1 = np.asarray(end_state, dtype=float)
+        p = self.n_pairs
+        limit = 2.0 * _BOUND_MARGIN_M
+        while len(m):
+            width = i1 - i0
+            reach = self.reach(dq[:, m] * width, s0, s1)
+            open_ = np.any(s0[:p] + s1[:p] <= reach + limit, axis=0)
+            open_ &= (width > 1) & ~hit[m]
+            sel = np.flatnonzero(open_)
+            if len(sel) == 0:
+                break
+            m, i0, i1, s0, s1 = m[sel], i0[sel], i1[sel], s0[:, sel], s1[:, sel]
+            interior = width[sel] - 1
+            if interior.sum() <= _SWEPT_DENSE:  # few samples left: check them all at once
+                owner = np.repeat(np.arange(len(m)), interior)
+                first = np.cumsum(interior) - interior
+                k = i0[owner] + 1 + np.arange(len(owner)) - first[owner]
+                q = start[m[owner]] + (k / n[m[owner]])[:, None] * delta[m[owner]]
+                h, _ = self.verdicts(np.radians(q))
+                self.stats.swept_samples_checked += len(owner)
+                hit[m[owner[h]]] = True
+                break
+            mid = (i0 + i1) // 2
+            q = start[m] + (mid / n[m])[:, None] * delta[m]
+            h, sm = self.verdicts(np.radians(q))
+            self.stats.swept_samples_checked += len(m)
+            hit[m[h]] = True
+            m = np.concatenate([m, m])
+            i0, i1 = np.concatenate([i0, mid]), np.concatenate([mid, i1])
+            s0, s1 = np.concatenate([s0, sm], axis=1), np.concatenate([sm, s1], axis=1)
+        return hit
 
     # ---------------------------------------------------------------- verdicts
     @staticmethod
@@ -364,30 +875,17 @@ class ExactChecker:
     def collides(self, q: np.ndarray, use_bound: bool = True) -> np.ndarray:
         """(N,) bool exact verdicts for q (N, 3) rad.
 
-        The numpy bound clears poses; Pinocchio's `computeCollisionsInParallel` (a one-data
-        `GeometryPool` per thread, stopping at a pose's first collision) checks the rest on the
-        capsule geometry model. `use_bound=False` sends every pose to Coal.
+        The numpy `clearance` bound clears poses (`verdicts`); Pinocchio's
+        `computeCollisionsInParallel` (a one-data `GeometryPool` per thread, stopping at a
+        pose's first collision) checks the rest on the capsule geometry model.
+        `use_bound=False` sends every pose to Coal.
         """
-        hit = np.zeros(len(q), dtype=bool)
         if use_bound:
-            rows = np.flatnonzero(self.bound(q)[2].any(axis=1))
-        else:
-            rows = np.arange(len(q))
+            return self.verdicts(q)[0]
         self.stats.poses += len(q)
-        self.stats.poses_cleared_by_bound += len(q) - len(rows)
-        if len(rows) == 0:
-            return hit
-        start = time.perf_counter()
-        try:
-            found = pin.computeCollisionsInParallel(
-                self.threads, self._pool, self.full_configurations(q[rows]), True
-            )
-        except RuntimeError as err:  # pragma: no cover - Coal reports a numerical failure
-            raise GaitError(f"Coal failed on a batch of {len(rows)} poses: {err}") from err
-        hit[rows] = np.asarray(found, dtype=bool)
-        self.stats.coal_pose_checks += len(rows)
-        self.stats.coal_seconds += time.perf_counter() - start
-        return hit
+        if len(q) == 0:
+            return np.zeros(0, dtype=bool)
+        return self._coal(q)
 
     def collides_direct(self, q: np.ndarray, use_bound: bool = True) -> np.ndarray:
         """Like `collides`, calling `coal.ComputeCollision` on each pair the bound leaves open.
@@ -403,7 +901,7 @@ class ExactChecker:
         self.stats.poses_cleared_by_bound += len(q) - len(rows)
         if len(rows) == 0:
             return hit
-        start = time.perf_counter()
+        start = time.process_time()
         checks = 0
         pairs = [("body", i, None) for i in _BODY_PAIRS]
         pairs += [("cross", i, j) for i, j in _CROSS_PAIRS]
@@ -430,7 +928,7 @@ class ExactChecker:
                 f"Coal failed on joint angles {np.degrees(q[n]).round(3)} deg: {err}"
             ) from err
         self.stats.coal_pair_checks += checks
-        self.stats.coal_seconds += time.perf_counter() - start
+        self.stats.coal_seconds += time.process_time() - start
         return hit
 
 
@@ -459,7 +957,7 @@ def capsule_geometry_model(robot: Robot) -> pin.GeometryModel:
     for side in ("left", "right"):
         obj = geom.geometryObjects[geom.getGeometryId(f"{side}_forearm_0")]
         rotation, translation, half = forearm_capsule_placement(robot, side)
-        obj.geometry = coal.Capsule(robot.params.forearm_radius_m, half)
+        obj.geometry = coal.Capsule(robot.params.forearm_radius_m, 2.0 * half)
         obj.placement = pin.SE3(rotation, translation)
     return geom
 
@@ -498,11 +996,19 @@ def _joint_axis(model: pin.Model, jid: int) -> np.ndarray:
     return motion[3:] / np.linalg.norm(motion[3:])
 
 
-def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    c, s = np.cos(angle)[:, None, None], np.sin(angle)[:, None, None]
+def _skew(axis: np.ndarray) -> np.ndarray:
     x, y, z = axis
-    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def _times(batch: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) @ (3, 3) as one matrix product."""
+    return (np.ascontiguousarray(batch).reshape(-1, 3) @ matrix).reshape(batch.shape)
+
+
+def _apply(batch: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) @ (3,) -> (N, 3)."""
+    return (np.ascontiguousarray(batch).reshape(-1, 3) @ vector).reshape(batch.shape[:-1])
 
 
 def _rotation_to(z_axis: np.ndarray) -> np.ndarray:
@@ -511,6 +1017,38 @@ def _rotation_to(z_axis: np.ndarray) -> np.ndarray:
     x_axis = np.cross(helper, z_axis)
     x_axis /= np.linalg.norm(x_axis)
     return np.column_stack([x_axis, np.cross(z_axis, x_axis), z_axis])
+
+
+def _boxes_apart(
+    lo1: np.ndarray, hi1: np.ndarray, lo2: np.ndarray, hi2: np.ndarray, margin: float
+) -> np.ndarray:
+    """(N,) True where two batches of axis-aligned boxes are apart by more than `margin` (m).
+
+    Mirrored boxes (x -> -x) swap their x bounds; both orders are covered by testing the interval
+    hulls.
+    """
+    lo2, hi2 = np.minimum(lo2, hi2), np.maximum(lo2, hi2)
+    return np.any((lo1 > hi2 + margin) | (lo2 > hi1 + margin), axis=-1)
+
+
+def _refine(
+    clear: np.ndarray,
+    limit: float,
+    p1: np.ndarray,
+    q1: np.ndarray,
+    p2: np.ndarray,
+    q2: np.ndarray,
+) -> None:
+    """Also clear (in place) the rows whose segments are farther apart than `limit` (m)."""
+    open_rows = np.flatnonzero(~clear)
+    if len(open_rows) == 0:
+        return
+
+    def rows(v: np.ndarray) -> np.ndarray:
+        return v[open_rows] if v.ndim == 2 else v
+
+    d = _segment_distance(rows(p1), rows(q1), rows(p2), rows(q2))
+    clear[open_rows[d > limit]] = True
 
 
 def _segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -572,6 +1110,14 @@ class CullResult:
     start_collides: np.ndarray
     agents: tuple[str, ...]
 
+    def population(self, lamarckian: bool) -> np.ndarray:
+        """The genomes the GA keeps: the culled ones (Lamarckian) or the originals (Baldwinian).
+
+        Either way the culled genomes are the ones evaluated; Lamarckian culling also writes them
+        back, so culled vias are lost for good (the paper's "culling those vias").
+        """
+        return self.genomes if lamarckian else self.original
+
     def share_culled_by(self) -> dict[str, float]:
         """Share of the defined vias culled by each reason (keys as in `culled_by`)."""
         defined = self.original[:, 3:].reshape(-1, N_VIAS, 3).any(axis=-1)
@@ -582,16 +1128,82 @@ class CullResult:
 
 def _agent_hits(robot: Robot, agents: tuple[str, ...], q_deg: np.ndarray) -> np.ndarray:
     """(len(agents), N) bool verdicts; an agent checks only poses no earlier agent flagged."""
-    q = np.radians(q_deg.astype(float))
-    out = np.zeros((len(agents), len(q)), dtype=bool)
+    first, _ = _first_flags(robot, agents, q_deg, None)
+    return first[None, :] == np.arange(len(agents))[:, None]
+
+
+def _first_flags(
+    robot: Robot,
+    agents: tuple[str, ...],
+    q_deg: np.ndarray,
+    checker: ExactChecker | None,
+    chains: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Index of the first agent that flags each pose (N,) (-1: none), and the clearance.
+
+    With a `checker`, the exact agent runs through `ExactChecker.verdicts`, and its clearance
+    state (n_state, N) is returned (`ExactChecker.unknown_state` where the exact agent did not
+    run: an earlier agent flagged the pose), so that no swept bound ever relies on it. With
+    `chains`, a pose after its chain's first flagged pose may be flagged without a check (see
+    `ExactChecker.verdicts`).
+    """
+    q = np.radians(np.asarray(q_deg, dtype=float))
+    first = np.full(len(q), -1)
+    clear = None
     todo = np.arange(len(q))
-    for k, name in enumerate(agents):
+    for a, name in enumerate(agents):
         if len(todo) == 0:
             break
-        hit = AGENT_FUNCTIONS[name](robot, q[todo])
-        out[k, todo[hit]] = True
+        if name == "exact" and checker is not None:
+            hit, state = checker.verdicts(q[todo], None if chains is None else chains[todo])
+            if len(todo) == len(q):
+                clear = state
+            else:
+                clear = checker.unknown_state(len(q))
+                clear[:, todo] = state
+        else:
+            hit = AGENT_FUNCTIONS[name](robot, q[todo])
+        first[todo[hit]] = a
         todo = todo[~hit]
-    return out
+    if checker is not None and clear is None:  # every pose flagged before the exact agent
+        clear = checker.unknown_state(len(q))
+    return first, clear
+
+
+def _swept_first_flags(
+    robot: Robot,
+    agents: tuple[str, ...],
+    start_deg: np.ndarray,
+    end_deg: np.ndarray,
+    start_clear: np.ndarray | None,
+    end_clear: np.ndarray | None,
+    step_deg: float,
+    checker: ExactChecker | None,
+) -> np.ndarray:
+    """(K,) index of the first agent that flags some sample of each motion (-1: none).
+
+    The point agents check every sample of `swept_poses`; with a `checker` the exact agent uses
+    `ExactChecker.swept_collides`, which gives the same verdict without checking the samples
+    its swept bound proves free. The first agent flagging any sample is also the first agent
+    of the sample flagged first, so the motion's reason matches a sample-by-sample walk.
+    """
+    first = np.full(len(start_deg), -1)
+    todo = np.arange(len(start_deg))
+    for a, name in enumerate(agents):
+        if len(todo) == 0:
+            break
+        if name == "exact" and checker is not None:
+            hit = checker.swept_collides(
+                start_deg[todo], end_deg[todo], start_clear[:, todo], end_clear[:, todo], step_deg
+            )
+        else:
+            poses, owner = swept_poses(start_deg[todo], end_deg[todo], step_deg)
+            hit = np.zeros(len(todo), dtype=bool)
+            if len(poses):
+                hit[owner[AGENT_FUNCTIONS[name](robot, np.radians(poses))]] = True
+        first[todo[hit]] = a
+        todo = todo[~hit]
+    return first
 
 
 def swept_poses(
@@ -622,10 +1234,28 @@ def swept_poses(
     return start_deg[owner] + frac * delta[owner], owner
 
 
+def _within(poses: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """(N,) True where poses (N, 3) lie within the joint limits (column by column: fast)."""
+    inside = (poses[:, 0] >= lower[0]) & (poses[:, 0] <= upper[0])
+    for k in (1, 2):
+        inside &= (poses[:, k] >= lower[k]) & (poses[:, k] <= upper[k])
+    return inside
+
+
+def _after_failure(failed: np.ndarray, starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """(M,) True where an earlier entry of the same gait failed.
+
+    Entries are grouped by gait, in order; `starts` / `counts` give each gait's first entry and
+    its number of entries.
+    """
+    before = np.cumsum(failed) - failed  # failures before each entry, all gaits
+    return before - np.repeat(before[starts], counts) > 0
+
+
 def cull_genomes(
     robot: Robot,
     genomes: np.ndarray,
-    agents: str | Sequence[str] = ("exact",),
+    agents: str | Sequence[str] = DEFAULT_AGENTS,
     swept: bool = True,
     step_deg: float = DEFAULT_STEP_DEG,
 ) -> CullResult:
@@ -637,6 +1267,11 @@ def cull_genomes(
     (sampled so that no joint moves more than `step_deg` between samples). A culled via leaves the
     last kept pose unchanged, so the next delta applies to it, as the encoding (IV.A) implies. An
     undefined via (delta 0) is skipped. The start pose is checked and reported, never culled.
+
+    The walk runs in optimistic passes: every via still undecided is checked at once, as if the
+    vias before it were kept, and a gait resumes after its first culled via in the next pass;
+    the result is that of a walk via by via. The exact agent's swept check skips the samples its
+    bound proves free (`ExactChecker.swept_collides`).
 
     Args:
         robot: the robot.
@@ -663,42 +1298,89 @@ def cull_genomes(
     lower, upper = joint_limits_deg(robot)
     culled = np.zeros((pop, N_VIAS), dtype=bool)
     culled_by = np.full((pop, N_VIAS), "", dtype="<U32")
+    checker = _checker(robot) if "exact" in names else None
+    # reason codes: 0 limits, 1 + a agent a on the pose, 1 + len(names) + a agent a on the motion
+    labels = np.array([LIMITS, *names, *(n + SWEPT_SUFFIX for n in names)], dtype="<U32")
 
     last = out[:, :3].copy()
-    start_bad = ~np.all((last >= lower) & (last <= upper), axis=1)
+    state = None if checker is None else checker.unknown_state(pop)
+    start_bad = ~_within(last, lower, upper)
     ok = np.flatnonzero(~start_bad)
-    start_bad[ok] = _agent_hits(robot, names, last[ok]).any(axis=0)
+    first, start_state = _first_flags(robot, names, last[ok], checker)
+    start_bad[ok] = first >= 0
+    if state is not None:
+        state[:, ok] = start_state
 
-    for k in range(N_VIAS):
-        rows = np.flatnonzero(deltas[:, k].any(axis=1))
-        if len(rows) == 0:
-            continue
-        cand = last[rows] + deltas[rows, k]
-        reason = np.full(len(rows), "", dtype="<U32")
-        inside = np.all((cand >= lower) & (cand <= upper), axis=1)
-        reason[~inside] = LIMITS
-        todo = np.flatnonzero(inside)
-        hits = _agent_hits(robot, names, cand[todo])
-        for a in range(len(names) - 1, -1, -1):
-            reason[todo[hits[a]]] = names[a]
+    # Optimistic passes: every via still to decide is checked at once, as if all were kept; the
+    # first culled via of a gait makes the checks after it moot, and the next pass resumes
+    # there. Each via is decided from the true last kept pose, as in a walk via by via.
+    defined = (deltas[..., 0] != 0) | (deltas[..., 1] != 0) | (deltas[..., 2] != 0)
+    next_via = np.zeros(pop, dtype=int)
+    active = np.flatnonzero(defined.any(axis=1))
+    via_index = np.arange(N_VIAS)
+    while len(active):
+        todo = defined[active] & (via_index >= next_via[active, None])
+        steps = np.where(todo[..., None], deltas[active], 0)
+        chain = last[active, None, :] + np.cumsum(steps, axis=1)
+        row, via = np.nonzero(todo)  # row-major: each gait's vias in order
+        poses = chain[row, via]
+        code = np.full(len(row), -1)
+        inside = _within(poses, lower, upper)
+        code[~inside] = 0
+        opens = np.ones(len(row), dtype=bool)  # the entry is its gait's first in this pass
+        opens[1:] = row[1:] != row[:-1]
+        starts = np.flatnonzero(opens)
+        counts = np.diff(np.append(starts, len(row)))
+        checked = np.flatnonzero(inside & ~_after_failure(code >= 0, starts, counts))
+        first, pose_state = _first_flags(robot, names, poses[checked], checker, row[checked])
+        code[checked[first >= 0]] = 1 + first[first >= 0]
+        entry_state = None
+        if checker is not None:
+            entry_state = checker.unknown_state(len(row))
+            entry_state[:, checked] = pose_state
         if swept:
-            todo = np.flatnonzero(reason == "")
-            poses, owner = swept_poses(last[rows[todo]], cand[todo], step_deg)
-            hits = _agent_hits(robot, names, poses)
-            for a in range(len(names) - 1, -1, -1):
-                motion = np.unique(owner[hits[a]])
-                reason[todo[motion]] = names[a] + SWEPT_SUFFIX
-        bad = reason != ""
-        culled[rows[bad], k] = True
-        culled_by[rows[bad], k] = reason[bad]
-        deltas[rows[bad], k] = 0
-        last[rows[~bad]] = cand[~bad]
+            need = np.flatnonzero((code < 0) & ~_after_failure(code >= 0, starts, counts))
+            prev = np.maximum(need - 1, 0)  # the motion starts at the entry before ...
+            fresh = np.flatnonzero(opens[need])  # ... or, for a gait's first, at its last pose
+            owner = active[row[need[fresh]]]
+            start_pose = poses[prev]
+            start_pose[fresh] = last[owner]
+            start_state = end_state = None
+            if checker is not None:
+                start_state = entry_state[:, prev]
+                start_state[:, fresh] = state[:, owner]
+                end_state = entry_state[:, need]
+            moved = _swept_first_flags(
+                robot, names, start_pose, poses[need], start_state, end_state, step_deg, checker
+            )
+            code[need[moved >= 0]] = 1 + len(names) + moved[moved >= 0]
+        fails = np.flatnonzero(code >= 0)
+        fail_rows, at = np.unique(row[fails], return_index=True)
+        stop = np.full(len(active), len(row))
+        stop[fail_rows] = fails[at]  # each gait's first failing entry
+        ends = np.append(np.flatnonzero(opens)[1:], len(row))  # one past each gait's entries
+        gait_rows = row[opens]
+        bound_ = np.minimum(stop[gait_rows], ends)  # entries before it are kept
+        last_kept = bound_ - 1
+        has_kept = last_kept >= np.flatnonzero(opens)
+        keep_rows = gait_rows[has_kept]
+        last[active[keep_rows]] = poses[last_kept[has_kept]]
+        if state is not None:
+            state[:, active[keep_rows]] = entry_state[:, last_kept[has_kept]]
+        cut = stop[fail_rows]
+        genomes_cut = active[fail_rows]
+        culled[genomes_cut, via[cut]] = True
+        culled_by[genomes_cut, via[cut]] = labels[code[cut]]
+        deltas[genomes_cut, via[cut]] = 0
+        next_via[genomes_cut] = via[cut] + 1
+        remaining = defined[genomes_cut] & (via_index >= next_via[genomes_cut, None])
+        active = genomes_cut[remaining.any(axis=1)]
     return CullResult(out, original, culled, culled_by, start_bad, names)
 
 
 def make_culler(
     robot: Robot,
-    agents: str | Sequence[str] = ("exact",),
+    agents: str | Sequence[str] = DEFAULT_AGENTS,
     *,
     swept: bool = True,
     step_deg: float = DEFAULT_STEP_DEG,
@@ -737,9 +1419,12 @@ def cull_statistics(
     (poses and swept motions), then checks what the paper's agents keep with the exact agent.
 
     Returns:
-        dict of counts and shares (of the defined vias): culled by limits and by each agent in
-        each run, and `paper_free_exact_collides` / `..._swept`: vias the paper's agents keep whose
-        pose (or motion from the previous kept via) the exact agent finds colliding.
+        dict of counts and shares (of the defined vias): `pose_flagged_share[agent]`, each
+        agent's verdict on its own on every defined via pose as encoded (no culling), and
+        `pose_paper_free_exact_collides`, those poses no paper agent flags but the exact agent
+        does; culled by limits and by each agent in each culling run; and
+        `paper_free_exact_collides` / `..._swept`: vias the paper's agents keep whose pose (or
+        motion from the previous kept via) the exact agent finds colliding.
 
     """
     g = validate_genomes(genomes)
@@ -747,6 +1432,14 @@ def cull_statistics(
     paper = cull_genomes(robot, g, "paper", swept=False)
     exact = cull_genomes(robot, g, "exact", swept=True, step_deg=step_deg)
     stats: dict[str, float | int] = {"gaits": len(g), "defined_vias": defined}
+    encoded, is_defined = via_poses(g)
+    q_defined = np.radians(encoded[:, 1:][is_defined].astype(float))
+    flags = {name: AGENT_FUNCTIONS[name](robot, q_defined) for name in AGENTS}
+    for name, flag in flags.items():
+        stats[f"pose_flagged_share[{name}]"] = float(flag.sum()) / max(defined, 1)
+    paper_any = np.logical_or.reduce([flags[name] for name in PAPER_AGENTS])
+    stats["pose_flagged_share[paper]"] = float(paper_any.sum()) / max(defined, 1)
+    stats["pose_paper_free_exact_collides"] = int((~paper_any & flags["exact"]).sum())
     for label, res in (("paper", paper), ("exact", exact)):
         stats[f"{label}_culled_share"] = float(res.culled.sum()) / max(defined, 1)
         for name, share in res.share_culled_by().items():

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,7 +27,9 @@ from gaitbounce.gait import (
     sample_trajectory,
     validate_genomes,
 )
+from gaitbounce.limits import check_population, check_soil_count, check_trajectory_size
 from gaitbounce.robot import Robot
+from gaitbounce.settings import from_mapping as table_to_settings
 from gaitbounce.soils import Soil, sinkage_table
 from gaitbounce.spectrum import bounce_spectrum
 
@@ -93,13 +95,7 @@ class EvaluatorSettings:
             ConfigError: not a mapping, an unknown key (the valid ones are listed) or a bad value.
 
         """
-        if not isinstance(values, Mapping):
-            raise ConfigError(f"evaluator settings must be a table, got {type(values).__name__}")
-        known = [f.name for f in fields(cls)]
-        unknown = sorted(set(values) - set(known))
-        if unknown:
-            raise ConfigError(f"unknown evaluator setting(s) {unknown}; valid: {known}")
-        return cls(**values)  # type: ignore[arg-type]
+        return table_to_settings(cls, values, "evaluator")
 
 
 @dataclass(frozen=True)
@@ -113,9 +109,9 @@ class Evaluation:
         soil_names: names of the T soils, in order.
         vias: (P, 9, 3) rad, when intermediates were kept (else None).
         trajectory: the sampled `Trajectory` (q (P, S, 3), mask, lengths, times).
-        fingertip: (P, S, 3) m; center_of_mass: (P, S, 3) m.
-        contact: (P, S) bool alpha; load: (P, S) N per fingertip (Eq. 2).
-        sinkage: (T, P, S) m (Eq. 1); bounce: (T, P, S) rad (Eq. 3, 4);
+        fingertip: (P, S, 3) m; center_of_mass: (P, S, 3) m (zeros on padding samples).
+        contact: (P, S) bool alpha; load: (P, S) N per fingertip (Eq. 2), zero off contact.
+        sinkage: (T, P, S) m (Eq. 1), zero off contact; bounce: (T, P, S) rad (Eq. 3, 4);
         spectra: (T, P, 128) rad.
 
     """
@@ -152,7 +148,8 @@ class Evaluator:
             as a safety net.
 
     Raises:
-        ConfigError: fewer than two soils, a non-Soil item, or settings of the wrong type.
+        ConfigError: fewer than two soils, more than `gaitbounce.limits.MAX_SOILS`, a non-Soil
+            item, or settings of the wrong type.
 
     """
 
@@ -169,6 +166,7 @@ class Evaluator:
                 f"the evaluator needs at least two Soil objects (Eq. 5 compares consecutive "
                 f"soils), got {len(soils)}"
             )
+        check_soil_count(len(soils))
         settings = EvaluatorSettings() if settings is None else settings
         if not isinstance(settings, EvaluatorSettings):
             raise ConfigError(f"settings must be EvaluatorSettings, got {type(settings).__name__}")
@@ -195,10 +193,15 @@ class Evaluator:
             The `Evaluation`.
 
         Raises:
-            GaitError: malformed genomes, or a cull function that returns a wrong shape.
+            GaitError: malformed or empty genomes, or a cull function that returns a wrong shape.
+            ConfigError: the batch exceeds a limit of `gaitbounce.limits` (gaits per call,
+                samples per gait, samples per batch), checked before any array is allocated.
 
         """
         g = validate_genomes(genomes)
+        if len(g) == 0:
+            raise GaitError("genomes is empty: evaluate needs at least one gait, shape (P, 27)")
+        check_population(len(g))
         if self.cull is not None:
             culled = validate_genomes(self.cull(g), "genomes returned by cull")
             if culled.shape != g.shape:
@@ -208,16 +211,32 @@ class Evaluator:
         p = self.robot.params
         s = self.settings
         vias = decode_genomes(g)
+        check_trajectory_size(vias, s.joint_speed_rad_s, s.sample_rate_hz, len(self.soils))
         traj = sample_trajectory(vias, s.joint_speed_rad_s, s.sample_rate_hz)
-        kin = self.robot.kinematics(traj.q)
-        tip, com = kin.fingertip, kin.center_of_mass
-        alpha = contact(tip, p.body_radius_m) & traj.mask
-        load = np.where(traj.mask, self.robot.load_from_points(tip, com), 0.0)
-        sinkage, _ = sinkage_table(load, p.tip_width_m, p.tip_diameter_m, self.soils)
-        b = bounce(tip, sinkage, p.body_radius_m, p.body_length_m, p.tip_diameter_m, s.bounce_model)
-        b = np.where(traj.mask, b, 0.0)
+        n_pop, n_samples = traj.mask.shape
+        # Kinematics on valid samples only, soil terms on contact samples only (flat indices);
+        # padding and off-contact samples keep zero load, sinkage and bounce.
+        flat = np.flatnonzero(traj.mask)
+        tip_v, com_v = self.robot.tip_and_center_of_mass(traj.q.reshape(-1, 3)[flat])
+        touch = contact(tip_v, p.body_radius_m)  # alpha on the valid samples
+        in_contact = flat[touch]
+        tip_c = tip_v[touch]
+        load_c = self.robot.load_from_points(tip_c, com_v[touch])  # Eq. 2
+        sink_c, _ = sinkage_table(load_c, p.tip_width_m, p.tip_diameter_m, self.soils)  # Eq. 1
+        b_c = bounce(
+            tip_c, sink_c, p.body_radius_m, p.body_length_m, p.tip_diameter_m, s.bounce_model
+        )
+        n_soils = len(self.soils)
+        b = np.zeros((n_soils, n_pop * n_samples))
+        b[:, in_contact] = b_c  # Eq. 3, 4
+        b = b.reshape(n_soils, n_pop, n_samples)
         spectra = bounce_spectrum(b, traj.lengths)
-        tip_y = tip[..., 1]
+        alpha = np.zeros(n_pop * n_samples, dtype=bool)
+        alpha[in_contact] = True
+        alpha = alpha.reshape(n_pop, n_samples)
+        tip_y = np.zeros(n_pop * n_samples)
+        tip_y[flat] = tip_v[:, 1]
+        tip_y = tip_y.reshape(n_pop, n_samples)
         values = {
             "discriminability": obj.discriminability(spectra),
             "distance": obj.distance(tip_y, alpha, traj.mask),
@@ -233,17 +252,25 @@ class Evaluator:
         names = tuple(soil.name for soil in self.soils)
         if not keep_intermediates:
             return Evaluation(objectives=values, genomes=g, soil_names=names)
+
+        def padded(
+            values_v: np.ndarray, index: np.ndarray, lead: tuple[int, ...] = ()
+        ) -> np.ndarray:
+            full = np.zeros((*lead, n_pop * n_samples, *values_v.shape[len(lead) + 1 :]))
+            full[(slice(None),) * len(lead) + (index,)] = values_v
+            return full.reshape(*lead, n_pop, n_samples, *values_v.shape[len(lead) + 1 :])
+
         return Evaluation(
             objectives=values,
             genomes=g,
             soil_names=names,
             vias=vias,
             trajectory=traj,
-            fingertip=tip,
-            center_of_mass=com,
+            fingertip=padded(tip_v, flat),
+            center_of_mass=padded(com_v, flat),
             contact=alpha,
-            load=load,
-            sinkage=sinkage,
+            load=padded(load_c, in_contact),
+            sinkage=padded(sink_c, in_contact, (n_soils,)),
             bounce=b,
             spectra=spectra,
         )

@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +25,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gaitbounce import atomic
 from gaitbounce.errors import GaitError
+from gaitbounce.limits import MAX_GENE_ABS_DEG, read_text
 
 if TYPE_CHECKING:
     from gaitbounce.robot import Robot
@@ -84,10 +84,14 @@ def validate_genomes(genomes: object, field: str = "genomes") -> np.ndarray:
         A new (P, 27) int64 array.
 
     Raises:
-        GaitError: wrong shape, booleans, or non-integer (or non-finite) values.
+        GaitError: wrong shape, booleans, non-integer (or non-finite) values, or a gene beyond
+            +-`gaitbounce.limits.MAX_GENE_ABS_DEG`.
 
     """
-    arr = np.asarray(genomes)
+    try:
+        arr = np.asarray(genomes)
+    except (ValueError, TypeError, OverflowError) as err:
+        raise GaitError(f"{field} must be an array of integers (degrees): {err}") from err
     if arr.dtype == bool:
         raise GaitError(f"{field} must be integers (degrees), got booleans")
     if arr.dtype == object or not (
@@ -102,7 +106,12 @@ def validate_genomes(genomes: object, field: str = "genomes") -> np.ndarray:
     if arr.ndim != 2 or arr.shape[1] != GENOME_LENGTH:
         raise GaitError(
             f"{field} must have shape ({GENOME_LENGTH},) or (P, {GENOME_LENGTH}) "
-            f"(start 3 + {N_VIAS} vias x 3), got {np.shape(genomes)}"
+            f"(start 3 + {N_VIAS} vias x 3), got {arr.shape}"
+        )
+    if arr.size and (np.max(arr) > MAX_GENE_ABS_DEG or np.min(arr) < -MAX_GENE_ABS_DEG):
+        raise GaitError(
+            f"{field} holds a gene beyond +-{MAX_GENE_ABS_DEG} deg "
+            f"(gaitbounce.limits.MAX_GENE_ABS_DEG); genes are joint angles and deltas in degrees"
         )
     return arr.astype(np.int64)
 
@@ -317,13 +326,14 @@ class Gait:
         """Write the gait as JSON atomically (temporary file in the same folder + `os.replace`).
 
         Raises:
-            GaitError: the file cannot be written or the metadata is not JSON-serialisable.
+            GaitError: the file cannot be written or the metadata is not JSON-serialisable
+                (NaN and infinity are refused: they are not JSON).
 
         """
         path = Path(path)
         try:
-            text = json.dumps(self.to_dict(), indent=2) + "\n"
-        except (TypeError, ValueError) as err:
+            text = json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
+        except (TypeError, ValueError, RecursionError) as err:
             raise GaitError(f"gait metadata is not JSON-serialisable: {err}") from err
         _atomic_write_text(path, text)
 
@@ -359,6 +369,11 @@ class Gait:
         for i, gene in enumerate(genome):
             if isinstance(gene, bool) or not isinstance(gene, int):
                 raise GaitError(f"{where}: genome[{i}] must be an integer (degrees), got {gene!r}")
+            if abs(gene) > MAX_GENE_ABS_DEG:
+                raise GaitError(
+                    f"{where}: genome[{i}] = {gene} deg is beyond +-{MAX_GENE_ABS_DEG} deg "
+                    f"(gaitbounce.limits.MAX_GENE_ABS_DEG)"
+                )
         name = data.get("name", "gait")
         if not isinstance(name, str):
             raise GaitError(f"{where}: name must be a string, got {name!r}")
@@ -379,19 +394,22 @@ class Gait:
             robot: when given, absolute via angles must lie within its joint limits.
 
         Raises:
-            GaitError: the file is missing or unreadable, is not valid JSON, or a field is wrong
-                (see `from_dict`).
+            GaitError: the file is missing or unreadable, is not valid JSON (NaN and infinity
+                included), or a field is wrong (see `from_dict`).
+            ConfigError: the file is larger than `gaitbounce.limits.MAX_FILE_BYTES`.
 
         """
         path = Path(path)
+        text = read_text(path, "gait file", GaitError)
         try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as err:
-            raise GaitError(f"cannot read gait file {path}: {err}") from err
-        try:
-            data = json.loads(text)
+            data = json.loads(text, parse_constant=_refuse_constant)
         except json.JSONDecodeError as err:
             raise GaitError(f"{path}: malformed JSON: {err}") from err
+        except (ValueError, RecursionError) as err:  # a 5000-digit integer, deep nesting, NaN
+            raise GaitError(
+                f"{path}: unusable JSON (a number too long, nesting too deep, NaN or Infinity): "
+                f"{err}"
+            ) from err
         return cls.from_dict(data, robot=robot, where=str(path))
 
     # ---------------------------------------------------------------- presets
@@ -433,6 +451,11 @@ class Gait:
         return cls(genome, name=name, metadata={"preset": name})
 
 
+def _refuse_constant(name: str) -> float:
+    """`json.loads` hook: NaN, Infinity and -Infinity are not JSON and are refused."""
+    raise ValueError(f"{name} is not a valid JSON number")
+
+
 def _line(a: tuple[float, ...], b: tuple[float, ...], n: int) -> list[tuple[float, ...]]:
     """N points from a (excluded) to b (included) on a straight line."""
     return [
@@ -440,14 +463,16 @@ def _line(a: tuple[float, ...], b: tuple[float, ...], n: int) -> list[tuple[floa
     ]
 
 
-_SW_AIR_FRONT = (-0.060, 0.060, -0.025)
-_SW_DOWN = (-0.060, 0.035, -0.095)
+# x = -75 mm keeps both arms well clear of the mid-plane x = 0 at every via and on the motions
+# between them (at -60 mm the elbows came within 6 mm of it and the upper arms overlapped).
+_SW_AIR_FRONT = (-0.075, 0.060, -0.025)
+_SW_DOWN = (-0.075, 0.035, -0.095)
 # On the line through the back contact point (y = -l, z = -r) and _SW_DOWN, so B_nc (Eq. 3)
 # stays constant while the tip pulls back: the flat top of the paper's Fig. 3.
-_SW_BACK = (-0.060, -0.035, -0.0782)
-_SW_AIR_BACK = (-0.060, -0.020, -0.025)
-_PR_TOP = (-0.060, 0.040, -0.025)
-_PR_BOTTOM = (-0.060, 0.040, -0.090)
+_SW_BACK = (-0.075, -0.035, -0.0782)
+_SW_AIR_BACK = (-0.075, -0.020, -0.025)
+_PR_TOP = (-0.075, 0.040, -0.025)
+_PR_BOTTOM = (-0.075, 0.040, -0.090)
 
 PRESETS: dict[str, tuple[tuple[float, float, float], ...]] = {
     # Fig. 2: (A) forward in the air, (B) rotate down to lift the body, (C) pull back, lift off.
@@ -501,15 +526,7 @@ def _check_vias_within_limits(vias_deg: np.ndarray, robot: Robot, where: str) ->
 
 def _atomic_write_text(path: Path, text: str) -> None:
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as handle:
-                handle.write(text)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic.write_text(path, text)
     except OSError as err:
         raise GaitError(f"cannot write {path}: {err}") from err
 

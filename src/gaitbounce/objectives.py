@@ -103,6 +103,17 @@ def discriminability(spectra: np.ndarray) -> np.ndarray:
     return np.mean(np.sum(np.diff(f, axis=0) ** 2, axis=2), axis=0)
 
 
+def _row_sum(values: np.ndarray) -> np.ndarray:
+    """(P, K) -> (P,) sums taken in sample order, so trailing padding zeros never change them.
+
+    `np.sum` sums pairwise in blocks that depend on the row length, so the same gait padded to a
+    different length (another batch) would differ in the last bit; a running sum does not.
+    """
+    if values.shape[1] == 0:
+        return np.zeros(values.shape[0])
+    return np.cumsum(values, axis=1)[:, -1]
+
+
 def _contact_steps(alpha: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """(P, S-1) bool: step k-1 -> k lies in contact (alpha_k alpha_{k-1}) between valid samples."""
     a = np.asarray(alpha, dtype=bool) & np.asarray(mask, dtype=bool)
@@ -122,7 +133,7 @@ def distance(tip_y_m: np.ndarray, alpha: np.ndarray, mask: np.ndarray) -> np.nda
 
     """
     dy = np.diff(np.asarray(tip_y_m, dtype=float), axis=1)
-    return -np.sum(np.where(_contact_steps(alpha, mask), dy, 0.0), axis=1)
+    return -_row_sum(np.where(_contact_steps(alpha, mask), dy, 0.0))
 
 
 def probe(tip_y_m: np.ndarray, alpha: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -181,7 +192,7 @@ def energy(
     rotation = np.sum(np.abs(np.diff(q, axis=1)), axis=2)  # (P, S-1) rad, L1 over joints
     rotation = np.where(valid[:, 1:] & valid[:, :-1], rotation, 0.0)
     rate = np.where(_contact_steps(alpha, mask), contact_j_per_rad, noncontact_j_per_rad)
-    return arms * np.sum(rate * rotation, axis=1)
+    return arms * _row_sum(rate * rotation)
 
 
 def scalar_fitness(

@@ -7,14 +7,13 @@ writes a PNG atomically (temporary file + `os.replace`).
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gaitbounce import atomic
 from gaitbounce.errors import GaitbounceError
 
 if TYPE_CHECKING:
@@ -49,15 +48,7 @@ def _needs(evaluation: Evaluation, index: int, *names: str) -> int:
 def _save(fig, path: str | Path) -> Path:
     path = Path(path)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-        os.close(fd)
-        try:
-            fig.savefig(tmp, format="png", dpi=120)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic.write_with(path, lambda handle: fig.savefig(handle, format="png", dpi=120))
     except OSError as err:
         raise GaitbounceError(f"cannot write figure {path}: {err}") from err
     finally:
@@ -182,3 +173,24 @@ def plot_tip_path(evaluation: Evaluation, robot: Robot, index: int, path: str | 
     ax.legend(fontsize="small")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def plot_gait(
+    evaluation: Evaluation,
+    robot: Robot,
+    soils: Sequence[Soil] | None,
+    name: str,
+    out_dir: str | Path,
+) -> list[Path]:
+    """Write gait `0` of `evaluation`'s bounce, spectra and tip-path figures into `out_dir`.
+
+    The files are NAME_bounce.png, NAME_spectra.png and NAME_tip_path.png, with `name` reduced
+    to letters, digits, '-' and '_'.
+    """
+    out = Path(out_dir)
+    stem = "".join(c if c.isalnum() or c in "-_" else "_" for c in name) or "gait"
+    return [
+        plot_bounce(evaluation, soils, 0, out / f"{stem}_bounce.png"),
+        plot_spectra(evaluation, soils, 0, out / f"{stem}_spectra.png"),
+        plot_tip_path(evaluation, robot, 0, out / f"{stem}_tip_path.png"),
+    ]

@@ -14,16 +14,19 @@ so that a population of gaits needs no per-sample Python loop.
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 from functools import cache
 from importlib import resources
 from pathlib import Path
+from xml.parsers import expat
 
 import numpy as np
 import pinocchio as pin
 
-from gaitbounce.errors import RobotModelError, UnreachableTargetError
+from gaitbounce.errors import ConfigError, RobotModelError, UnreachableTargetError
+from gaitbounce.limits import MAX_FILE_BYTES, MAX_URDF_NUMBER, read_text
 
 SIDES = ("left", "right")
 ARM_JOINTS = ("shoulder_roll", "shoulder_pitch", "elbow_flex")
@@ -122,36 +125,50 @@ class Robot:
         self._upper = np.array(params.joint_upper_rad)
 
     @classmethod
-    def from_urdf(cls, path: str | Path, srdf_path: str | Path | None = None) -> Robot:
+    def from_urdf(
+        cls,
+        path: str | Path,
+        srdf_path: str | Path | None = None,
+        *,
+        allow_outside_meshes: bool = False,
+    ) -> Robot:
         """Load the robot from a URDF file.
+
+        The file is read safely: at most `gaitbounce.limits.MAX_FILE_BYTES`, no DTD (so no
+        external entity and no entity bomb), every number finite and bounded, and every mesh
+        inside the URDF's folder (see `from_urdf_string`).
 
         Args:
             path: the URDF file.
             srdf_path: SRDF listing link pairs that must not count as collisions; by default the
                 file of the same name with suffix `.srdf` next to the URDF, when it exists.
+            allow_outside_meshes: accept `<mesh filename=...>` paths that resolve outside the
+                URDF's folder (absolute paths, `..`, symlinks out, or missing files that
+                Pinocchio would look for on ROS_PACKAGE_PATH).
 
         Raises:
-            RobotModelError: the file is missing or malformed, or lacks the expected links, joints,
-                frames or geometry, or has a wrong joint type or a non-positive mass.
+            RobotModelError: the file is missing or malformed, declares a DTD, lacks the
+                expected links, joints, frames or geometry, has a wrong joint type, a
+                non-finite or huge number, a non-positive mass or size, or a mesh outside its
+                folder.
+            ConfigError: the URDF or SRDF is larger than `MAX_FILE_BYTES`.
 
         """
         path = Path(path)
-        if not path.is_file():
-            raise RobotModelError(f"URDF file not found: {path}")
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as err:
-            raise RobotModelError(f"cannot read URDF {path}: {err}") from err
+        text = read_text(path, "URDF file", RobotModelError)
         if srdf_path is None:
             candidate = path.with_suffix(".srdf")
             srdf_path = candidate if candidate.is_file() else None
         srdf_text = None
         if srdf_path is not None:
-            srdf_path = Path(srdf_path)
-            if not srdf_path.is_file():
-                raise RobotModelError(f"SRDF file not found: {srdf_path}")
-            srdf_text = srdf_path.read_text(encoding="utf-8")
-        return cls.from_urdf_string(text, srdf_text, source=str(path), base_dir=path.parent)
+            srdf_text = read_text(srdf_path, "SRDF file", RobotModelError)
+        return cls.from_urdf_string(
+            text,
+            srdf_text,
+            source=str(path),
+            base_dir=path.parent,
+            allow_outside_meshes=allow_outside_meshes,
+        )
 
     @classmethod
     def from_urdf_string(
@@ -161,23 +178,48 @@ class Robot:
         *,
         source: str = "<string>",
         base_dir: Path | None = None,
+        allow_outside_meshes: bool = False,
     ) -> Robot:
-        """Load the robot from URDF text (and optional SRDF text); see `from_urdf`."""
-        _check_urdf_structure(urdf_text, source)
+        """Load the robot from URDF text (and optional SRDF text); see `from_urdf`.
+
+        Every check runs on the text before Pinocchio sees it, so a malformed model ends in a
+        `RobotModelError`, never in a C++ abort: the XML must declare no DTD; links and joints
+        must form one tree rooted at `body` with unique names; only the six arm joints may
+        move (revolute) and every other joint is fixed; every number is finite with
+        |value| <= `gaitbounce.limits.MAX_URDF_NUMBER`; masses and geometry sizes are > 0; a
+        mesh must resolve to an existing file inside `base_dir` (relative paths, `package://`
+        names and `file://` paths alike) unless `allow_outside_meshes`. A URDF given as text
+        without `base_dir` has no folder, so any mesh needs `allow_outside_meshes=True`.
+
+        Raises:
+            RobotModelError: see `from_urdf`; also text that is not a string.
+            ConfigError: the text is larger than `MAX_FILE_BYTES`.
+
+        """
+        urdf_text = _as_xml_text(urdf_text, "URDF", source)
+        if srdf_text is not None:
+            srdf_text = _as_xml_text(srdf_text, "SRDF", source)
+            _safe_xml_root(srdf_text, f"{source} (SRDF)")
+        root = _check_urdf_structure(urdf_text, source)
+        _check_meshes(root, source, base_dir, allow_outside_meshes)
         try:
             model = pin.buildModelFromXML(urdf_text, pin.JointModelFreeFlyer())
             dirs = [str(base_dir)] if base_dir is not None else []
             collision = pin.buildGeomFromUrdfString(model, urdf_text, pin.COLLISION, None, dirs)
             visual = pin.buildGeomFromUrdfString(model, urdf_text, pin.VISUAL, None, dirs)
-        except (ValueError, RuntimeError) as err:
+        except (ValueError, RuntimeError, TypeError) as err:
             raise RobotModelError(f"Pinocchio cannot build a model from {source}: {err}") from err
         collision.addAllCollisionPairs()
         if srdf_text is not None:
             try:
                 pin.removeCollisionPairsFromXML(model, collision, srdf_text, False)
-            except (ValueError, RuntimeError) as err:
+            except (ValueError, RuntimeError, TypeError) as err:
                 raise RobotModelError(f"cannot apply SRDF to {source}: {err}") from err
-        params = _derive_params(model, collision, source)
+        try:
+            params = _derive_params(model, collision, source)
+        except (ValueError, RuntimeError) as err:  # Pinocchio's lookups (frames, joints)
+            raise RobotModelError(f"{source}: the model does not fit gaitbounce: {err}") from err
+        _check_params_finite(params, source)
         path = Path(source) if source != "<string>" else None
         return cls(model, collision, visual, params, urdf_path=path)
 
@@ -202,6 +244,16 @@ class Robot:
         com = self._chain.com_from_arm(arm_com)
         shape = q.shape
         return ArmKinematics(tip.reshape(shape), elbow.reshape(shape), com.reshape(shape))
+
+    def tip_and_center_of_mass(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fingertip position and whole-robot centre of mass, (..., 3) m each (no elbow).
+
+        The evaluator's hot path: the same values as `kinematics`, about a third cheaper.
+        """
+        q = _as_joint_array(q)
+        tip, arm_com = self._chain.tip_and_arm_moment(q.reshape(-1, 3))
+        com = self._chain.com_from_arm(arm_com)
+        return tip.reshape(q.shape), com.reshape(q.shape)
 
     def fingertip_position(self, q: np.ndarray) -> np.ndarray:
         """Left fingertip contact point (frame `left_fingertip`), (..., 3) m."""
@@ -437,6 +489,29 @@ class _LeftArmChain:
         self.root_com = self.root_rotation @ root_lever + self.root_translation
         self.total_mass = self.root_mass + 2.0 * self.masses.sum()
         self.joint_ids = ids
+        self._push = self._push_matrices()
+        self._terms = [_sparse_terms(w) for w, _ in self._push]
+
+    def _push_matrices(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per joint k, (W_k (9, 3), t_k (3,)) that map points in joint k's frame to its parent.
+
+        With a the joint axis, K = [a]x and the placement (P_k, t_k) of joint k in its parent
+        (the root transform folded into joint 0), Rodrigues gives
+        T_parent(x) = t_k + P_k (a a^T) x + cos(q) P_k (I - a a^T) x + sin(q) P_k K x, so one
+        (9, 3) matrix product and two scalings move a whole cloud of points one joint outward.
+        """
+        push = []
+        for k in range(3):
+            rot, trans = self.placement_rotation[k], self.placement_translation[k]
+            if k == 0:  # fold the root (body) placement in: world = R_root (t + P x) + t_root
+                rot, trans = self.root_rotation @ rot, self.root_rotation @ trans
+                trans = trans + self.root_translation
+            a = self.axes[k]
+            outer = np.outer(a, a)
+            cross = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+            w = np.vstack([rot @ outer, rot @ (np.eye(3) - outer), rot @ cross])
+            push.append((w, trans))
+        return push
 
     def _transforms(self, q: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """World rotations (N, 3, 3) and positions (N, 3) of the three left-arm joints."""
@@ -452,13 +527,47 @@ class _LeftArmChain:
         return rots, poss
 
     def points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Fingertip, elbow and mass-weighted arm COM sum for q (N, 3)."""
-        rots, poss = self._transforms(q)
-        r3, p3 = rots[2], poss[2]
-        tip = p3 + r3 @ self.tip_frame
-        elbow = p3 + r3 @ self.elbow_frame
-        arm_moment = sum(self.masses[k] * (poss[k] + rots[k] @ self.levers[k]) for k in range(3))
-        return tip, elbow, arm_moment
+        """Fingertip, elbow and mass-weighted arm COM sum for q (N, 3), each (N, 3)."""
+        tip, elbow, com = self._push_cloud(q, with_elbow=True)
+        return tip, elbow, self.masses.sum() * com
+
+    def tip_and_arm_moment(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fingertip and mass-weighted arm COM sum for q (N, 3): the evaluator's hot path."""
+        tip, com = self._push_cloud(q, with_elbow=False)
+        return tip, self.masses.sum() * com
+
+    def _push_cloud(self, q: np.ndarray, with_elbow: bool) -> tuple[np.ndarray, ...]:
+        """Points of the arm in the model frame for q (N, 3): tip, [elbow,] arm COM, each (N, 3).
+
+        Instead of composing (N, 3, 3) rotation matrices, the points attached to the elbow
+        joint (tip, elbow, forearm COM) are pushed outward joint by joint as one (3, M, N) cloud
+        (`_push_matrices`). The arm's centre of mass is carried as one point: an affine map
+        preserves mass-weighted means, so after each joint the COM so far is merged with the
+        next link's COM. Equal to Pinocchio's `forwardKinematics` / `centerOfMass` to ~1e-16 m.
+        """
+        q_rows = np.ascontiguousarray(np.asarray(q, dtype=float).T)  # (3, N), rows contiguous
+        cos, sin = np.cos(q_rows), np.sin(q_rows)
+        points = [self.tip_frame, self.elbow_frame] if with_elbow else [self.tip_frame]
+        cloud = np.stack([*points, self.levers[2]], axis=1)  # (3, M) in the elbow joint's frame
+        mass = self.masses[2]
+        for k in (2, 1, 0):
+            w, trans = self._push[k]
+            if cloud.ndim == 2:  # constant points: the products do not depend on q
+                y = w @ cloud  # (9, M)
+                cloud = (
+                    (trans[:, None] + y[0:3])[:, :, None]
+                    + cos[k] * y[3:6, :, None]
+                    + sin[k] * y[6:9, :, None]
+                )
+            else:
+                cloud = _push_sparse(self._terms[k], trans, cloud, cos[k], sin[k])
+            if k > 0:  # merge link k-1's centre of mass (in joint k-1's frame) into the COM
+                link = self.masses[k - 1]
+                cloud[:, -1] = (mass * cloud[:, -1] + link * self.levers[k - 1][:, None]) / (
+                    mass + link
+                )
+                mass += link
+        return tuple(cloud[:, i].T for i in range(cloud.shape[1]))
 
     def com_from_arm(self, arm_moment: np.ndarray) -> np.ndarray:
         """Whole-robot COM from the left arm's mass moment, using the right arm as its mirror."""
@@ -471,6 +580,53 @@ class _LeftArmChain:
         tip = poss[2] + rots[2] @ self.tip_frame
         cols = [np.cross(rots[k] @ self.axes[k], tip - poss[k]) for k in range(3)]
         return np.stack(cols, axis=-1)
+
+
+def _sparse_terms(w: np.ndarray) -> list[list[tuple[int, int, float]]]:
+    """Non-zero entries of a (9, 3) push matrix as, per output row i, (kind, j, weight).
+
+    kind 0, 1, 2 multiplies input row j by 1, cos q or sin q. Joint axes and placements of a
+    real arm are mostly axis-aligned, so 4-6 of the 27 entries are non-zero.
+    """
+    terms = []
+    for i in range(3):
+        row = []
+        for kind in range(3):
+            for j in range(3):
+                weight = float(w[3 * kind + i, j])
+                if abs(weight) > 1e-15:
+                    row.append((kind, j, weight))
+        terms.append(row)
+    return terms
+
+
+def _push_sparse(
+    terms: list[list[tuple[int, int, float]]],
+    trans: np.ndarray,
+    cloud: np.ndarray,
+    cos: np.ndarray,
+    sin: np.ndarray,
+) -> np.ndarray:
+    """Move a (3, M, N) cloud one joint outward: t + W0 x + cos W1 x + sin W2 x, sparse W."""
+    scaled: dict[tuple[int, int], np.ndarray] = {}
+    out = np.empty_like(cloud)
+    for i, row in enumerate(terms):
+        acc = out[i]
+        acc.fill(trans[i])
+        for kind, j, weight in row:
+            if kind == 0:
+                source = cloud[j]
+            else:
+                source = scaled.get((kind, j))
+                if source is None:
+                    source = scaled[kind, j] = cloud[j] * (cos if kind == 1 else sin)
+            if weight == 1.0:
+                acc += source
+            elif weight == -1.0:
+                acc -= source
+            else:
+                acc += weight * source
+    return out
 
 
 def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
@@ -522,48 +678,176 @@ def _as_joint_array(q: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------- URDF checks
-def _check_urdf_structure(text: str, source: str) -> None:
-    """Reject a URDF that Pinocchio would misread, naming what is wrong."""
+_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_NUMERIC_ATTRS: dict[str, dict[str, int]] = {
+    "origin": {"xyz": 3, "rpy": 3},
+    "axis": {"xyz": 3},
+    "mass": {"value": 1},
+    "inertia": {key: 1 for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")},
+    "limit": {key: 1 for key in ("lower", "upper", "effort", "velocity")},
+    "cylinder": {"radius": 1, "length": 1},
+    "capsule": {"radius": 1, "length": 1},
+    "box": {"size": 3},
+    "sphere": {"radius": 1},
+    "mesh": {"scale": 3},
+    "color": {"rgba": 4},
+    "dynamics": {"damping": 1, "friction": 1},
+    "calibration": {"rising": 1, "falling": 1},
+    "mimic": {"multiplier": 1, "offset": 1},
+    "safety_controller": {
+        key: 1 for key in ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity")
+    },
+}
+"""Numeric URDF attributes: tag -> {attribute: count of numbers}."""
+_POSITIVE_ATTRS = {
+    "cylinder": ("radius", "length"),
+    "capsule": ("radius", "length"),
+    "box": ("size",),
+    "sphere": ("radius",),
+}
+"""Geometry sizes that must be > 0 (a zero or negative size is no shape)."""
+
+
+_SHAPES = ("box", "cylinder", "sphere", "mesh", "capsule")
+
+
+class _RefusedXML(Exception):
+    """Raised inside the expat pre-scan when the XML declares a DTD or an entity."""
+
+
+def _as_xml_text(text: object, what: str, source: str) -> str:
+    """URDF or SRDF text as a str that encodes to at most `MAX_FILE_BYTES` of UTF-8."""
+    if isinstance(text, bytes | bytearray):
+        try:
+            text = bytes(text).decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise RobotModelError(f"{source}: the {what} is not valid UTF-8: {err}") from err
+    if not isinstance(text, str):
+        raise RobotModelError(f"{source}: the {what} must be text, got {type(text).__name__}")
     try:
-        root = ET.fromstring(text)
+        size = len(text.encode("utf-8"))
+    except UnicodeEncodeError as err:
+        raise RobotModelError(f"{source}: the {what} is not valid Unicode text: {err}") from err
+    if size > MAX_FILE_BYTES:
+        raise ConfigError(
+            f"{source}: the {what} is too large ({size} bytes); the limit is {MAX_FILE_BYTES} "
+            f"bytes (gaitbounce.limits.MAX_FILE_BYTES)"
+        )
+    return text
+
+
+def _safe_xml_root(text: str, source: str) -> ET.Element:
+    """Parse XML that declares no DTD, so that no entity can be defined or expanded.
+
+    A first pass with expat stops at the first `<!DOCTYPE`, entity declaration or external
+    entity reference, before any entity is read or expanded: no external entity (XXE, e.g. a
+    `SYSTEM "file:///etc/passwd"` entity) and no entity bomb (billion laughs) gets through.
+    A URDF never needs a DTD. This is the rule of `defusedxml` (`forbid_dtd=True`), in the
+    standard library.
+    """
+
+    def refuse(*_args: object) -> None:
+        raise _RefusedXML
+
+    scanner = expat.ParserCreate()
+    scanner.StartDoctypeDeclHandler = refuse
+    scanner.EntityDeclHandler = refuse
+    scanner.UnparsedEntityDeclHandler = refuse
+    scanner.ExternalEntityRefHandler = refuse
+    try:
+        scanner.Parse(text, True)
+    except _RefusedXML:
+        raise RobotModelError(
+            f"{source}: XML with a DTD (<!DOCTYPE ...>) or entity declarations is refused; "
+            f"gaitbounce expands no entities (no external entities, no entity bombs)"
+        ) from None
+    except (expat.ExpatError, ValueError) as err:
+        raise RobotModelError(f"malformed XML in {source}: {err}") from err
+    try:
+        return ET.fromstring(text)
     except ET.ParseError as err:
         raise RobotModelError(f"malformed XML in {source}: {err}") from err
+
+
+def _check_urdf_structure(text: str, source: str) -> ET.Element:
+    """Reject a URDF that Pinocchio would misread (or abort on), naming what is wrong.
+
+    Returns:
+        The parsed root element `<robot>`.
+
+    """
+    root = _safe_xml_root(text, source)
     if root.tag != "robot":
         raise RobotModelError(f"{source}: the root element must be <robot>, found <{root.tag}>")
-    links = {link.get("name"): link for link in root.findall("link")}
-    joints = {joint.get("name"): joint for joint in root.findall("joint")}
-    children = {j.find("child").get("link") for j in joints.values() if j.find("child") is not None}
-    roots = [name for name in links if name not in children]
+    _check_numbers(root, source)
+    links: dict[str, ET.Element] = {}
+    for link in root.findall("link"):
+        name = link.get("name")
+        if not name:
+            raise RobotModelError(f"{source}: a <link> has no name")
+        if name in links:
+            raise RobotModelError(f"{source}: link {name!r} is defined twice")
+        links[name] = link
+    joints: dict[str, ET.Element] = {}
+    parent_of: dict[str, str] = {}
+    for joint in root.findall("joint"):
+        name = joint.get("name")
+        if not name:
+            raise RobotModelError(f"{source}: a <joint> has no name")
+        if name in joints:
+            raise RobotModelError(f"{source}: joint {name!r} is defined twice")
+        if joint.get("type") not in _JOINT_TYPES:
+            raise RobotModelError(
+                f"{source}: joint {name!r} has type {joint.get('type')!r}; "
+                f"URDF joint types are {list(_JOINT_TYPES)}"
+            )
+        ends = []
+        for tag in ("parent", "child"):
+            found = joint.findall(tag)
+            if len(found) != 1 or found[0].get("link") not in links:
+                raise RobotModelError(
+                    f"{source}: joint {name!r} needs exactly one <{tag} link=...> naming a "
+                    f"defined link"
+                )
+            ends.append(found[0].get("link"))
+        parent, child = ends
+        if child in parent_of:
+            raise RobotModelError(f"{source}: link {child!r} is the child of two joints")
+        parent_of[child] = parent
+        joints[name] = joint
+    shared = sorted(set(links) & set(joints))
+    if shared:
+        raise RobotModelError(
+            f"{source}: {shared[0]!r} names both a link and a joint; Pinocchio makes a frame of "
+            f"each, so names must be unique across links and joints"
+        )
+    roots = [name for name in links if name not in parent_of]
     if roots != [ROOT_LINK]:
         raise RobotModelError(f"{source}: the root link must be {ROOT_LINK!r}, found {roots}")
+    _check_tree(links, parent_of, source)
     for side in SIDES:
         for name in ARM_JOINTS:
-            jname = f"{side}_{name}"
-            joint = joints.get(jname)
-            if joint is None:
-                raise RobotModelError(f"{source}: missing arm joint {jname!r}")
-            if joint.get("type") != "revolute":
-                raise RobotModelError(
-                    f"{source}: joint {jname!r} must be revolute, found {joint.get('type')!r}"
-                )
-            limit = joint.find("limit")
-            if limit is None:
-                raise RobotModelError(f"{source}: joint {jname!r} has no <limit>")
-            for key in ("lower", "upper", "velocity"):
-                _finite_attr(limit, key, f"{source}: joint {jname!r} limit")
-            if float(limit.get("lower")) >= float(limit.get("upper")):
-                raise RobotModelError(f"{source}: joint {jname!r} has lower >= upper limit")
+            _check_arm_joint(joints.get(f"{side}_{name}"), f"{side}_{name}", source)
         for frame in (f"{side}_elbow", f"{side}_fingertip", f"{side}_fingertip_link"):
             if frame not in links:
                 raise RobotModelError(f"{source}: missing link/frame {frame!r}")
+    arm = {f"{side}_{name}" for side in SIDES for name in ARM_JOINTS}
+    for name, joint in joints.items():
+        if name not in arm and joint.get("type") != "fixed":
+            raise RobotModelError(
+                f"{source}: only the six arm joints may move; joint {name!r} has type "
+                f"{joint.get('type')!r} and must be 'fixed'"
+            )
     for name, link in links.items():
         inertial = link.find("inertial")
         if inertial is None:
             continue
-        mass = inertial.find("mass")
-        value = _finite_attr(mass, "value", f"{source}: link {name!r} mass")
+        value = _finite_attr(inertial.find("mass"), "value", f"{source}: link {name!r} mass")
         if value <= 0.0:
             raise RobotModelError(f"{source}: link {name!r} has non-positive mass {value} kg")
+        if inertial.find("inertia") is None:
+            raise RobotModelError(f"{source}: link {name!r} has <inertial> without <inertia>")
     for name in (ROOT_LINK, "left_fingertip_link", "right_fingertip_link"):
         geom = links[name].find("collision/geometry/cylinder")
         if geom is None:
@@ -571,18 +855,145 @@ def _check_urdf_structure(text: str, source: str) -> None:
         for key in ("radius", "length"):
             if _finite_attr(geom, key, f"{source}: link {name!r} cylinder") <= 0.0:
                 raise RobotModelError(f"{source}: link {name!r} cylinder {key} must be > 0")
+    return root
+
+
+def _check_tree(links: dict[str, ET.Element], parent_of: dict[str, str], source: str) -> None:
+    """Every link must reach the root through its parents (no cycle); linear time."""
+    reaches_root = {ROOT_LINK}
+    for name in links:
+        path: list[str] = []
+        on_path: set[str] = set()
+        current = name
+        while current not in reaches_root:
+            if current in on_path:
+                raise RobotModelError(f"{source}: the joints form a cycle through link {name!r}")
+            path.append(current)
+            on_path.add(current)
+            current = parent_of[current]
+        reaches_root.update(path)
+
+
+def _check_arm_joint(joint: ET.Element | None, name: str, source: str) -> None:
+    if joint is None:
+        raise RobotModelError(f"{source}: missing arm joint {name!r}")
+    if joint.get("type") != "revolute":
+        raise RobotModelError(
+            f"{source}: joint {name!r} must be revolute, found {joint.get('type')!r}"
+        )
+    limit = joint.find("limit")
+    if limit is None:
+        raise RobotModelError(f"{source}: joint {name!r} has no <limit>")
+    where = f"{source}: joint {name!r} limit"
+    lower, upper, velocity = (
+        _finite_attr(limit, key, where) for key in ("lower", "upper", "velocity")
+    )
+    if lower >= upper:
+        raise RobotModelError(f"{source}: joint {name!r} has lower >= upper limit")
+    if velocity <= 0.0:
+        raise RobotModelError(f"{source}: joint {name!r} velocity limit must be > 0 rad/s")
+
+
+def _check_numbers(root: ET.Element, source: str) -> None:
+    """Every numeric attribute: the right count of finite decimals, |value| <= MAX_URDF_NUMBER."""
+    for element in root.iter():
+        spec = _NUMERIC_ATTRS.get(element.tag)
+        if spec is None:
+            continue
+        for key, count in spec.items():
+            text = element.get(key)
+            if text is None:
+                continue
+            where = f"{source}: <{element.tag}> {key}={text!r}"
+            parts = text.split()
+            if len(parts) != count:
+                raise RobotModelError(f"{where}: expected {count} number(s), found {len(parts)}")
+            values = [_number(part, where) for part in parts]
+            if key in _POSITIVE_ATTRS.get(element.tag, ()) and min(values) <= 0.0:
+                raise RobotModelError(f"{where}: sizes must be > 0 m")
+            if element.tag == "axis" and math.hypot(*values) < 1e-6:
+                raise RobotModelError(f"{where}: a joint axis must not be zero (norm < 1e-6)")
+            if element.tag == "mesh" and not all(values):
+                raise RobotModelError(f"{where}: a mesh scale must not be zero")
+    for axis in root.iter("axis"):
+        if axis.get("xyz") is None:
+            raise RobotModelError(f'{source}: an <axis> needs xyz (e.g. xyz="1 0 0")')
+    for geometry in root.iter("geometry"):
+        shapes = [child.tag for child in geometry]
+        if len(shapes) != 1 or shapes[0] not in _SHAPES:
+            raise RobotModelError(
+                f"{source}: a <geometry> must hold exactly one of {list(_SHAPES)}, found {shapes}"
+            )
+
+
+def _number(text: str, where: str) -> float:
+    """A plain decimal number (no nan, inf, hex or '_'), |value| <= MAX_URDF_NUMBER."""
+    if not _NUMBER.fullmatch(text):
+        raise RobotModelError(f"{where}: {text!r} is not finite: expected a plain decimal number")
+    value = float(text)
+    if not abs(value) <= MAX_URDF_NUMBER:
+        raise RobotModelError(
+            f"{where}: {text} is beyond the limit |value| <= {MAX_URDF_NUMBER:g} "
+            f"(gaitbounce.limits.MAX_URDF_NUMBER)"
+        )
+    return value
 
 
 def _finite_attr(element: ET.Element | None, key: str, where: str) -> float:
     if element is None or element.get(key) is None:
         raise RobotModelError(f"{where}: missing attribute {key!r}")
-    try:
-        value = float(element.get(key))
-    except ValueError as err:
-        raise RobotModelError(f"{where}: {key}={element.get(key)!r} is not a number") from err
-    if not math.isfinite(value):
-        raise RobotModelError(f"{where}: {key}={value} is not finite")
-    return value
+    return _number(element.get(key).strip(), f"{where} {key}")
+
+
+def _check_meshes(
+    root: ET.Element, source: str, base_dir: Path | None, allow_outside: bool
+) -> None:
+    """Every `<mesh filename=...>` must name an existing file inside `base_dir`.
+
+    `package://pkg/file` is looked up as `base_dir/pkg/file` (the package directory gaitbounce
+    gives Pinocchio), `file:///abs` and absolute paths as they are, other paths relative to
+    `base_dir`; the path is then resolved (`..` and symlinks) before the containment test.
+    """
+    for mesh in root.iter("mesh"):
+        name = mesh.get("filename")
+        if not name:
+            raise RobotModelError(f"{source}: a <mesh> has no filename")
+        if allow_outside:
+            continue
+        hint = "pass --allow-outside-meshes (allow_outside_meshes=True) to load it anyway"
+        if base_dir is None:
+            raise RobotModelError(
+                f"{source}: mesh {name!r}: a URDF given as text has no folder to hold its "
+                f"meshes; load it with Robot.from_urdf, give base_dir, or {hint}"
+            )
+        folder = Path(base_dir).resolve()
+        if name.startswith("package://"):
+            candidate = folder / name[len("package://") :]
+        elif name.startswith("file://"):
+            candidate = Path(name[len("file://") :])
+        elif "://" in name:
+            raise RobotModelError(f"{source}: mesh {name!r}: unsupported URI scheme")
+        else:
+            candidate = folder / name
+        try:
+            resolved = candidate.resolve(strict=True)
+        except (OSError, RuntimeError, ValueError) as err:
+            raise RobotModelError(
+                f"{source}: mesh {name!r} is not an existing file inside the URDF's folder "
+                f"{folder} ({err}); {hint}"
+            ) from err
+        if not resolved.is_relative_to(folder) or not resolved.is_file():
+            raise RobotModelError(
+                f"{source}: mesh {name!r} resolves to {resolved}, outside the URDF's folder "
+                f"{folder}; {hint}"
+            )
+
+
+def _check_params_finite(params: RobotParams, source: str) -> None:
+    """Derived parameters must be finite (a last guard against NaN in every result)."""
+    values = np.array([v for item in astuple(params) for v in np.ravel(item)], dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise RobotModelError(f"{source}: the model gives non-finite parameters: {params}")
 
 
 def _cylinder(collision: pin.GeometryModel, link: str, source: str) -> tuple[float, float, object]:

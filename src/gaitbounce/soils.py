@@ -65,6 +65,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitbounce.errors import GaitbounceError, SoilError
+from gaitbounce.limits import check_soil_count, read_text
 
 __all__ = [
     "DEFAULT_SOIL_KEYS",
@@ -153,9 +154,11 @@ class Soil:
             value = getattr(self, field)
             if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
                 raise SoilError(f"soil {self.name!r}: {field} must be a number, got {value!r}")
+            if not _is_finite(value):
+                raise SoilError(
+                    f"soil {self.name!r}: {field} must be finite, got {_describe(value)}"
+                )
             value = float(value)
-            if not math.isfinite(value):
-                raise SoilError(f"soil {self.name!r}: {field} must be finite, got {value}")
             if not ok(value):
                 raise SoilError(
                     f"soil {self.name!r}: {field} = {value:g}{unit} is out of range; "
@@ -212,13 +215,11 @@ def _read_records(path: Path) -> list[tuple[dict[str, object], str]]:
     suffix = path.suffix.lower()
     if suffix not in (".toml", ".csv"):
         raise SoilError(f"soil file {path}: unsupported type {suffix!r}; use .toml or .csv")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise SoilError(f"cannot read soil file {path}: {err}") from err
+    text = read_text(path, "soil file", SoilError)
     records = _parse_toml(text, str(path)) if suffix == ".toml" else _parse_csv(text, str(path))
     if not records:
         raise SoilError(f"soil file {path} defines no soils")
+    check_soil_count(len(records), f"soil file {path}")
     for record, _ in records:
         record.setdefault("source", str(path))
     return records
@@ -229,6 +230,8 @@ def _parse_toml(text: str, label: str) -> list[tuple[dict[str, object], str]]:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise SoilError(f"{label}: malformed TOML: {err}") from err
+    except (ValueError, RecursionError) as err:  # a 5000-digit integer, nesting too deep
+        raise SoilError(f"{label}: unusable TOML: {err}") from err
     extra = sorted(set(document) - {"soil"})
     if extra:
         raise SoilError(f"{label}: unknown top-level key(s) {extra}; expected only [[soil]] tables")
@@ -297,8 +300,8 @@ def _soil_from_record(record: dict[str, object], where: str) -> tuple[str, Soil]
         value = record.get(field, 0.0)
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise SoilError(f"{where}: {field} must be a number, got {value!r}")
-        if not math.isfinite(value):
-            raise SoilError(f"{where}: {field} must be finite, got {value}")
+        if not _is_finite(value):
+            raise SoilError(f"{where}: {field} must be finite, got {_describe(value)}")
     quoted = {field: record[field] for field in _BEKKER_FIELDS if field in record}
     si = dict(_RIGID_PLACEHOLDER) if rigid else {}
     if "n" in quoted:
@@ -320,6 +323,22 @@ def _soil_from_record(record: dict[str, object], where: str) -> tuple[str, Soil]
     except SoilError as err:
         raise SoilError(f"{where}: {err}") from err
     return key, soil
+
+
+def _is_finite(value: float) -> bool:
+    """True for a finite number that converts to float (a 400-digit integer does not)."""
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
+
+
+def _describe(value: float) -> str:
+    """A short text for a non-finite or too large number (a huge integer has no float)."""
+    try:
+        return f"{float(value):g}"
+    except OverflowError:
+        return "a number too large for a float"
 
 
 def _times_1000(value: float) -> float:

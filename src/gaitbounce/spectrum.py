@@ -18,6 +18,8 @@ A signal with one valid sample is a constant; one with none gives zeros.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from gaitbounce.errors import GaitbounceError
@@ -63,21 +65,43 @@ def bounce_spectrum(signals: object, lengths: object = None) -> np.ndarray:
     if not (np.isfinite(x) | padding).all():
         raise GaitbounceError("signals contain NaN or inf among their valid samples")
 
-    # Fractional sample index of each resampling point: t_j = j / N_RESAMPLE of the cycle
-    # spanned by samples 0..count-1.
-    last = np.maximum(count - 1, 0)[..., None]
+    # Resampling and the DFT are both linear, so for a signal of L valid samples F is one
+    # (L, 256) real matrix (`_transform`: real and imaginary parts of bins 0..127); signals are
+    # grouped by L and each group is one matrix product.
+    flat_x = x.reshape(-1, n_samples)
+    flat_count = count.reshape(-1)
+    real_imag = np.zeros((flat_x.shape[0], 2 * SPECTRUM_BINS))
+    for length in np.unique(flat_count):
+        if length == 0:
+            continue
+        rows = np.flatnonzero(flat_count == length)
+        real_imag[rows] = flat_x[rows, :length] @ _transform(int(length))
+    real_imag *= real_imag
+    spectrum = np.sqrt(real_imag[:, :SPECTRUM_BINS] + real_imag[:, SPECTRUM_BINS:])
+    return spectrum.reshape(*batch, SPECTRUM_BINS)
+
+
+@functools.lru_cache(maxsize=1024)
+def _transform(length: int) -> np.ndarray:
+    """(length, 256) matrix: valid samples -> [Re | Im] of the scaled bins 0..127 (steps 2-4).
+
+    Column block k holds the linear-interpolation weights of the 256 resampling points t_j =
+    j / 256 of the cycle spanned by samples 0..length-1, transformed by `np.fft.rfft` and scaled
+    by 1/256 (bin 0) or 2/256 (bins 1..127).
+    """
+    last = length - 1
     position = last * (np.arange(N_RESAMPLE) / N_RESAMPLE)
     lower = np.floor(position).astype(np.intp)
     upper = np.minimum(lower + 1, last)
     weight = position - lower
-    y_lower = np.take_along_axis(x, lower, axis=-1)
-    y_upper = np.take_along_axis(x, upper, axis=-1)
-    resampled = y_lower + weight * (y_upper - y_lower)
-    resampled = np.where(count[..., None] > 0, resampled, 0.0)
-
-    spectrum = np.abs(np.fft.rfft(resampled, axis=-1)[..., :SPECTRUM_BINS]) / N_RESAMPLE
-    spectrum[..., 1:] *= 2.0
-    return spectrum
+    interpolate = np.zeros((N_RESAMPLE, length))
+    np.add.at(interpolate, (np.arange(N_RESAMPLE), lower), 1.0 - weight)
+    np.add.at(interpolate, (np.arange(N_RESAMPLE), upper), weight)
+    bins = np.fft.rfft(interpolate, axis=0)[:SPECTRUM_BINS] / N_RESAMPLE  # (128, length)
+    bins[1:] *= 2.0
+    matrix = np.concatenate([bins.real, bins.imag], axis=0).T.copy()
+    matrix.setflags(write=False)
+    return matrix
 
 
 def _valid_counts(lengths: object, batch: tuple[int, ...], n_samples: int) -> np.ndarray:

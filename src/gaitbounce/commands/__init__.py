@@ -37,9 +37,14 @@ def load_soils_arg(args: argparse.Namespace, robot: Robot) -> list:
 
 
 def add_urdf_option(parser: argparse.ArgumentParser) -> None:
-    """Add `--urdf PATH` (default: the shipped TerminatorBot URDF)."""
+    """Add `--urdf PATH` (default: the shipped TerminatorBot URDF) and `--allow-outside-meshes`."""
     parser.add_argument(
         "--urdf", metavar="PATH", default=None, help="robot URDF (default: the shipped robot)"
+    )
+    parser.add_argument(
+        "--allow-outside-meshes",
+        action="store_true",
+        help="let the URDF's <mesh> files lie outside its folder (refused by default)",
     )
 
 
@@ -47,4 +52,19 @@ def load_robot(args: argparse.Namespace) -> Robot:
     """The robot named by `--urdf`, or the shipped one."""
     from gaitbounce.robot import Robot
 
-    return Robot.from_urdf(args.urdf) if args.urdf else Robot.default()
+    if not getattr(args, "urdf", None):
+        return Robot.default()
+    allow = bool(getattr(args, "allow_outside_meshes", False))
+    return Robot.from_urdf(args.urdf, allow_outside_meshes=allow)
+
+
+def evaluate_gait_args(args: argparse.Namespace) -> tuple:
+    """(robot, gait, soils, evaluation) for a command's GAIT, --soils and --urdf arguments."""
+    from gaitbounce.evaluator import Evaluator
+    from gaitbounce.gait import resolve_gait
+
+    robot = load_robot(args)
+    gait = resolve_gait(args.gait, robot)
+    gait.check_limits(robot)
+    soils = load_soils_arg(args, robot)
+    return robot, gait, soils, Evaluator(robot, soils).evaluate_gait(gait)

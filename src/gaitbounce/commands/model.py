@@ -8,8 +8,7 @@ from gaitbounce.commands import (
     Command,
     add_soils_option,
     add_urdf_option,
-    load_robot,
-    load_soils_arg,
+    evaluate_gait_args,
 )
 
 
@@ -61,16 +60,7 @@ def _add_evaluate(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_evaluate(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from gaitbounce.evaluator import Evaluator
-    from gaitbounce.gait import resolve_gait
-
-    robot = load_robot(args)
-    gait = resolve_gait(args.gait, robot)
-    gait.check_limits(robot)
-    soils = load_soils_arg(args, robot)
-    evaluation = Evaluator(robot, soils).evaluate_gait(gait)
+    robot, gait, soils, evaluation = evaluate_gait_args(args)
     values = evaluation.row(0)
     traj = evaluation.trajectory
     print(f"gait: {gait.name}  ({traj.duration_s[0]:.2f} s, {traj.lengths[0]} samples)")
@@ -80,16 +70,9 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     print(f"probe (Eq. 7)             {values['probe'] * 1e6:.1f} mm^2")
     print(f"energy (Eq. 8)            {values['energy']:.3f} J")
     if args.plot:
-        from gaitbounce.plots import plot_bounce, plot_spectra, plot_tip_path
+        from gaitbounce.plots import plot_gait
 
-        out = Path(args.plot)
-        stem = "".join(c if c.isalnum() or c in "-_" else "_" for c in gait.name) or "gait"
-        written = [
-            plot_bounce(evaluation, soils, 0, out / f"{stem}_bounce.png"),
-            plot_spectra(evaluation, soils, 0, out / f"{stem}_spectra.png"),
-            plot_tip_path(evaluation, robot, 0, out / f"{stem}_tip_path.png"),
-        ]
-        for path in written:
+        for path in plot_gait(evaluation, robot, soils, gait.name, args.plot):
             print(f"wrote {path}")
     return 0
 

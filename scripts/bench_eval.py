@@ -1,0 +1,191 @@
+"""Benchmark the batched evaluation (issue 7) against a naive per-sample Pinocchio loop.
+
+Usage: python scripts/bench_eval.py [--quick] [--repeats N]
+
+Runs on one core (sched_setaffinity to the first allowed CPU, BLAS/OpenMP threads 1) and times
+CPU seconds, except for the two-worker measurement, which compares wall times of one and two
+workers on both cores (run it on an otherwise idle machine). Prints one JSON line per
+measurement and, last, one JSON object with gaits_per_s (population 1,024, defaults),
+samples_per_s, ratio_vs_naive and peak_mem_mb_4096.
+Evaluation = the default Evaluator (6 soils, 128-bin spectra) with exact via + swept culling.
+"""
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+import tracemalloc  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+import gaitbounce as gb  # noqa: E402
+from gaitbounce.collision import collides_exact, make_culler  # noqa: E402
+from gaitbounce.evaluator import EvaluatorSettings  # noqa: E402
+from gaitbounce.ga import GASettings, GeneticAlgorithm, StartMutation  # noqa: E402
+from gaitbounce.parallel import ParallelEvaluator  # noqa: E402
+from gaitbounce.reference import NaiveEvaluator  # noqa: E402
+
+
+def emit(**fields):
+    print(json.dumps(fields), flush=True)
+    return fields
+
+
+def best_time(fn, repeats, clock=time.process_time):
+    """Best of `repeats` runs. CPU time by default: this process runs on one core, so its CPU
+    time is the per-core cost and is not inflated by other programs sharing the machine."""
+    best = float("inf")
+    for _ in range(repeats):
+        start = clock()
+        fn()
+        best = min(best, clock() - start)
+    return best
+
+
+def peak_mb(fn):
+    tracemalloc.start()
+    fn()
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak / 2**20
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer sizes and repeats")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    cpus = sorted(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {cpus[0]})
+
+    robot = gb.Robot.default()
+    soils = gb.default_soils()
+    cull = make_culler(robot)
+    evaluator = gb.Evaluator(robot, soils, cull=cull)
+    rng = np.random.default_rng(2026)
+    sizes = (64, 1024, 4096) if args.quick else (64, 256, 1024, 2048, 4096)
+    population = {n: gb.random_genomes(robot, n, rng) for n in sizes}
+    evaluator.evaluate(population[sizes[0]])  # warm caches (checker, transform matrices)
+
+    # Naive reference on a small population: same values, and its cost per gait.
+    naive = NaiveEvaluator(robot, soils)
+    small = population[64][:32]
+    start = time.process_time()
+    reference = [naive.evaluate_one(g) for g in small]
+    naive_s = (time.process_time() - start) / len(small)
+    fast = evaluator.evaluate(small).objectives
+    worst = max(
+        abs(fast[key][i] - reference[i][key]) / max(abs(reference[i][key]), 1e-12)
+        for i in range(len(small))
+        for key in fast
+    )
+    assert worst < 1e-9, f"fast path disagrees with the naive reference (relative {worst:.2e})"
+    emit(kind="naive", gaits=len(small), us_per_gait=naive_s * 1e6, max_relative_diff=worst)
+
+    samples = evaluator.evaluate(population[1024], keep_intermediates=True).trajectory.lengths
+    emit(kind="samples", mean_samples_per_gait=float(samples.mean()), max=int(samples.max()))
+
+    results = {}
+    for n in sizes:
+        genomes = population[n]
+        seconds = best_time(lambda g=genomes: evaluator.evaluate(g), args.repeats)
+        cull_s = best_time(lambda g=genomes: cull(g), args.repeats)
+        memory = peak_mb(lambda g=genomes: evaluator.evaluate(g))
+        results[n] = emit(
+            kind="size",
+            population=n,
+            gaits_per_s=n / seconds,
+            us_per_gait=seconds / n * 1e6,
+            cull_share=cull_s / seconds,
+            ratio_vs_naive=naive_s / (seconds / n),
+            peak_mem_mb=memory,
+        )
+
+    # Linear cost: twice the soils, twice the sampling rate (population 1,024).
+    genomes = population[1024]
+    base = results[1024]["us_per_gait"]
+    library = gb.load_soils()
+    twelve = [s for key, s in library.items() if not s.rigid][:12]
+    for label, ev in (
+        ("12 soils", gb.Evaluator(robot, twelve, cull=cull)),
+        ("100 Hz", gb.Evaluator(robot, soils, EvaluatorSettings(sample_rate_hz=100.0), cull=cull)),
+    ):
+        ev.evaluate(genomes[:64])
+        seconds = best_time(lambda e=ev: e.evaluate(genomes), args.repeats)
+        emit(
+            kind="scaling",
+            change=label,
+            us_per_gait=seconds / 1024 * 1e6,
+            vs_default=seconds / 1024 * 1e6 / base,
+        )
+
+    # Samples per second through the whole pipeline at a high rate (cost per sample, not per gait).
+    dense = gb.Evaluator(robot, soils, EvaluatorSettings(sample_rate_hz=400.0), cull=cull)
+    dense_samples = dense.evaluate(genomes, keep_intermediates=True).trajectory.lengths.sum()
+    seconds = best_time(lambda: dense.evaluate(genomes), args.repeats)
+    default_sps = results[1024]["gaits_per_s"] * float(samples.mean())
+    emit(kind="samples_per_s", default_rate=default_sps, at_400_hz=float(dense_samples / seconds))
+
+    # GA bookkeeping (selection, crossover, mutation incl. start moves, survival) against the
+    # evaluation (with culling) of a generation, population 1,024, scalar and NSGA-II modes.
+    free = lambda q: ~np.asarray(collides_exact(robot, q), dtype=bool)  # noqa: E731
+    objective = gb.scalar_fitness
+    for label, columns in (("scalar", 1), ("nsga2", 3)):
+        ga = GeneticAlgorithm(
+            GASettings(population=1024),
+            np.random.default_rng(5),
+            lambda count, r: population[1024][:count],
+            StartMutation(robot, 3, free),
+            None,
+            n_objectives=columns,
+        )
+        book = ev_s = 0.0
+        for _ in range(4):
+            t0 = time.process_time()
+            batch = ga.ask()
+            t1 = time.process_time()
+            evaluation = evaluator.evaluate(batch)
+            t2 = time.process_time()
+            fitness = objective(evaluation.objectives, "disc+distance")
+            if columns > 1:
+                fitness = np.stack(
+                    [fitness, -evaluation.objectives["distance"], evaluation.objectives["energy"]],
+                    axis=1,
+                )
+            ga.tell(fitness, evaluation.genomes)
+            t3 = time.process_time()
+            book += (t1 - t0) + (t3 - t2)
+            ev_s += t2 - t1
+        emit(kind="ga_bookkeeping", mode=label, share_of_generation=book / (book + ev_s))
+
+    # Two workers (both cores) on the largest population.
+    os.sched_setaffinity(0, set(cpus))
+    two = None
+    if len(cpus) >= 2:
+        big = population[sizes[-1]]
+        with ParallelEvaluator(evaluator, workers=2) as parallel:
+            parallel.evaluate(big)
+            same = np.array_equal(
+                parallel.evaluate(big).objectives["discriminability"],
+                evaluator.evaluate(big).objectives["discriminability"],
+            )
+            two_s = best_time(lambda: parallel.evaluate(big), args.repeats, time.perf_counter)
+        one_s = best_time(lambda: evaluator.evaluate(big), args.repeats, time.perf_counter)
+        two = emit(kind="two_workers", population=len(big), speedup=one_s / two_s, identical=same)
+
+    emit(
+        gaits_per_s=results[1024]["gaits_per_s"],
+        samples_per_s=max(default_sps, float(dense_samples / seconds)),
+        ratio_vs_naive=results[1024]["ratio_vs_naive"],
+        peak_mem_mb_4096=results[sizes[-1]]["peak_mem_mb"],
+        two_worker_speedup=None if two is None else two["speedup"],
+        mean_samples_per_gait=float(samples.mean()),
+    )
+
+
+if __name__ == "__main__":
+    main()

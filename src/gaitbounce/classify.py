@@ -1,0 +1,392 @@
+"""Terrain classification from gait-bounce spectra, and a noise-aware discriminability objective.
+
+The classifier is the paper's (Sec. III, from its prior work): each trial's bounce is mapped to
+its 128-bin spectrum F (the transform of Eq. 5); linear discriminant analysis finds the
+frequency combinations that best separate the terrains; each terrain's characteristic vector is
+the centroid of its training trials in that discriminant space; a new trial is assigned to the
+terrain whose centroid is nearest (Euclidean distance in the discriminant space, which LDA has
+whitened with respect to the within-terrain scatter). The discriminant step is scikit-learn's
+`LinearDiscriminantAnalysis` with the eigen solver and Ledoit-Wolf shrinkage of the
+within-terrain covariance (``shrinkage="auto"``): 128 bins against a few hundred training
+trials make the plain estimate noisy. On the swimming gait at the default noise (50 training
+and 100 test trials per soil) shrinkage scores 0.77 against 0.63 for the unshrunk SVD solver;
+nearest centroid in the discriminant space also beats LDA's own Bayes rule there (0.77 vs 0.64).
+
+Training and test trials come from independent streams of one seed, so the classifier is always
+scored on fresh trials (`classify_gait`).
+
+`robust_discriminability` is a discriminability objective that accounts for the noise model:
+the Fisher ratio of between-soil to within-soil scatter of the spectra (`fisher_ratio`),
+estimated on a few noisy trials per soil with common random numbers, for a whole population.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gaitbounce.errors import ConfigError
+from gaitbounce.evaluator import Evaluation, Evaluator
+from gaitbounce.noise import NoiseSettings, NoisyTrials, simulate_trials
+
+__all__ = [
+    "ROBUST_SCALE",
+    "ROBUST_SEED",
+    "ROBUST_TRIALS",
+    "ClassificationResult",
+    "TerrainClassifier",
+    "classify_gait",
+    "classify_trials",
+    "confusion_matrix",
+    "fisher_ratio",
+    "robust_discriminability",
+    "robust_fitness",
+]
+
+_DEGENERATE_RTOL = 1e-12
+
+ROBUST_SCALE = 100.0
+"""Typical Fisher ratio of a good gait at the default noise (4 trials per soil): the swimming and
+probe presets score about 70-100, random initial genomes 1-110 (median 12). Divide by it to make
+the robust objective commensurate with the other scaled objectives."""
+
+ROBUST_TRIALS = 4
+"""Noisy trials per soil behind the robust objective ("a few": 24 spectra for 6 soils)."""
+
+ROBUST_SEED = 0
+"""Seed of the robust objective's noise draws in a GA run: fixed, so every genome of every
+generation is scored on the same trials (common random numbers) and a resumed run repeats
+bit for bit."""
+
+
+class TerrainClassifier:
+    """Spectra -> LDA space -> nearest terrain centroid (the paper's Sec. III method).
+
+    When the training trials of every terrain are identical (no noise at all), the within-
+    terrain scatter is zero and LDA is undefined; the classifier then assigns each trial to the
+    nearest centroid in the raw spectral space (`method` = "centroid" instead of "lda").
+
+    Attributes:
+        method: "lda" or "centroid" after `fit`.
+        centroids: (T, d) characteristic vector of each terrain in the space trials are
+            compared in (d = min(T - 1, 128) for "lda", 128 for "centroid").
+
+    """
+
+    def __init__(self) -> None:
+        self.method: str | None = None
+        self.centroids: np.ndarray | None = None
+        self._lda = None
+        self._n_classes = 0
+
+    def fit(self, x: np.ndarray, y: np.ndarray) -> TerrainClassifier:
+        """Fit on training spectra.
+
+        Args:
+            x: (N, K) spectra, rad.
+            y: (N,) int terrain labels in 0..T-1, every label present.
+
+        Returns:
+            self.
+
+        Raises:
+            ConfigError: shapes that do not match, a missing label, or fewer than two terrains.
+
+        """
+        x, y = _check_xy(x, y)
+        n_classes = int(y.max()) + 1
+        counts = np.bincount(y, minlength=n_classes)
+        if n_classes < 2 or (counts == 0).any():
+            raise ConfigError(
+                f"training needs trials of at least two terrains labelled 0..T-1; counts {counts}"
+            )
+        means = np.stack([x[y == c].mean(axis=0) for c in range(n_classes)])
+        within = float(np.sum((x - means[y]) ** 2))
+        scale = float(np.sum(x**2)) or 1.0
+        self._n_classes = n_classes
+        if within <= _DEGENERATE_RTOL * scale:
+            self.method, self._lda, self.centroids = "centroid", None, means
+            return self
+        from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+
+        lda = LinearDiscriminantAnalysis(solver="eigen", shrinkage="auto")
+        lda.fit(x, y)
+        z = lda.transform(x)
+        self.method, self._lda = "lda", lda
+        self.centroids = np.stack([z[y == c].mean(axis=0) for c in range(n_classes)])
+        return self
+
+    def transform(self, x: np.ndarray) -> np.ndarray:
+        """Map (N, K) spectra into the comparison space, (N, d)."""
+        if self.method is None:
+            raise ConfigError("the classifier is not fitted; call fit first")
+        x = np.asarray(x, dtype=float)
+        return x if self._lda is None else self._lda.transform(x)
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        """Nearest-centroid terrain of each (N, K) spectrum, (N,) int."""
+        z = self.transform(x)
+        d2 = np.sum((z[:, None, :] - self.centroids[None, :, :]) ** 2, axis=-1)
+        return np.argmin(d2, axis=1)
+
+
+@dataclass(frozen=True)
+class ClassificationResult:
+    """Test-set scores of a classifier over T terrains.
+
+    Attributes:
+        accuracy: fraction of test trials assigned to their true terrain.
+        per_soil_recall: (T,) fraction of each terrain's test trials recognised.
+        confusion: (T, T) int counts; row = true terrain, column = predicted terrain.
+        soil_names: the T terrain names.
+        trials: test trials per terrain (each row of `confusion` sums to it).
+        method: "lda" or "centroid" (see `TerrainClassifier`).
+
+    """
+
+    accuracy: float
+    per_soil_recall: np.ndarray
+    confusion: np.ndarray
+    soil_names: tuple[str, ...]
+    trials: int
+    method: str
+
+    @property
+    def error(self) -> float:
+        """1 - accuracy."""
+        return 1.0 - self.accuracy
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready summary (plain floats, ints and lists)."""
+        return {
+            "accuracy": float(self.accuracy),
+            "per_soil_recall": {
+                name: float(value)
+                for name, value in zip(self.soil_names, self.per_soil_recall, strict=True)
+            },
+            "confusion": [[int(v) for v in row] for row in self.confusion],
+            "soils": list(self.soil_names),
+            "trials": int(self.trials),
+            "chance": 1.0 / len(self.soil_names),
+            "method": self.method,
+        }
+
+
+def confusion_matrix(y_true: np.ndarray, y_pred: np.ndarray, n_classes: int) -> np.ndarray:
+    """(T, T) int counts, row = true class, column = predicted class (sklearn's convention)."""
+    from sklearn.metrics import confusion_matrix as sk_confusion
+
+    return sk_confusion(y_true, y_pred, labels=np.arange(n_classes)).astype(np.int64)
+
+
+def classify_trials(train: NoisyTrials, test: NoisyTrials, gait: int = 0) -> ClassificationResult:
+    """Fit on `train` trials of one gait and score on `test` trials of the same gait and soils.
+
+    Raises:
+        ConfigError: the two sets have different soils.
+
+    """
+    if train.soil_names != test.soil_names:
+        raise ConfigError("training and test trials must use the same soils in the same order")
+    x_train, y_train = train.features(gait)
+    x_test, y_test = test.features(gait)
+    classifier = TerrainClassifier().fit(x_train, y_train)
+    predicted = classifier.predict(x_test)
+    n_soils = len(test.soil_names)
+    confusion = confusion_matrix(y_test, predicted, n_soils)
+    recall = np.diag(confusion) / confusion.sum(axis=1)
+    return ClassificationResult(
+        accuracy=float(np.mean(predicted == y_test)),
+        per_soil_recall=recall,
+        confusion=confusion,
+        soil_names=test.soil_names,
+        trials=test.trials,
+        method=classifier.method,
+    )
+
+
+def classify_gait(
+    evaluator: Evaluator,
+    genome: object,
+    noise: NoiseSettings,
+    trials: int,
+    seed: int,
+    train_trials: int | None = None,
+) -> ClassificationResult:
+    """Train on simulated trials of one gait, test on fresh ones, report the scores.
+
+    The seed's `SeedSequence` spawns two independent streams, one for the training trials and
+    one for the test trials, so no test trial repeats a training trial's noise.
+
+    Args:
+        evaluator: robot, soils and settings.
+        genome: one (27,) genome, degrees.
+        noise: the noise settings.
+        trials: test trials per soil, >= 1.
+        seed: the run's seed (int >= 0).
+        train_trials: training trials per soil, >= 2 (default: `trials`).
+
+    Returns:
+        The `ClassificationResult` on the test trials.
+
+    Raises:
+        ConfigError: bad counts or seed.
+        GaitError: a malformed genome.
+
+    """
+    train_trials = trials if train_trials is None else train_trials
+    _check_count(trials, "trials", 1)
+    _check_count(train_trials, "train_trials", 2)
+    train_ss, test_ss = _seed_sequence(seed).spawn(2)
+    evaluation = evaluator.evaluate(genome, keep_intermediates=True)
+    if len(evaluation.genomes) != 1:
+        raise ConfigError(f"classify_gait takes one genome, got {len(evaluation.genomes)}")
+    train = simulate_trials(
+        evaluator, genome, noise, train_trials, np.random.default_rng(train_ss), evaluation
+    )
+    test = simulate_trials(
+        evaluator, genome, noise, trials, np.random.default_rng(test_ss), evaluation
+    )
+    return classify_trials(train, test)
+
+
+def fisher_ratio(spectra: np.ndarray) -> np.ndarray:
+    """Fisher ratio of between-soil to within-soil scatter of trial spectra, per gait.
+
+    With trial spectra x_rt (R trials, T soils), soil means m_t and grand mean m:
+
+        J = [R sum_t |m_t - m|^2 / (T - 1)] / [sum_t sum_r |x_rt - m_t|^2 / (T (R - 1))],
+
+    the trace form of the one-way (M)ANOVA F statistic: about 1 when the soils give the same
+    spectra, large when soils differ by much more than trials of one soil do. Eq. 5 measures
+    the numerator's spread alone (between consecutive soils, without noise). A gait whose
+    within-soil scatter is zero scores inf when its soils differ and 0 when they do not.
+
+    Args:
+        spectra: (R, T, P, K) spectra, rad; R >= 2 trials, T >= 2 soils.
+
+    Returns:
+        (P,) dimensionless, larger is more discriminable.
+
+    Raises:
+        ConfigError: wrong shape or fewer than two trials or soils.
+
+    """
+    x = np.asarray(spectra, dtype=float)
+    if x.ndim != 4 or x.shape[0] < 2 or x.shape[1] < 2:
+        raise ConfigError(
+            f"fisher_ratio needs spectra of shape (R >= 2, T >= 2, P, K), got {x.shape}"
+        )
+    n_trials, n_soils = x.shape[:2]
+    means = x.mean(axis=0)  # (T, P, K)
+    grand = means.mean(axis=0)  # (P, K)
+    between = n_trials * np.sum((means - grand) ** 2, axis=(0, 2)) / (n_soils - 1)
+    within = np.sum((x - means) ** 2, axis=(0, 1, 3)) / (n_soils * (n_trials - 1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = between / within
+    return np.where(between > 0, ratio, 0.0)
+
+
+def robust_discriminability(
+    evaluator: Evaluator,
+    genomes: object,
+    noise: NoiseSettings | None = None,
+    trials: int = ROBUST_TRIALS,
+    seed: int = ROBUST_SEED,
+    evaluation: Evaluation | None = None,
+) -> np.ndarray:
+    """Noise-aware discriminability of a population: Fisher ratio on noisy trials (maximise).
+
+    Every genome is measured on the same `trials` noisy trials per soil, drawn from `seed`
+    (common random numbers: the same soil factors, jitter and sensor noise for every genome),
+    so differences in score come from the gaits, not from the draws. Pass one seed per
+    generation (or one for the whole run) to keep the GA's signal smooth.
+
+    Args:
+        evaluator: robot, soils (T >= 2) and settings.
+        genomes: (P, 27) or (27,) integer genomes, degrees.
+        noise: the noise settings (default `NoiseSettings()`); some noise must be on, or the
+            within-soil scatter is zero and the ratio is inf.
+        trials: R >= 2 noisy trials per soil.
+        seed: int >= 0.
+        evaluation: optional `evaluator.evaluate(genomes, keep_intermediates=True)` of these
+            genomes, to avoid evaluating them twice.
+
+    Returns:
+        (P,) Fisher ratio (`fisher_ratio`), dimensionless, larger is better.
+
+    Raises:
+        ConfigError: all noise off, fewer than two trials, or a bad seed.
+        GaitError: malformed genomes.
+
+    """
+    noise = NoiseSettings() if noise is None else noise
+    if not isinstance(noise, NoiseSettings):
+        raise ConfigError(f"noise must be NoiseSettings, got {type(noise).__name__}")
+    if noise.is_zero:
+        raise ConfigError(
+            "robust_discriminability needs some noise (sensor, soil or timing); with none the "
+            "within-soil scatter is zero"
+        )
+    _check_count(trials, "trials", 2)
+    rng = np.random.default_rng(_seed_sequence(seed))
+    result = simulate_trials(evaluator, genomes, noise, trials, rng, evaluation)
+    return fisher_ratio(result.spectra)
+
+
+def robust_fitness(
+    evaluator: Evaluator,
+    evaluation: Evaluation,
+    noise: NoiseSettings | None = None,
+    trials: int = ROBUST_TRIALS,
+    seed: int = ROBUST_SEED,
+) -> np.ndarray:
+    """The robust objective as a GA fitness to MINIMISE: -J / `ROBUST_SCALE`, (P,).
+
+    Args:
+        evaluator: the evaluator that made `evaluation`.
+        evaluation: `evaluator.evaluate(genomes, keep_intermediates=True)` of the population.
+        noise: the noise settings (default `NoiseSettings()`).
+        trials: noisy trials per soil, >= 2.
+        seed: seed of the noise draws (`ROBUST_SEED` keeps them fixed for a whole run).
+
+    Returns:
+        (P,) -J / ROBUST_SCALE, dimensionless; lower is better.
+
+    Raises:
+        ConfigError: an evaluation without intermediates, or the errors of
+            `robust_discriminability`.
+
+    """
+    if not isinstance(evaluation, Evaluation):
+        raise ConfigError(f"evaluation must be an Evaluation, got {type(evaluation).__name__}")
+    ratio = robust_discriminability(evaluator, evaluation.genomes, noise, trials, seed, evaluation)
+    return -ratio / ROBUST_SCALE
+
+
+def _seed_sequence(seed: object) -> np.random.SeedSequence:
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
+    return np.random.SeedSequence(int(seed))
+
+
+def _check_count(value: object, name: str, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+def _check_xy(x: object, y: object) -> tuple[np.ndarray, np.ndarray]:
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y)
+    if x.ndim != 2 or y.ndim != 1 or len(x) != len(y) or not np.issubdtype(y.dtype, np.integer):
+        raise ConfigError(
+            f"x must be (N, K) spectra and y (N,) integer labels; got {x.shape} and {y.shape}"
+        )
+    if not np.isfinite(x).all():
+        raise ConfigError("spectra must be finite")
+    if len(y) and y.min() < 0:
+        raise ConfigError("labels must be >= 0")
+    return x, y.astype(np.intp)

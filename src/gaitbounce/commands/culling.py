@@ -1,0 +1,195 @@
+"""`gaitbounce check` and `gaitbounce cull-stats`: the culling agents (section IV.C) on gaits."""
+
+from __future__ import annotations
+
+import argparse
+
+from gaitbounce.commands import Command, add_urdf_option, load_robot
+
+
+# ------------------------------------------------------------------------------- check
+def _add_check(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("gait", metavar="GAIT", help="gait JSON file or preset (swimming, probe)")
+    parser.add_argument(
+        "--step-deg",
+        type=float,
+        default=None,
+        help="swept-check sampling step, deg (default: 1)",
+    )
+    add_urdf_option(parser)
+
+
+def _run_check(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from gaitbounce import collision as col
+    from gaitbounce.gait import N_VIAS, resolve_gait
+
+    robot = load_robot(args)
+    gait = resolve_gait(args.gait, robot)
+    step = col.DEFAULT_STEP_DEG if args.step_deg is None else args.step_deg
+    genome = gait.genome[None, :]
+    vias = np.cumsum(genome.reshape(1, N_VIAS + 1, 3), axis=1)[0]
+    q = np.radians(vias.astype(float))
+    verdicts = {name: col.AGENT_FUNCTIONS[name](robot, q) for name in col.AGENTS}
+    motion = _motion_verdicts(robot, vias, step)
+    print(f"gait: {gait.name}  (poses as encoded, before culling; 'x' = the agent flags it)")
+    header = f"{'via':>3}  {'roll':>5} {'pitch':>5} {'elbow':>5}  " + "  ".join(
+        f"{name:>14}" for name in col.AGENTS
+    )
+    print(header + f"  {'exact swept':>11}")
+    for k in range(N_VIAS + 1):
+        cells = "  ".join(f"{'x' if verdicts[n][k] else '.':>14}" for n in col.AGENTS)
+        moving = "" if k == 0 else ("x" if motion[k - 1] else ".")
+        print(f"{k:>3}  {vias[k, 0]:>5} {vias[k, 1]:>5} {vias[k, 2]:>5}  {cells}  {moving:>11}")
+    for label, agents in (("exact", col.DEFAULT_AGENTS), ("paper", col.PAPER_AGENTS)):
+        res = col.cull_genomes(robot, genome, agents, swept=label == "exact", step_deg=step)
+        kept = N_VIAS - int(res.culled.sum())
+        defined = int(genome[0, 3:].reshape(N_VIAS, 3).any(axis=1).sum())
+        print(
+            f"culling with {label} agents ({'poses + swept' if label == 'exact' else 'poses'}): "
+            f"{int(res.culled.sum())} of {defined} defined vias culled"
+        )
+        for k in np.flatnonzero(res.culled[0]):
+            print(f"  via {k + 1}: {res.culled_by[0, k]}")
+        if kept and res.culled.any():
+            print(f"  culled genome: {res.genomes[0].tolist()}")
+    if verdicts["exact"][0]:
+        print("warning: the start pose itself collides (starts are reported, never culled)")
+    return 0
+
+
+def _motion_verdicts(robot, vias, step: float):
+    """Exact verdict on the motion via k-1 -> via k (interior samples), as encoded (no culling)."""
+    import numpy as np
+
+    from gaitbounce import collision as col
+
+    poses, owner = col.swept_poses(vias[:-1].astype(float), vias[1:].astype(float), step)
+    hit = np.zeros(len(vias) - 1, dtype=bool)
+    if len(poses):
+        hit[np.unique(owner[col.collides_exact(robot, np.radians(poses))])] = True
+    return hit
+
+
+# ------------------------------------------------------------------------------- cull-stats
+def _add_stats(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--n", type=int, default=1024, help="random paper-initialised gaits")
+    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+    parser.add_argument("--plot", metavar="PNG", default=None, help="also write a bar chart here")
+    add_urdf_option(parser)
+
+
+def _run_stats(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from gaitbounce import collision as col
+    from gaitbounce.errors import ConfigError
+    from gaitbounce.gait import random_genomes
+
+    if args.n < 1:
+        raise ConfigError(f"--n must be >= 1, got {args.n}")
+    robot = load_robot(args)
+    genomes = random_genomes(robot, args.n, np.random.default_rng(args.seed))
+    stats = col.cull_statistics(robot, genomes)
+    if args.plot:
+        _plot_stats(stats, args.plot)
+    if args.json:
+        print(json.dumps(stats, indent=2))
+        return 0
+    print(
+        f"{stats['gaits']} random paper-initialised gaits (seed {args.seed}), "
+        f"{stats['defined_vias']} defined vias, {stats['start_collides_exact']} colliding starts"
+    )
+    print("share of defined vias flagged by each agent, on its own (poses as encoded):")
+    for name in col.AGENTS:
+        print(f"  {name:<15} {100 * stats[f'pose_flagged_share[{name}]']:6.2f} %")
+    print(f"  {'paper (any)':<15} {100 * stats['pose_flagged_share[paper]']:6.2f} %")
+    print(
+        f"  poses no paper agent flags but the exact agent does: "
+        f"{stats['pose_paper_free_exact_collides']}"
+    )
+    print("culling (vias walked in order, culled deltas zeroed):")
+    for label in ("paper", "exact"):
+        parts = [
+            f"{key.split('[')[1][:-1]} {100 * value:.2f} %"
+            for key, value in stats.items()
+            if key.startswith(f"{label}_culled_by[")
+        ]
+        mode = "poses" if label == "paper" else "poses + swept"
+        print(
+            f"  {label} agents ({mode}): {100 * stats[f'{label}_culled_share']:.2f} % culled"
+            + (f"  ({', '.join(parts)})" if parts else "")
+        )
+    kept = stats["paper_kept_vias"]
+    print(
+        f"vias the paper's agents keep: {kept}; of these the exact agent finds "
+        f"{stats['paper_free_exact_collides']} colliding "
+        f"({100 * stats['paper_free_exact_collides_share']:.2f} %) and "
+        f"{stats['paper_free_exact_collides_swept']} more whose motion collides "
+        f"({100 * stats['paper_free_exact_collides_swept_share']:.2f} %)"
+    )
+    if args.plot:
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _plot_stats(stats: dict, path: str) -> None:
+    """Bar chart: each agent's share of flagged via poses, and what the point agents miss."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gaitbounce import atomic
+    from gaitbounce.collision import AGENTS
+    from gaitbounce.errors import GaitbounceError
+
+    labels = [
+        *AGENTS,
+        "paper (any)",
+        "kept by paper,\nexact: pose",
+        "kept by paper,\nexact: motion",
+    ]
+    values = [100 * stats[f"pose_flagged_share[{name}]"] for name in (*AGENTS, "paper")]
+    values += [
+        100 * stats["paper_free_exact_collides"] / max(stats["defined_vias"], 1),
+        100 * stats["paper_free_exact_collides_swept"] / max(stats["defined_vias"], 1),
+    ]
+    colours = ["#4c72b0"] * 3 + ["#dd8452", "#4c72b0", "#c44e52", "#c44e52"]
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    bars = ax.barh(labels[::-1], values[::-1], color=colours[::-1])
+    ax.bar_label(bars, fmt="%.2f %%", padding=3)
+    ax.set_xlabel("share of defined vias, %")
+    ax.set_title(
+        f"Culling agents on {stats['gaits']} random paper-initialised gaits "
+        f"({stats['defined_vias']} vias)",
+        fontsize=10,
+    )
+    ax.set_xlim(0, max(values) * 1.25 + 0.5)
+    fig.tight_layout()
+    try:
+        atomic.write_with(path, lambda handle: fig.savefig(handle, format="png", dpi=120))
+    except OSError as err:
+        raise GaitbounceError(f"cannot write figure {path}: {err}") from err
+    finally:
+        plt.close(fig)
+
+
+COMMANDS: list[Command] = [
+    (
+        "check",
+        "check a gait's vias with every culling agent and show what culling leaves",
+        _add_check,
+        _run_check,
+    ),
+    (
+        "cull-stats",
+        "compare the paper's point agents with the exact agent on random gaits",
+        _add_stats,
+        _run_stats,
+    ),
+]

@@ -1,0 +1,178 @@
+"""`gaitbounce evolve` (one GA run) and `gaitbounce reproduce` (the paper's Fig. 6 experiment)."""
+
+from __future__ import annotations
+
+import argparse
+
+from gaitbounce.commands import Command, add_soils_option, add_urdf_option
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def _add_budget(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--population", type=_positive_int, default=None, help="individuals per generation (48)"
+    )
+    parser.add_argument(
+        "--generations", type=_positive_int, default=None, help="generations after the first (60)"
+    )
+    parser.add_argument("--seed", type=_positive_int, default=None, help="random seed (0)")
+    parser.add_argument(
+        "--max-evaluations", type=_positive_int, default=None, help="stop after N evaluations"
+    )
+    parser.add_argument(
+        "--stall", type=_positive_int, default=None, help="stop after N generations without gain"
+    )
+    parser.add_argument(
+        "--checkpoint-every", type=_positive_int, default=None, help="checkpoint every K gens (5)"
+    )
+    parser.add_argument(
+        "--config", metavar="FILE.toml", default=None, help="settings file (see docs/evolution)"
+    )
+    add_soils_option(parser)
+    add_urdf_option(parser)
+    parser.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
+
+def _overrides(args: argparse.Namespace) -> dict:
+    return {
+        "objective": getattr(args, "objective", None),
+        "soils": args.soils,
+        "population": args.population,
+        "generations": args.generations,
+        "seed": args.seed,
+        "max_evaluations": args.max_evaluations,
+        "stall_generations": args.stall,
+        "checkpoint_every": args.checkpoint_every,
+        "urdf": args.urdf,
+        "allow_outside_meshes": True if getattr(args, "allow_outside_meshes", False) else None,
+    }
+
+
+# ------------------------------------------------------------------------------- evolve
+def _add_evolve(parser: argparse.ArgumentParser) -> None:
+    from gaitbounce.runner import EVOLVE_OBJECTIVES
+
+    parser.add_argument(
+        "--objective",
+        choices=list(EVOLVE_OBJECTIVES),
+        default=None,
+        help="what to evolve for (default disc+distance): "
+        + "; ".join(f"{k}: {v.help}" for k, v in EVOLVE_OBJECTIVES.items()),
+    )
+    parser.add_argument("--out", metavar="DIR", default=None, help="output folder (required)")
+    parser.add_argument(
+        "--resume", metavar="DIR", default=None, help="continue the run in DIR from its checkpoint"
+    )
+    _add_budget(parser)
+
+
+def _run_evolve(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from gaitbounce.errors import ConfigError
+    from gaitbounce.runner import resolve_config, run_evolution
+
+    if args.resume:
+        if args.out and Path(args.out).resolve() != Path(args.resume).resolve():
+            raise ConfigError("--resume DIR continues the run in DIR; do not give another --out")
+        given = [k for k, v in _overrides(args).items() if v is not None]
+        if given or args.config or args.force:
+            names = [f"--{k.replace('_', '-')}" for k in given]
+            names += ["--config"] * bool(args.config) + ["--force"] * bool(args.force)
+            raise ConfigError(
+                f"--resume continues with the run's saved settings; drop {', '.join(names)}"
+            )
+        out = Path(args.resume)
+        if not (out / "config.json").is_file():
+            raise ConfigError(f"nothing to resume in {out}: no config.json")
+        config = None
+    else:
+        if not args.out:
+            raise ConfigError("--out DIR is required (or --resume DIR)")
+        out = Path(args.out)
+        config = resolve_config(args.config, _overrides(args))
+    result = run_evolution(
+        config,
+        out,
+        resume=bool(args.resume),
+        force=args.force,
+        progress=not args.no_progress,
+        figures=not args.no_figures,
+        log=print,
+    )
+    o = result.objectives
+    print(
+        f"{result.reason} reached: generation {result.generation}, {result.evaluations} evaluations"
+    )
+    print(
+        f"best gait: discriminability {o['discriminability']:.4e} rad^2, "
+        f"distance {o['distance'] * 1e3:.1f} mm/cycle, probe {o['probe'] * 1e6:.1f} mm^2, "
+        f"energy {o['energy']:.3f} J"
+    )
+    if result.front:
+        print(f"Pareto front: {len(result.front)} gaits in {out / 'pareto.json'}")
+    print(f"wrote {out / 'best_gait.json'}, history.csv, config.json and figures in {out}")
+    return 0
+
+
+# ------------------------------------------------------------------------------- reproduce
+def _add_reproduce(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    parser.add_argument("--resume", action="store_true", help="continue interrupted runs in --out")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="a small budget (population 16, 8 generations) for smoke tests",
+    )
+    _add_budget(parser)
+
+
+def _run_reproduce(args: argparse.Namespace) -> int:
+    from gaitbounce.reproduce import reproduce
+    from gaitbounce.runner import resolve_config
+
+    overrides = _overrides(args)
+    if args.quick:
+        overrides["population"] = overrides["population"] or 16
+        overrides["generations"] = overrides["generations"] or 8
+    base = resolve_config(args.config, overrides)
+    result = reproduce(
+        args.out,
+        base,
+        resume=args.resume,
+        force=args.force,
+        progress=not args.no_progress,
+        figures=not args.no_figures,
+        log=print,
+    )
+    print((result.out_dir / "table.md").read_text(encoding="utf-8"), end="")
+    figs = "" if args.no_figures else "fig6_spectra.png, bounce_curves.png, "
+    print(f"wrote {figs}table.md, table.csv, summary.json in {result.out_dir}")
+    return 0
+
+
+COMMANDS: list[Command] = [
+    (
+        "evolve",
+        "evolve a gait with the genetic algorithm (checkpoints, --resume)",
+        _add_evolve,
+        _run_evolve,
+    ),
+    (
+        "reproduce",
+        "the paper's Fig. 6 experiment: evolve three gait kinds, compare their spectra",
+        _add_reproduce,
+        _run_reproduce,
+    ),
+]

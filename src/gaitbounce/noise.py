@@ -1,0 +1,374 @@
+"""Measurement noise model: noisy gait-bounce trials of gaits on soils, batched.
+
+A *trial* is one gait cycle crawled on one soil and measured by the bounce sensor. The model
+layer (`Evaluator`) gives the ideal bounce (Eq. 3, 4); a real trial differs from it in three
+ways, each drawn independently per trial from a seeded `numpy.random.Generator`:
+
+1. **Soil variability** (`soil_variability`, a fraction v): no two patches of a soil are the
+   same. Each trial multiplies the nominal Bekker parameters n, k_c and k_phi of its soil by
+   independent factors 1 + u, u ~ Uniform(-v, v), before Eq. 1 turns the fingertip load into
+   sinkage. n is capped just below 3, where Eq. 1 ends; rigid soils are never perturbed.
+   Default 0.10 (+-10 %): Wong's tables quote one value per soil, and repeated plate-sinkage
+   tests on one site scatter by about that much. Eq. 1 is steep in n: +10 % on n of dry sand
+   (n = 1.1) raises the sinkage under a 2 N fingertip by about a third.
+2. **Timing jitter** (`timing_jitter_s`, sigma_t in s): sample k is labelled t_k = k / f but
+   taken at t_k + delta_k, delta_k ~ N(0, sigma_t^2) (clipped to the cycle). The spectrum F
+   (`gaitbounce.spectrum`) assumes uniform samples, so jitter distorts it. The bounce at the
+   jittered time is read off the ideal per-trial signal by linear interpolation between its
+   samples, the same piecewise-linear reading that F itself uses to resample a cycle.
+   Default 2 ms: a tenth of the 20 ms sensor period at 50 Hz, typical of a sensor polled from a
+   non-real-time loop.
+3. **Sensor noise** (`sensor_noise_deg`, sigma in deg): white Gaussian noise added to every
+   valid pitch sample (tiltmeter or visual estimate). Default 0.5 deg: a MEMS inclinometer is
+   good to about 0.1-0.5 deg, a pitch estimated from video to about 1 deg; the default soils'
+   bounce peaks are 3.8 to 13.6 deg on the swimming gait.
+
+Common random numbers: the draws do not depend on the gaits. Every gait of a population sees
+the same soil factors, jitter and sensor noise (broadcast over the population axis), and a
+gait's draws do not depend on how many samples the other gaits of its batch have (each noise
+kind has its own child stream, drawn with the sample axis first). So one seed gives every
+genome of a generation the same noise, and a difference in score is a difference in gait.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from gaitbounce.bounce import bounce
+from gaitbounce.errors import ConfigError
+from gaitbounce.evaluator import Evaluation, Evaluator
+from gaitbounce.gait import validate_genomes
+from gaitbounce.settings import from_mapping as table_to_settings
+from gaitbounce.soils import Soil, sinkage_table
+from gaitbounce.spectrum import bounce_spectrum
+
+__all__ = [
+    "DEFAULT_SENSOR_NOISE_DEG",
+    "DEFAULT_SOIL_VARIABILITY",
+    "DEFAULT_TIMING_JITTER_S",
+    "NOISE_FREE",
+    "NoiseDraws",
+    "NoiseSettings",
+    "NoisyTrials",
+    "draw_noise",
+    "perturb_soils",
+    "simulate_trials",
+]
+
+DEFAULT_SENSOR_NOISE_DEG = 0.5
+"""sigma of the pitch sensor, deg (module docstring, item 3)."""
+
+DEFAULT_SOIL_VARIABILITY = 0.10
+"""Half-width v of the uniform per-trial factor on n, k_c and k_phi (item 1)."""
+
+DEFAULT_TIMING_JITTER_S = 0.002
+"""sigma_t of the sample-time jitter, s (item 2)."""
+
+_MAX_N = 3.0 - 1e-6  # Eq. 1 has (3 - n): a perturbed exponent stays just below 3
+
+
+@dataclass(frozen=True)
+class NoiseSettings:
+    """How far a measured trial departs from the model (see the module docstring).
+
+    Attributes:
+        sensor_noise_deg: sigma of the white Gaussian noise on each pitch sample, deg, in
+            [0, 1e4] (default 0.5).
+        soil_variability: v, each trial scales n, k_c and k_phi by independent
+            Uniform(1 - v, 1 + v) factors, dimensionless, in [0, 0.9] (default 0.10).
+        timing_jitter_s: sigma_t of the Gaussian jitter of each sample time, s, in [0, 1]
+            (default 0.002).
+
+    Raises:
+        ConfigError: a value that is not a number or lies outside its range (the message
+            names the field and the range).
+
+    """
+
+    sensor_noise_deg: float = DEFAULT_SENSOR_NOISE_DEG
+    soil_variability: float = DEFAULT_SOIL_VARIABILITY
+    timing_jitter_s: float = DEFAULT_TIMING_JITTER_S
+
+    def __post_init__(self) -> None:
+        ranges = {
+            "sensor_noise_deg": (1e4, "deg"),
+            "soil_variability": (0.9, "(a fraction)"),
+            "timing_jitter_s": (1.0, "s"),
+        }
+        for field, (high, unit) in ranges.items():
+            value = getattr(self, field)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
+                raise ConfigError(f"{field} must be a number {unit}, got {value!r}")
+            value = float(value)
+            if not (math.isfinite(value) and 0.0 <= value <= high):
+                raise ConfigError(
+                    f"{field} = {value!r} {unit} is out of range; allowed [0, {high:g}]"
+                )
+            object.__setattr__(self, field, value)
+
+    @property
+    def sensor_noise_rad(self) -> float:
+        """Sensor noise sigma on the pitch, rad."""
+        return math.radians(self.sensor_noise_deg)
+
+    @property
+    def is_zero(self) -> bool:
+        """True when every noise source is off (trials then equal the model exactly)."""
+        return (
+            self.sensor_noise_deg == 0 and self.soil_variability == 0 and self.timing_jitter_s == 0
+        )
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, object]) -> NoiseSettings:
+        """Build settings from a mapping (e.g. a TOML table), rejecting unknown keys.
+
+        Raises:
+            ConfigError: not a mapping, an unknown key (the valid ones are listed) or a bad value.
+
+        """
+        return table_to_settings(cls, values, "noise")
+
+
+NOISE_FREE = NoiseSettings(sensor_noise_deg=0.0, soil_variability=0.0, timing_jitter_s=0.0)
+"""Every noise source off: each trial reproduces the `Evaluator`'s bounce (and spectra)."""
+
+
+@dataclass(frozen=True)
+class NoiseDraws:
+    """The random numbers of R trials on T soils with S samples (shared by every gait).
+
+    Attributes:
+        soil_factors: (R, T, 3) multipliers of (n, k_c, k_phi), in [1 - v, 1 + v].
+        time_offsets_s: (R, T, S) delta_k, s, added to each sample time.
+        sensor_noise_rad: (R, T, S) noise added to each pitch sample, rad.
+
+    """
+
+    soil_factors: np.ndarray
+    time_offsets_s: np.ndarray
+    sensor_noise_rad: np.ndarray
+
+
+def draw_noise(
+    rng: np.random.Generator, trials: int, n_soils: int, n_samples: int, noise: NoiseSettings
+) -> NoiseDraws:
+    """Draw the noise of `trials` x `n_soils` trials from three child streams of `rng`.
+
+    Each noise kind has its own stream (`rng.spawn(3)`), and the per-sample draws are made with
+    the sample axis first, so the first S samples' draws are the same whatever S is: a gait's
+    noise does not depend on the length of the other gaits in its batch.
+
+    Args:
+        rng: the run's generator (three child generators are spawned from it).
+        trials: R >= 1.
+        n_soils: T >= 1.
+        n_samples: S >= 1.
+        noise: the settings.
+
+    Returns:
+        The `NoiseDraws`.
+
+    Raises:
+        ConfigError: bad counts, a non-Generator rng or settings of the wrong type.
+
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise ConfigError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    if not isinstance(noise, NoiseSettings):
+        raise ConfigError(f"noise must be NoiseSettings, got {type(noise).__name__}")
+    for value, name in ((trials, "trials"), (n_soils, "n_soils"), (n_samples, "n_samples")):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+            raise ConfigError(f"{name} must be an integer >= 1, got {value!r}")
+    soil_rng, time_rng, sensor_rng = rng.spawn(3)
+    v = noise.soil_variability
+    factors = 1.0 + soil_rng.uniform(-v, v, size=(trials, n_soils, 3))
+    offsets = time_rng.standard_normal((n_samples, trials, n_soils)) * noise.timing_jitter_s
+    sensor = sensor_rng.standard_normal((n_samples, trials, n_soils)) * noise.sensor_noise_rad
+    return NoiseDraws(
+        soil_factors=factors,
+        time_offsets_s=np.moveaxis(offsets, 0, -1),
+        sensor_noise_rad=np.moveaxis(sensor, 0, -1),
+    )
+
+
+def perturb_soils(soils: Sequence[Soil], factors: np.ndarray) -> list[list[Soil]]:
+    """Scale n, k_c and k_phi of each soil by per-trial factors (rigid soils stay as they are).
+
+    Args:
+        soils: T nominal soils.
+        factors: (R, T, 3) multipliers of (n, k_c, k_phi), > 0.
+
+    Returns:
+        R lists of T perturbed soils (same names); n is capped just below 3 (Eq. 1's domain).
+
+    Raises:
+        ConfigError: factors of the wrong shape or not positive.
+
+    """
+    soils = list(soils)
+    f = np.asarray(factors, dtype=float)
+    if f.ndim != 3 or f.shape[1:] != (len(soils), 3):
+        raise ConfigError(f"factors must have shape (R, {len(soils)}, 3), got {f.shape}")
+    if not (np.isfinite(f).all() and (f > 0).all()):
+        raise ConfigError("soil factors must be finite and > 0")
+    n = np.minimum(np.array([s.n for s in soils]) * f[..., 0], _MAX_N)
+    k_c = np.array([s.k_c for s in soils]) * f[..., 1]
+    k_phi = np.array([s.k_phi for s in soils]) * f[..., 2]
+    return [
+        [
+            soil
+            if soil.rigid
+            else replace(soil, n=float(n[r, t]), k_c=float(k_c[r, t]), k_phi=float(k_phi[r, t]))
+            for t, soil in enumerate(soils)
+        ]
+        for r in range(f.shape[0])
+    ]
+
+
+@dataclass(frozen=True)
+class NoisyTrials:
+    """R measured trials of P gaits on each of T soils.
+
+    Attributes:
+        bounce: (R, T, P, S) measured pitch, rad (zero on padding samples).
+        spectra: (R, T, P, 128) its spectra F, rad.
+        lengths: (P,) valid samples per gait.
+        soil_names: the T soil names, in order.
+        noise: the settings used.
+        draws: the random numbers used (shared by all P gaits).
+        evaluation: the noise-free `Evaluation` (with intermediates) the trials start from.
+
+    """
+
+    bounce: np.ndarray
+    spectra: np.ndarray
+    lengths: np.ndarray
+    soil_names: tuple[str, ...]
+    noise: NoiseSettings
+    draws: NoiseDraws
+    evaluation: Evaluation
+
+    @property
+    def trials(self) -> int:
+        """R, trials per soil."""
+        return int(self.spectra.shape[0])
+
+    def features(self, gait: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Spectra of one gait as a sample matrix for a classifier.
+
+        Args:
+            gait: index of the gait in the batch.
+
+        Returns:
+            (X, y): X (R * T, 128) spectra, rad, trial-major; y (R * T,) int soil index.
+
+        """
+        x = self.spectra[:, :, gait, :]
+        n_trials, n_soils = x.shape[:2]
+        labels = np.tile(np.arange(n_soils), n_trials)
+        return x.reshape(n_trials * n_soils, -1), labels
+
+
+def simulate_trials(
+    evaluator: Evaluator,
+    genomes: object,
+    noise: NoiseSettings,
+    trials: int,
+    rng: np.random.Generator,
+    evaluation: Evaluation | None = None,
+) -> NoisyTrials:
+    """Simulate R noisy trials of every gait on every soil of the evaluator, in one batch.
+
+    Pipeline (no loop over samples or gaits): the noise-free evaluation gives fingertip
+    positions and loads (Eq. 2); the soils are perturbed per trial and Eq. 1 gives the sinkage
+    of all R x T trial soils at once (`sinkage_table`); Eq. 3, 4 (`bounce.bounce`) give the
+    per-trial bounce; it is read at the jittered sample times, sensor noise is added to the
+    valid samples, and `bounce_spectrum` gives F. With `NOISE_FREE` every trial's bounce is
+    exactly the evaluator's (its spectra agree to the last bit of the transform).
+
+    Args:
+        evaluator: robot, soils (T) and settings.
+        genomes: (P, 27) or (27,) integer genomes, degrees.
+        noise: the noise settings.
+        trials: R >= 1, trials per soil.
+        rng: the run's generator; the draws come from child streams spawned from it.
+        evaluation: optional `evaluator.evaluate(genomes, keep_intermediates=True)` already
+            computed for these genomes (saves recomputing it).
+
+    Returns:
+        The `NoisyTrials`.
+
+    Raises:
+        ConfigError: bad settings, counts, or an evaluation without intermediates or of another
+            population size.
+        GaitError: malformed genomes.
+
+    """
+    if not isinstance(evaluator, Evaluator):
+        raise ConfigError(f"evaluator must be an Evaluator, got {type(evaluator).__name__}")
+    if evaluation is None:
+        evaluation = evaluator.evaluate(genomes, keep_intermediates=True)
+    elif evaluation.trajectory is None or evaluation.fingertip is None:
+        raise ConfigError("evaluation must be made with keep_intermediates=True")
+    elif len(evaluation.genomes) != len(validate_genomes(genomes)):
+        raise ConfigError(
+            f"evaluation holds {len(evaluation.genomes)} gaits but {len(validate_genomes(genomes))}"
+            " genomes were given; pass the evaluation of these genomes"
+        )
+    traj = evaluation.trajectory
+    tip, load, mask, lengths = evaluation.fingertip, evaluation.load, traj.mask, traj.lengths
+    n_pop, n_samples = mask.shape
+    soils = evaluator.soils
+    n_soils = len(soils)
+    draws = draw_noise(rng, trials, n_soils, n_samples, noise)
+    p = evaluator.robot.params
+
+    if noise.soil_variability > 0:
+        trial_soils = [s for row in perturb_soils(soils, draws.soil_factors) for s in row]
+        sinkage, _ = sinkage_table(load, p.tip_width_m, p.tip_diameter_m, trial_soils)
+        sinkage = sinkage.reshape(trials, n_soils, n_pop, n_samples)
+    else:
+        sinkage = np.broadcast_to(evaluation.sinkage, (trials, n_soils, n_pop, n_samples))
+    model = evaluator.settings.bounce_model
+    ideal = bounce(tip, sinkage, p.body_radius_m, p.body_length_m, p.tip_diameter_m, model)
+    ideal = np.where(mask, ideal, 0.0)  # (R, T, P, S)
+
+    measured = ideal
+    if noise.timing_jitter_s > 0:
+        measured = _read_at_jittered_times(
+            ideal, lengths, draws.time_offsets_s, traj.sample_rate_hz
+        )
+    if noise.sensor_noise_deg > 0:
+        measured = measured + draws.sensor_noise_rad[:, :, None, :]
+    measured = np.where(mask, measured, 0.0)
+    measured = np.ascontiguousarray(np.broadcast_to(measured, (trials, n_soils, n_pop, n_samples)))
+    spectra = bounce_spectrum(measured, lengths)
+    return NoisyTrials(
+        bounce=measured,
+        spectra=spectra,
+        lengths=lengths,
+        soil_names=evaluation.soil_names,
+        noise=noise,
+        draws=draws,
+        evaluation=evaluation,
+    )
+
+
+def _read_at_jittered_times(
+    signal: np.ndarray, lengths: np.ndarray, offsets_s: np.ndarray, rate_hz: float
+) -> np.ndarray:
+    """Linear reading of (R, T, P, S) signals at sample k + delta_k f, clipped to the cycle."""
+    n_samples = signal.shape[-1]
+    last = (np.maximum(lengths, 1) - 1)[None, None, :, None]  # (1, 1, P, 1)
+    position = np.arange(n_samples) + offsets_s[:, :, None, :] * rate_hz  # (R, T, 1, S)
+    position = np.clip(position, 0.0, last)  # (R, T, P, S)
+    lower = np.floor(position).astype(np.intp)
+    upper = np.minimum(lower + 1, last)
+    weight = position - lower
+    y_lower = np.take_along_axis(signal, lower, axis=-1)
+    y_upper = np.take_along_axis(signal, upper, axis=-1)
+    return y_lower + weight * (y_upper - y_lower)

@@ -1,0 +1,183 @@
+"""A slow, plain reference of the evaluation: one gait, one sample, one Pinocchio call at a time.
+
+This is the yardstick for the batched fast path (`Evaluator` with `collision.make_culler`): tests
+hold the two to the same objective values on seeded batches, and `scripts/bench_eval.py` times
+both in one process. Nothing here is vectorised over gaits or samples; every pose goes through
+`pin.forwardKinematics` / `pin.centerOfMass`, and culling calls `pin.computeCollisions` on the
+exact agent's geometry (forearm capsules, SRDF pairs, `enable_contact = True`) per pose.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from gaitbounce.evaluator import EvaluatorSettings
+from gaitbounce.gait import N_VIAS, joint_limits_deg
+from gaitbounce.robot import Robot
+from gaitbounce.soils import Soil, bekker_sinkage
+from gaitbounce.spectrum import N_RESAMPLE, SPECTRUM_BINS
+
+__all__ = ["NaiveEvaluator"]
+
+
+class NaiveEvaluator:
+    """Per-gait, per-sample evaluation with Pinocchio calls (the same maths as `Evaluator`).
+
+    Args:
+        robot: the robot.
+        soils: the soils, in Eq. 5 order.
+        settings: evaluator settings (default when None); the "geometric" bounce model only.
+        cull: run the exact agent with the swept check (`collision.cull_genomes` semantics).
+        step_deg: largest joint change between swept-check poses, deg (default: the fast path's
+            `collision.DEFAULT_STEP_DEG`).
+
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        soils: Sequence[Soil],
+        settings: EvaluatorSettings | None = None,
+        cull: bool = True,
+        step_deg: float | None = None,
+    ) -> None:
+        from gaitbounce.collision import DEFAULT_STEP_DEG, capsule_geometry_model
+
+        self.robot = robot
+        self.soils = tuple(soils)
+        self.settings = settings or EvaluatorSettings()
+        if self.settings.bounce_model != "geometric":
+            raise NotImplementedError("the reference implements the geometric bounce model only")
+        self.cull = cull
+        self.step_deg = DEFAULT_STEP_DEG if step_deg is None else step_deg
+        self.geometry = capsule_geometry_model(robot)
+        self.geometry_data = pin.GeometryData(self.geometry)
+        for request in self.geometry_data.collisionRequests:
+            request.enable_contact = True
+        self.data = robot.model.createData()
+        self.tip_id = robot.frame_id("left_fingertip")
+        self.lower, self.upper = joint_limits_deg(robot)
+
+    # ------------------------------------------------------------------ culling
+    def collides(self, q_deg: Sequence[float]) -> bool:
+        """Exact verdict for one pose (deg) by `pin.computeCollisions`."""
+        full = self.robot.full_configuration(np.radians(np.asarray(q_deg, dtype=float)))
+        return bool(
+            pin.computeCollisions(
+                self.robot.model, self.data, self.geometry, self.geometry_data, full, True
+            )
+        )
+
+    def cull_genome(self, genome: Sequence[int]) -> np.ndarray:
+        """Walk the vias in order; zero each delta whose pose or motion collides (IV.C)."""
+        out = np.array(genome, dtype=np.int64)
+        last = out[:3].astype(float)
+        for k in range(N_VIAS):
+            delta = out[3 + 3 * k : 6 + 3 * k].astype(float)
+            if not delta.any():
+                continue
+            target = last + delta
+            bad = bool(np.any(target < self.lower) or np.any(target > self.upper))
+            bad = bad or self.collides(target)
+            if not bad:
+                n = max(math.ceil(np.max(np.abs(delta)) / self.step_deg - 1e-9), 1)
+                for i in range(1, n):
+                    if self.collides(last + delta * (i / n)):
+                        bad = True
+                        break
+            if bad:
+                out[3 + 3 * k : 6 + 3 * k] = 0
+            else:
+                last = target
+        return out
+
+    # ------------------------------------------------------------------ evaluation
+    def samples(self, genome: np.ndarray) -> list[np.ndarray]:
+        """Joint angles (rad) at each sensor sample of one cycle at constant joint speed."""
+        s = self.settings
+        vias = np.radians(np.cumsum(np.asarray(genome, float).reshape(N_VIAS + 1, 3), axis=0))
+        durations = [
+            float(np.max(np.abs(vias[k + 1] - vias[k]))) / s.joint_speed_rad_s
+            for k in range(N_VIAS)
+        ]
+        total = sum(durations)
+        n_samples = math.floor(total * s.sample_rate_hz + 1e-9) + 1
+        out = []
+        for i in range(n_samples):
+            t = i / s.sample_rate_hz
+            start = 0.0
+            q = vias[-1]
+            for k, dur in enumerate(durations):
+                if dur > 0 and t < start + dur:
+                    q = vias[k] + (t - start) / dur * (vias[k + 1] - vias[k])
+                    break
+                start += dur
+            out.append(q)
+        return out
+
+    def evaluate_one(self, genome: Sequence[int]) -> dict[str, float]:
+        """Objective values of one genome (culled first when `cull`), as plain floats."""
+        g = self.cull_genome(genome) if self.cull else np.asarray(genome, np.int64)
+        g = np.cumsum(g.reshape(N_VIAS + 1, 3), axis=0)
+        g = np.clip(g, self.lower, self.upper)
+        g = np.concatenate([g[:1], np.diff(g, axis=0)]).ravel()
+        p = self.robot.params
+        r, length = p.body_radius_m, p.body_length_m
+        mg = p.total_mass_kg * p.gravity_m_s2
+        model, data = self.robot.model, self.data
+        qs = self.samples(g)
+        tips, alpha = [], []
+        bounce = [[] for _ in self.soils]
+        for q in qs:
+            full = self.robot.full_configuration(q)
+            pin.forwardKinematics(model, data, full)
+            pin.updateFramePlacements(model, data)
+            tip = data.oMf[self.tip_id].translation.copy()
+            com = pin.centerOfMass(model, data, full)
+            touch = bool(tip[2] < -r)
+            tips.append(tip)
+            alpha.append(touch)
+            load = min(max(0.5 * mg * (com[1] + length) / (tip[1] + length), 0.0), mg / 2)
+            for t, soil in enumerate(self.soils):
+                if not touch:
+                    bounce[t].append(0.0)
+                    continue
+                sink = float(bekker_sinkage(load, p.tip_width_m, p.tip_diameter_m, soil))
+                lever = max(length + tip[1], 1e-3)
+                bounce[t].append(math.atan(max(-r - tip[2] - sink, 0.0) / lever))
+        spectra = [_spectrum(curve) for curve in bounce]
+        disc = float(
+            np.mean([np.sum((spectra[t + 1] - spectra[t]) ** 2) for t in range(len(spectra) - 1)])
+        )
+        dist, probe, phase = 0.0, 0.0, 0.0
+        rotation = {True: 0.0, False: 0.0}
+        for k in range(1, len(qs)):
+            both = alpha[k] and alpha[k - 1]
+            dy = tips[k][1] - tips[k - 1][1]
+            if both:
+                dist -= dy
+                phase += dy
+            else:  # a contact phase (if any) ends: Eq. 7 adds its net travel squared
+                probe += phase**2
+                phase = 0.0
+            rotation[both] += float(np.sum(np.abs(qs[k] - qs[k - 1])))
+        probe += phase**2
+        s = self.settings
+        energy = 2 * (
+            s.energy_noncontact_j_per_rad * rotation[False]
+            + s.energy_contact_j_per_rad * rotation[True]
+        )
+        return {"discriminability": disc, "distance": dist, "probe": probe, "energy": energy}
+
+
+def _spectrum(curve: list[float]) -> np.ndarray:
+    """F of Eq. 5 by `np.interp` and `np.fft.rfft` (see `gaitbounce.spectrum`)."""
+    n = len(curve)
+    points = np.interp(np.arange(N_RESAMPLE) / N_RESAMPLE * (n - 1), np.arange(n), curve)
+    spectrum = np.abs(np.fft.rfft(points)[:SPECTRUM_BINS]) / N_RESAMPLE
+    spectrum[1:] *= 2.0
+    return spectrum

@@ -1,0 +1,35 @@
+"""Settings tables: build a frozen settings dataclass from a mapping such as a TOML table."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import fields
+from typing import Any, TypeVar
+
+from gaitbounce.errors import ConfigError
+
+__all__ = ["from_mapping"]
+
+T = TypeVar("T")
+
+
+def from_mapping(cls: type[T], values: object, what: str) -> T:
+    """`cls(**values)`, rejecting a non-mapping and unknown keys with the valid keys listed.
+
+    Args:
+        cls: a dataclass whose `__post_init__` validates the values.
+        values: the table, e.g. `tomllib.loads(...)["ga"]`.
+        what: the table's name in messages, e.g. "ga" or "evaluator".
+
+    Raises:
+        ConfigError: not a mapping, an unknown key, or whatever `cls` rejects.
+
+    """
+    if not isinstance(values, Mapping):
+        raise ConfigError(f"{what} settings must be a table, got {type(values).__name__}")
+    known = [f.name for f in fields(cls)]  # type: ignore[arg-type]
+    unknown = sorted(repr(key) for key in set(values) - set(known))
+    if unknown:
+        raise ConfigError(f"unknown {what} setting(s) {unknown}; valid: {known}")
+    kwargs: dict[str, Any] = dict(values)
+    return cls(**kwargs)

@@ -1,0 +1,120 @@
+"""Contact, Eq. 3 and Eq. 4 at hand-computed tip positions, and the bounce shapes of the presets."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gaitbounce.bounce import bounce, bounce_noncompliant, contact
+from gaitbounce.errors import ConfigError
+from gaitbounce.evaluator import Evaluator
+from gaitbounce.gait import Gait
+from gaitbounce.soils import default_soils, get_soil
+
+R = 0.0375  # body radius r, m
+L = 0.2032  # body length l, m
+D = 0.025  # fingertip diameter, m
+
+
+def test_contact_is_strictly_below_the_resting_ground():
+    tips = np.array([[0, 0.05, -0.0374], [0, 0.05, -0.0375], [0, 0.05, -0.0376]])
+    assert contact(tips, R).tolist() == [False, False, True]
+
+
+def test_noncompliant_bounce_matches_eq_3_by_hand():
+    # Tip 20 mm below the ground, 50 mm ahead of the front: atan(0.020 / (0.2032 + 0.050)).
+    tip = np.array([0.0, 0.050, -0.0575])
+    assert bounce_noncompliant(tip, R, L) == pytest.approx(math.atan(0.020 / 0.2532), abs=1e-15)
+    # 10 mm below, 30 mm behind the front: atan(0.010 / 0.1732) = atan(0.057737)
+    # = 0.057737 - 0.057737^3 / 3 + ... = 0.0576727 rad.
+    tip = np.array([0.0, -0.030, -0.0475])
+    assert bounce_noncompliant(tip, R, L) == pytest.approx(0.0576727, abs=1e-7)
+
+
+def test_noncompliant_bounce_is_zero_above_the_ground():
+    tip = np.array([[0.0, 0.05, -0.030], [0.0, 0.05, 0.02]])
+    assert bounce_noncompliant(tip, R, L).tolist() == [0.0, 0.0]
+
+
+def test_geometric_bounce_subtracts_the_sinkage_from_the_depth():
+    tip = np.array([[0.0, 0.050, -0.0575]])  # 20 mm deep
+    sink = np.array([[0.005], [0.030]])  # 5 mm, then deeper than the stroke
+    b = bounce(tip, sink, R, L, D, "geometric")
+    assert b.shape == (2, 1)
+    assert b[0, 0] == pytest.approx(math.atan(0.015 / 0.2532), abs=1e-15)
+    assert b[1, 0] == 0.0
+
+
+def test_paper_bounce_subtracts_s_over_d_from_the_angle_and_stops_at_zero():
+    tip = np.array([[0.0, 0.050, -0.0575]])
+    sink = np.array([[0.0005], [0.010]])  # s/D = 0.02 and 0.4 rad
+    b = bounce(tip, sink, R, L, D, "paper")
+    assert b[0, 0] == pytest.approx(math.atan(0.020 / 0.2532) - 0.02, abs=1e-15)
+    assert b[1, 0] == 0.0  # atan(0.079) - 0.4 < 0
+
+
+def test_both_models_reduce_to_eq_3_on_rigid_ground():
+    tips = np.array([[0.0, y, z] for y in (-0.05, 0.0, 0.06) for z in (-0.09, -0.05, -0.02)])
+    zero = np.zeros((1, len(tips)))
+    expected = bounce_noncompliant(tips, R, L)
+    for model in ("geometric", "paper"):
+        assert np.array_equal(bounce(tips, zero, R, L, D, model)[0], expected)
+
+
+def test_bounce_is_zero_off_the_ground_whatever_the_sinkage():
+    tip = np.array([[0.0, 0.05, -0.02]])
+    assert bounce(tip, np.array([[-0.01]]), R, L, D)[0, 0] == 0.0
+
+
+def test_unknown_bounce_model_is_rejected():
+    with pytest.raises(ConfigError, match="bounce_model"):
+        bounce(np.zeros((1, 3)), np.zeros((1, 1)), R, L, D, "linear")
+
+
+def _bounce_of(robot, gait, soils, **settings):
+    from gaitbounce.evaluator import EvaluatorSettings
+
+    ev = Evaluator(robot, soils, EvaluatorSettings(**settings)).evaluate_gait(gait)
+    n = ev.trajectory.lengths[0]
+    return ev.bounce[:, 0, :n], ev
+
+
+def test_swimming_bounce_on_the_hard_floor_is_a_flattened_bell(robot):
+    """Fig. 3: zero at both ends, a rise, a plateau in the middle, a fall."""
+    floor = get_soil("hard_floor")
+    b, ev = _bounce_of(robot, Gait.preset("swimming", robot), [floor, get_soil("dry_sand_lll")])
+    curve = b[0]
+    assert curve[0] == 0.0 and curve[-1] == 0.0
+    on = np.flatnonzero(curve > 0)
+    assert len(on) > 20  # one contact phase ...
+    assert np.all(np.diff(on) == 1)  # ... without gaps
+    peak = curve.max()
+    plateau = np.flatnonzero(curve > 0.9 * peak)
+    # The plateau holds a sizeable share of the contact phase, in its middle.
+    assert len(plateau) > 0.3 * len(on)
+    assert on[0] < plateau[0] and plateau[-1] < on[-1]
+    # The tip pulls back along a line through the back contact point, so B stays near constant.
+    assert np.ptp(curve[plateau]) < 0.1 * peak
+    # The peak equals Eq. 3 at the deepest tip, computed independently from the tip positions.
+    tip = ev.fingertip[0, : ev.trajectory.lengths[0]]
+    depth = -R - tip[:, 2]
+    assert peak == pytest.approx(np.max(np.arctan(np.maximum(depth, 0) / (L + tip[:, 1]))))
+
+
+def test_swimming_gives_six_distinct_bounce_curves_ordered_by_sinkage(robot):
+    soils = default_soils()
+    b, _ = _bounce_of(robot, Gait.preset("swimming", robot), soils)
+    peaks = b.max(axis=1)
+    # Soils are ordered by decreasing sinkage, so the bounce peak grows along the list.
+    assert np.all(np.diff(peaks) > 0)
+    for i in range(len(soils)):
+        for j in range(i):
+            assert np.max(np.abs(b[i] - b[j])) > 1e-3  # rad, visibly different curves
+
+
+def test_paper_model_flattens_snow_and_sand_to_zero_on_the_swimming_gait(robot):
+    """Why "geometric" is the default: s/D >= B_nc on the two softest soils."""
+    soils = default_soils()
+    b, _ = _bounce_of(robot, Gait.preset("swimming", robot), soils, bounce_model="paper")
+    assert np.all(b[0] == 0.0) and np.all(b[1] == 0.0)
+    assert np.all(b[2:].max(axis=1) > 0.01)

@@ -1,0 +1,192 @@
+"""The Evaluator end to end: against a per-sample Pinocchio reference, batching, presets, CLI."""
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from gaitbounce.cli import main
+from gaitbounce.errors import ConfigError, GaitError
+from gaitbounce.evaluator import Evaluator, EvaluatorSettings
+from gaitbounce.gait import Gait, random_genomes
+from gaitbounce.soils import bekker_sinkage, default_soils, get_soil
+
+
+@pytest.fixture(scope="module")
+def soils():
+    return default_soils()
+
+
+@pytest.fixture(scope="module")
+def evaluator(robot, soils):
+    return Evaluator(robot, soils)
+
+
+def _reference(robot, soils, q_samples):
+    """Objectives of one gait, one sample at a time, from Pinocchio and the paper's formulas."""
+    p = robot.params
+    model, data = robot.model, robot.data
+    tip_id = robot.frame_id("left_fingertip")
+    tips, coms = [], []
+    for q in q_samples:
+        full = robot.full_configuration(q)
+        pin.forwardKinematics(model, data, full)
+        pin.updateFramePlacements(model, data)
+        tips.append(data.oMf[tip_id].translation.copy())
+        coms.append(pin.centerOfMass(model, data, full).copy())
+    r, length, b_tip, d_tip = p.body_radius_m, p.body_length_m, p.tip_width_m, p.tip_diameter_m
+    mg = p.total_mass_kg * p.gravity_m_s2
+    alpha = [tip[2] < -r for tip in tips]
+    bounces = []
+    for soil in soils:
+        curve = []
+        for tip, com, a in zip(tips, coms, alpha, strict=True):
+            if not a:
+                curve.append(0.0)
+                continue
+            load = min(max(0.5 * mg * (com[1] + length) / (tip[1] + length), 0.0), mg / 2)
+            s = float(bekker_sinkage(load, b_tip, d_tip, soil))
+            curve.append(math.atan(max(-r - tip[2] - s, 0.0) / (length + tip[1])))
+        bounces.append(curve)
+    dist = 0.0
+    rot = {True: 0.0, False: 0.0}
+    for k in range(1, len(tips)):
+        both = alpha[k] and alpha[k - 1]
+        if both:
+            dist -= tips[k][1] - tips[k - 1][1]
+        rot[both] += float(np.sum(np.abs(q_samples[k] - q_samples[k - 1])))
+    return {
+        "bounce": np.array(bounces),
+        "distance": dist,
+        "energy": 2 * (0.1 * rot[False] + 0.4 * rot[True]),
+    }
+
+
+def test_swimming_matches_a_per_sample_pinocchio_reference(robot, soils, evaluator):
+    ev = evaluator.evaluate_gait(Gait.preset("swimming", robot))
+    n = int(ev.trajectory.lengths[0])
+    ref = _reference(robot, soils, ev.trajectory.q[0, :n])
+    np.testing.assert_allclose(ev.bounce[:, 0, :n], ref["bounce"], atol=1e-12)
+    assert ev.objectives["distance"][0] == pytest.approx(ref["distance"], abs=1e-12)
+    assert ev.objectives["energy"][0] == pytest.approx(ref["energy"], abs=1e-12)
+
+
+def test_the_swimming_gait_travels_forward(robot, evaluator):
+    values = evaluator.evaluate_gait(Gait.preset("swimming", robot)).row(0)
+    # Planted at y = +35 mm and pulled back to -35 mm: about 70 mm per cycle (the exact value
+    # depends on where the tip meets the ground along the down-stroke).
+    assert 0.050 < values["distance"] < 0.090
+    assert values["discriminability"] > 1e-3
+
+
+def test_the_probing_gait_goes_nowhere(robot, evaluator):
+    ev = evaluator.evaluate_gait(Gait.preset("probe", robot))
+    values = ev.row(0)
+    assert np.any(ev.contact[0])  # it does touch the ground ...
+    assert abs(values["distance"]) < 0.002  # ... but moves the body by less than 2 mm
+    assert values["probe"] < 1e-5  # (net travel per contact phase)^2 < (3 mm)^2
+
+
+def test_a_batch_gives_the_same_values_as_single_evaluations(robot, evaluator):
+    genomes = random_genomes(robot, 256, np.random.default_rng(7))
+    batch = evaluator.evaluate(genomes)
+    for i in range(len(genomes)):
+        single = evaluator.evaluate(genomes[i])
+        for key, value in batch.objectives.items():
+            # Same value up to rounding: BLAS may order a product's sums by batch shape.
+            assert single.objectives[key][0] == pytest.approx(value[i], rel=1e-12, abs=1e-18), key
+
+
+def test_intermediates_have_the_documented_shapes(robot, soils, evaluator):
+    genomes = random_genomes(robot, 5, np.random.default_rng(1))
+    ev = evaluator.evaluate(genomes, keep_intermediates=True)
+    s = ev.trajectory.q.shape[1]
+    assert ev.vias.shape == (5, 9, 3)
+    assert ev.fingertip.shape == (5, s, 3) and ev.contact.shape == (5, s)
+    assert ev.sinkage.shape == (len(soils), 5, s) and ev.bounce.shape == (len(soils), 5, s)
+    assert ev.spectra.shape == (len(soils), 5, 128)
+    assert np.all(np.isfinite(ev.bounce)) and np.all(ev.bounce >= 0)
+    assert ev.soil_names == tuple(soil.name for soil in soils)
+    # Off-contact and padding samples carry no load and no bounce.
+    assert np.all(ev.load[~ev.contact] == 0.0)
+    assert np.all(ev.bounce[:, ~ev.trajectory.mask] == 0.0)
+
+
+def test_the_cull_hook_runs_before_fitness(robot, evaluator, soils):
+    swim = Gait.preset("swimming", robot).genome
+    still = swim.copy()
+    still[3:] = 0  # culling every via leaves the start pose: no motion, no energy
+    culling = Evaluator(robot, soils, cull=lambda g: np.tile(still, (len(g), 1)))
+    ev = culling.evaluate(swim)
+    assert np.array_equal(ev.genomes[0], still)
+    assert ev.objectives["energy"][0] == 0.0 and ev.objectives["distance"][0] == 0.0
+
+
+def test_a_cull_hook_of_the_wrong_shape_is_an_error(robot, soils):
+    bad = Evaluator(robot, soils, cull=lambda g: g[:, :3])
+    with pytest.raises(GaitError):
+        bad.evaluate(Gait.preset("swimming", robot).genome)
+
+
+def test_vias_beyond_the_joint_limits_are_clipped(robot, evaluator):
+    g = np.zeros(27, np.int64)
+    g[:3] = (0, 120, 0)
+    g[3:6] = (0, 15, 0)
+    g[6:9] = (0, 15, 0)  # 150 deg > the 135 deg shoulder-pitch limit
+    out = evaluator.evaluate(g).genomes[0]
+    assert np.cumsum(out.reshape(9, 3), axis=0)[:, 1].max() == 135
+
+
+def test_doubling_the_sample_rate_keeps_distance_and_bounce_peaks(robot, soils):
+    swim = Gait.preset("swimming", robot)
+    base = Evaluator(robot, soils).evaluate_gait(swim)
+    fine = Evaluator(robot, soils, EvaluatorSettings(sample_rate_hz=100.0)).evaluate_gait(swim)
+    assert fine.trajectory.lengths[0] == pytest.approx(2 * base.trajectory.lengths[0], abs=2)
+    assert fine.row(0)["distance"] == pytest.approx(base.row(0)["distance"], abs=1e-3)
+    np.testing.assert_allclose(fine.bounce.max(axis=2), base.bounce.max(axis=2), atol=2e-3)
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"sample_rate_hz": 0}, "sample_rate_hz"),
+        ({"joint_speed_rad_s": -1.0}, "joint_speed_rad_s"),
+        ({"joint_speed_rad_s": "fast"}, "joint_speed_rad_s"),
+        ({"bounce_model": "spring"}, "bounce_model"),
+        ({"sample_rte_hz": 50}, "unknown evaluator setting"),
+    ],
+)
+def test_bad_settings_name_the_field(values, message):
+    with pytest.raises(ConfigError, match=message):
+        EvaluatorSettings.from_mapping(values)
+
+
+def test_one_soil_is_not_enough(robot):
+    with pytest.raises(ConfigError, match="at least two"):
+        Evaluator(robot, [get_soil("dry_sand_lll")])
+
+
+def test_cli_evaluate_prints_the_four_objectives_and_writes_plots(tmp_path, capsys):
+    assert main(["evaluate", "swimming", "--plot", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    for label in ("Eq. 5", "Eq. 6", "Eq. 7", "Eq. 8"):
+        assert label in out
+    assert "Snow (Sweden)" in out and "North Gower" in out
+    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert pngs == ["swimming_bounce.png", "swimming_spectra.png", "swimming_tip_path.png"]
+    assert all((tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for name in pngs)
+
+
+def test_cli_evaluate_reports_a_bad_gait_file_in_one_line(tmp_path):
+    bad = tmp_path / "gait.json"
+    bad.write_text('{"genome": [1, 2, 3]}')
+    run = subprocess.run(
+        [sys.executable, "-m", "gaitbounce", "evaluate", str(bad)],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 1
+    assert run.stderr.startswith("error: ") and "Traceback" not in run.stderr

@@ -1,0 +1,50 @@
+"""The batched fast path (Evaluator + culling, parallel chunks) against the naive reference."""
+
+import numpy as np
+import pytest
+
+from gaitbounce.collision import make_culler
+from gaitbounce.errors import ConfigError
+from gaitbounce.evaluator import Evaluator
+from gaitbounce.gait import Gait, random_genomes
+from gaitbounce.parallel import ParallelEvaluator
+from gaitbounce.reference import NaiveEvaluator
+from gaitbounce.soils import default_soils
+
+
+@pytest.fixture(scope="module")
+def setup(robot):
+    soils = default_soils()
+    genomes = random_genomes(robot, 40, np.random.default_rng(11))
+    genomes = np.vstack([genomes, Gait.preset("swimming", robot).genome])
+    return soils, genomes
+
+
+def test_fast_path_matches_the_naive_pinocchio_loop_gait_by_gait(robot, setup):
+    soils, genomes = setup
+    fast = Evaluator(robot, soils, cull=make_culler(robot)).evaluate(genomes)
+    naive = NaiveEvaluator(robot, soils)
+    culled = np.array([naive.cull_genome(g) for g in genomes])
+    assert np.array_equal(fast.genomes, culled)
+    assert (culled != genomes).any()  # the batch does exercise culling
+    for i, genome in enumerate(genomes):
+        expected = naive.evaluate_one(genome)
+        for key, value in expected.items():
+            assert fast.objectives[key][i] == pytest.approx(value, rel=1e-9, abs=1e-15), (i, key)
+
+
+def test_parallel_chunks_give_identical_values_in_population_order(robot, setup):
+    soils, genomes = setup
+    evaluator = Evaluator(robot, soils)
+    whole = evaluator.evaluate(genomes)
+    with ParallelEvaluator(evaluator, workers=2, min_chunk=4) as parallel:
+        split = parallel.evaluate(genomes)
+    assert np.array_equal(split.genomes, whole.genomes)
+    for key, value in whole.objectives.items():
+        np.testing.assert_allclose(split.objectives[key], value, rtol=1e-12, atol=1e-18)
+
+
+@pytest.mark.parametrize("workers", [0, -1, 2.5, True, 10_000])
+def test_parallel_rejects_a_bad_worker_count(robot, setup, workers):
+    with pytest.raises(ConfigError, match="workers"):
+        ParallelEvaluator(Evaluator(robot, setup[0]), workers=workers)

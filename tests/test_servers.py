@@ -1,0 +1,233 @@
+"""The meshcat server is reachable on 127.0.0.1 only, and its process ends with the command.
+
+Reachability is tested by connecting, not by reading the bind address: for both of the server's
+ports (ZMQ commands and the HTTP/websocket page) a TCP connection to 127.0.0.1:PORT must be
+accepted, and one to the same port on every other local address of the machine (its eth0
+address, say) must be refused. A control makes the refusal meaningful: a plain socket bound to
+0.0.0.0 (or ::) on this machine accepts connections on those same addresses, so the refusal
+comes from the server's bind, not from a firewall or a dead interface. Addresses that fail the
+control are not used; when none is left the tests skip and say so.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ipaddress
+import itertools
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from gaitbounce.viewer import serve_loopback
+
+pytestmark = pytest.mark.skipif(
+    not sys.platform.startswith("linux"), reason="reads /proc to find addresses and processes"
+)
+
+
+def _candidate_addresses() -> list[tuple[int, str]]:
+    """Local non-loopback addresses as (family, address): the kernel's own tables."""
+    found: set[tuple[int, str]] = set()
+    trie = Path("/proc/net/fib_trie")
+    if trie.exists():  # IPv4: "|-- A.B.C.D" followed by "/32 host LOCAL"
+        lines = trie.read_text().splitlines()
+        for prev, line in itertools.pairwise(lines):
+            match = re.search(r"\|-- (\d+\.\d+\.\d+\.\d+)$", prev)
+            if match and "/32 host LOCAL" in line:
+                found.add((socket.AF_INET, match.group(1)))
+    inet6 = Path("/proc/net/if_inet6")
+    if inet6.exists() and socket.has_ipv6:  # IPv6: hex address, ..., scope (0 = global)
+        for line in inet6.read_text().splitlines():
+            fields = line.split()
+            if fields[3] == "00":
+                found.add((socket.AF_INET6, str(ipaddress.IPv6Address(bytes.fromhex(fields[0])))))
+    try:  # the address a route out of the machine would use (no packet is sent)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.connect(("192.0.2.1", 9))
+            found.add((socket.AF_INET, probe.getsockname()[0]))
+    except OSError:
+        pass
+    return sorted(
+        (family, addr) for family, addr in found if not ipaddress.ip_address(addr).is_loopback
+    )
+
+
+def _connects(family: int, address: str, port: int) -> bool:
+    """True when a TCP connection to address:port is accepted (refused or unreachable: False)."""
+    with socket.socket(family, socket.SOCK_STREAM) as sock:
+        sock.settimeout(2.0)
+        try:
+            sock.connect((address, port))
+        except OSError:
+            return False
+        return True
+
+
+@pytest.fixture(scope="module")
+def other_addresses() -> list[tuple[int, str]]:
+    """Non-loopback local addresses on which a wildcard-bound socket is reachable."""
+    usable, tried = [], _candidate_addresses()
+    for family, address in tried:
+        with socket.socket(family, socket.SOCK_STREAM) as listener:
+            if family == socket.AF_INET6:
+                listener.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)
+            listener.bind(("0.0.0.0" if family == socket.AF_INET else "::", 0))
+            listener.listen(1)
+            if _connects(family, address, listener.getsockname()[1]):
+                usable.append((family, address))
+    if not any(family == socket.AF_INET for family, _ in usable):
+        pytest.skip(
+            "no non-loopback local IPv4 address that accepts local connections (candidates "
+            f"from /proc/net/fib_trie and the default route: {tried or 'none'}); the "
+            "loopback-only check needs one, e.g. an eth0 address"
+        )
+    return usable
+
+
+def _listening(pid: int) -> set[tuple[str, int]]:
+    """(hex local address, port) of the TCP sockets process `pid` listens on (/proc)."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] == "0A" and fields[9] in inodes:  # 0A = LISTEN
+                address, port = fields[1].split(":")
+                found.add((address, int(port, 16)))
+    return found
+
+
+def _descendants(pid: int) -> set[int]:
+    """Process ids of every descendant of `pid` (/proc/*/stat parent links)."""
+    parents: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            parents[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {child for child, parent in parents.items() if parent in frontier} - found
+        found |= frontier
+    return found
+
+
+def _gone(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except (FileNotFoundError, ProcessLookupError):
+        return True
+
+
+def _wait_gone(pids, timeout_s: float = 10.0) -> set[int]:
+    """The processes of `pids` still alive after up to `timeout_s` seconds."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = {pid for pid in pids if not _gone(pid)}
+        if not left or time.monotonic() >= deadline:
+            return left
+        time.sleep(0.05)
+
+
+def _check_loopback_only(ports, others) -> None:
+    for port in ports:
+        assert _connects(socket.AF_INET, "127.0.0.1", port), f"127.0.0.1:{port} refused"
+        for family, address in others:
+            assert not _connects(family, address, port), f"reachable on {address}:{port}"
+
+
+def test_serve_loopback_accepts_127_0_0_1_only_and_ends_on_close(other_addresses):
+    with serve_loopback() as server:
+        zmq_port = int(re.fullmatch(r"tcp://127\.0\.0\.1:(\d+)", server.zmq_url).group(1))
+        web = re.fullmatch(r"http://127\.0\.0\.1:(\d+)/static/", server.web_url)
+        web_port = int(web.group(1))
+        pid = server.pid
+        assert {port for _, port in _listening(pid)} == {zmq_port, web_port}
+        _check_loopback_only((zmq_port, web_port), other_addresses)
+        with urllib.request.urlopen(server.web_url, timeout=10) as page:  # it is meshcat
+            assert page.status == 200 and b"meshcat" in page.read().lower()
+    assert server.process.returncode is not None and _gone(pid)
+    assert not _connects(socket.AF_INET, "127.0.0.1", web_port)
+    assert not _connects(socket.AF_INET, "127.0.0.1", zmq_port)
+
+
+def _start_view(*extra: str) -> tuple[subprocess.Popen, int]:
+    """`gaitbounce view swimming` in a child process; returns it and its server's pid."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gaitbounce", "view", "swimming", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        match = re.search(
+            r"meshcat viewer: http://127\.0\.0\.1:\d+/static/ +\(server pid (\d+)", line
+        )
+        if match:
+            return proc, int(match.group(1))
+        if not line and proc.poll() is not None:
+            raise AssertionError(f"view ended early: {proc.stderr.read()}")
+    proc.kill()
+    raise AssertionError("view did not report its server")
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.kill()
+    proc.communicate(timeout=30)
+
+
+@pytest.mark.parametrize("how", ["SIGINT", "SIGKILL"])
+def test_view_server_is_loopback_only_and_ends_with_the_command(other_addresses, how):
+    """SIGINT is a Ctrl-C; SIGKILL leaves the command no chance to clean up (regression: the
+    server, in its own session, used to outlive a killed command and hold its ports)."""
+    proc, server_pid = _start_view()
+    try:
+        children = _descendants(proc.pid)
+        assert server_pid in children
+        listening = _listening(server_pid)
+        assert {address for address, _ in listening} == {"0100007F"} and len(listening) == 2
+        ports = sorted(port for _, port in listening)
+        _check_loopback_only(ports, other_addresses)
+        proc.send_signal(getattr(signal, how))
+        code = proc.wait(timeout=30)
+        assert code == (0 if how == "SIGINT" else -signal.SIGKILL)
+        assert _wait_gone(children) == set(), "processes outlived the command"
+        for port in ports:
+            assert not _connects(socket.AF_INET, "127.0.0.1", port)
+    finally:
+        _stop(proc)
+        for pid in _wait_gone([server_pid], 0.0):  # a failed check: do not leave it running
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGTERM)
+
+
+def test_view_once_leaves_no_process_behind():
+    proc, server_pid = _start_view("--once", "--speed", "20")
+    try:
+        children = _descendants(proc.pid)
+        assert server_pid in children
+        assert proc.wait(timeout=60) == 0
+        assert "played 184 frames" in proc.stdout.read()
+        assert _wait_gone(children, 5.0) == set()
+    finally:
+        _stop(proc)
