@@ -19,7 +19,7 @@ from collections import Counter
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-TARGETS = ("urdf", "gait", "soils", "settings", "evaluate", "cli")
+TARGETS = ("urdf", "gait", "soils", "settings", "config", "evaluate", "cli")
 
 
 def run_target(name: str, cases: int, seed: int) -> dict[str, object]:
@@ -42,6 +42,7 @@ def run_target(name: str, cases: int, seed: int) -> dict[str, object]:
             "gait": (ft.gait_documents(), lambda x: ft.check_gait_document(x, folder, robot)),
             "soils": (ft.soil_files(), lambda x: ft.check_soil_file(*x, folder)),
             "settings": (ft.settings_mappings, ft.check_settings),
+            "config": (ft.config_files(), lambda x: ft.check_config_file(x, folder)),
             "evaluate": (
                 ft.evaluation_inputs(),
                 lambda x: ft.check_evaluation(*x, robot, soils),

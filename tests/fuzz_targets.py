@@ -26,8 +26,11 @@ from hypothesis import strategies as st
 from gaitbounce import cli
 from gaitbounce.errors import GaitbounceError
 from gaitbounce.evaluator import Evaluator, EvaluatorSettings
+from gaitbounce.ga import GASettings
 from gaitbounce.gait import GENOME_LENGTH, Gait, resolve_gait
+from gaitbounce.objectives import OBJECTIVE_KEYS
 from gaitbounce.robot import Robot, default_urdf_path
+from gaitbounce.runner import EVOLVE_OBJECTIVES, resolve_config
 from gaitbounce.soils import Soil, load_soils, sinkage_table
 
 COUNTS: Counter[str] = Counter()
@@ -354,6 +357,79 @@ def check_settings(values: object) -> str:
     assert all(isinstance(v, float) for v in numbers)
     assert_finite(numbers, "settings")
     return "settings"
+
+
+# ------------------------------------------------------------------------------ run config
+_CONFIG_KEYS = (
+    "objective",
+    "soils",
+    "population",
+    "generations",
+    "seed",
+    "max_evaluations",
+    "stall_generations",
+    "checkpoint_every",
+    "cull",
+    "cull_swept",
+)
+_GA_KEYS = [f.name for f in fields(GASettings)]
+_config_values = st.one_of(
+    st.integers(-(2**65), 2**65),
+    st.integers(0, 200),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.booleans(),
+    st.text(max_size=12),
+    st.sampled_from(("disc+distance", "pareto", "robust", "exact", "none", "paper", "uniform")),
+)
+
+
+def _toml_item(value: object) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_item(v) for v in value) + "]"
+    return _toml_value(value)
+
+
+@st.composite
+def config_files(draw: st.DrawFn) -> bytes:
+    """An `evolve --config` TOML file: known and unknown keys with hostile values, the [ga],
+    [evaluator] and [weights] tables, soil lists, truncated text or raw bytes."""
+    kind = draw(st.integers(0, 9))
+    if kind == 0:
+        return draw(st.binary(max_size=300))
+    lines = []
+    keys = st.sampled_from(_CONFIG_KEYS) | st.text("abcdefgh_", min_size=1, max_size=8)
+    for key in draw(st.lists(keys, max_size=6, unique=True)):
+        value = draw(
+            _config_values | st.lists(st.sampled_from(("snow_sweden", "dry_sand_lll", "mud")))
+        )
+        lines.append(f"{key} = {_toml_item(value)}")
+    for table, known in (("ga", _GA_KEYS), ("evaluator", _KNOWN), ("weights", OBJECTIVE_KEYS)):
+        if draw(st.booleans()):
+            lines.append(f"[{table}]")
+            names = st.sampled_from(list(known)) | st.text("xyz_", min_size=1, max_size=5)
+            for key in draw(st.lists(names, max_size=4, unique=True)):
+                lines.append(f"{key} = {_toml_item(draw(_config_values))}")
+    text = "\n".join(lines)
+    if kind == 1:
+        text = text[: draw(st.integers(0, len(text)))]
+    return text.encode("utf-8", "surrogatepass")
+
+
+def check_config_file(data: bytes, folder: Path) -> str:
+    """`resolve_config` on the file: a `RunConfig` with sane values, or a package error."""
+    COUNTS["config"] += 1
+    path = folder / "config.toml"
+    path.write_bytes(data)
+    try:
+        config = resolve_config(path)
+    except Exception as err:
+        expect_package_error(err)
+        return "error"
+    assert config.objective in EVOLVE_OBJECTIVES
+    assert config.generations >= 0 and config.ga.population >= 4
+    assert_finite([v for v in astuple(config.evaluator) if isinstance(v, float)], "evaluator")
+    assert_finite(list(config.weights.values()), "weights")
+    return "config"
 
 
 # ------------------------------------------------------------------------------ evaluation

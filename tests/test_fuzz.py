@@ -96,6 +96,18 @@ def test_settings_mappings_build_finite_settings_or_raise_a_config_error():
     assert {"settings", "error"} <= set(outcomes)
 
 
+def test_config_files_resolve_to_a_run_config_or_raise_a_config_error(folder):
+    outcomes = []
+
+    @fast(200)
+    @given(ft.config_files())
+    def run(data):
+        outcomes.append(ft.check_config_file(data, folder))
+
+    run()
+    assert {"config", "error"} <= set(outcomes)
+
+
 def test_evaluating_hostile_genomes_gives_finite_objectives_or_a_package_error(robot, soils):
     outcomes = []
 

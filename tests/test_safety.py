@@ -439,3 +439,21 @@ def test_a_crawling_joint_speed_is_a_limit_error_not_a_memory_error(robot, soils
     settings = EvaluatorSettings(joint_speed_rad_s=1e-9)
     with pytest.raises(ConfigError, match="MAX_SAMPLES_PER_GAIT"):
         Evaluator(robot, soils, settings).evaluate(Gait.preset("swimming").genome)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("objective = []", "objective must be one of"),  # was TypeError: unhashable list
+        ("ga = 1", r"\[ga\] must be a table"),  # was TypeError: int is not iterable
+        ("evaluator = 'fast'", r"\[evaluator\] must be a table"),
+        ("weights = [1, 2]", r"\[weights\] must be a table"),
+    ],
+)
+def test_evolve_config_values_of_the_wrong_type_raise_config_errors(tmp_path, text, message):
+    from gaitbounce.runner import resolve_config
+
+    path = tmp_path / "config.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=message):
+        resolve_config(path)

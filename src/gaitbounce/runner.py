@@ -249,7 +249,7 @@ class RunConfig:
     evaluator: EvaluatorSettings = field(default_factory=EvaluatorSettings)
 
     def __post_init__(self) -> None:
-        if self.objective not in EVOLVE_OBJECTIVES:
+        if not isinstance(self.objective, str) or self.objective not in EVOLVE_OBJECTIVES:
             raise ConfigError(
                 f"objective must be one of {', '.join(EVOLVE_OBJECTIVES)}, got {self.objective!r}"
             )
@@ -340,6 +340,9 @@ class RunConfig:
         if unknown:
             raise ConfigError(f"{where}: unknown key(s) {unknown}; valid: {known}")
         values = {k: v for k, v in data.items() if k not in ("population", "ga", "evaluator")}
+        for table in ("ga", "evaluator", "weights"):
+            if table in data and not isinstance(data[table], Mapping):
+                raise ConfigError(f"{where}: [{table}] must be a table, got {data[table]!r}")
         ga_table = dict(data.get("ga") or {})
         if "population" in ga_table:
             raise ConfigError(f"{where}: set population at the top level, not in [ga]")
