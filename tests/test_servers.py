@@ -129,9 +129,20 @@ def _descendants(pid: int) -> set[int]:
     return found
 
 
+def _state(stat_path: Path) -> str:
+    return stat_path.read_text().rsplit(")", 1)[1].split()[0]
+
+
 def _gone(pid: int) -> bool:
+    """True when the process has exited: no /proc entry, or every one of its threads a zombie.
+
+    A thread-group leader can show "Z" while its other threads still run and hold its sockets,
+    so the leader's state alone is not enough.
+    """
     try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+        if _state(Path(f"/proc/{pid}/stat")) != "Z":
+            return False
+        return all(_state(task / "stat") == "Z" for task in Path(f"/proc/{pid}/task").iterdir())
     except (FileNotFoundError, ProcessLookupError):
         return True
 

@@ -607,13 +607,15 @@ def sample_trajectory(
         # Segment of each sample: how many segment ends lie at or before t (broadcast, no loop).
         index = np.sum(time[None, :, None] >= ends[:, None, :], axis=2)
         index = np.minimum(index, delta.shape[1] - 1)  # (P, S); t >= T stays on the last one
-        starts = ends - seg
-        t0 = np.take_along_axis(starts, index, axis=1)
-        dur = np.take_along_axis(seg, index, axis=1)
+        # Flat row indices into the (P * (V-1)) segments: plain fancy indexing is cheaper than
+        # take_along_axis, with the same values.
+        flat = np.arange(n_pop)[:, None] * delta.shape[1] + index
+        t0 = (ends - seg).ravel()[flat]
+        dur = seg.ravel()[flat]
         frac = np.clip((time[None, :] - t0) / np.where(dur > 0, dur, 1.0), 0.0, 1.0)
         frac = np.where(dur > 0, frac, 1.0)
-        base = np.take_along_axis(vias[:, :-1], index[..., None], axis=1)
-        step = np.take_along_axis(delta, index[..., None], axis=1)
+        base = vias[:, :-1].reshape(-1, 3)[flat]
+        step = delta.reshape(-1, 3)[flat]
         q = base + frac[..., None] * step
     mask = np.arange(n_samples)[None, :] < lengths[:, None]
     return Trajectory(

@@ -38,7 +38,7 @@ def _evaluate_chunk(genomes: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarr
 
 
 class ParallelEvaluator:
-    """`Evaluator.evaluate` over `workers` forked processes, same values, population order kept.
+    """`Evaluator.evaluate` over `workers` processes (this one and workers - 1 forked helpers).
 
     Args:
         evaluator: the evaluator to copy into each worker (its cull function included).
@@ -60,9 +60,9 @@ class ParallelEvaluator:
         self.workers = workers
         self.min_chunk = min_chunk
         self._pool: ProcessPoolExecutor | None = None
-        if workers > 1:
+        if workers > 1:  # this process evaluates one chunk itself, workers - 1 forked helpers
             self._pool = ProcessPoolExecutor(
-                max_workers=workers,
+                max_workers=workers - 1,
                 mp_context=multiprocessing.get_context("fork"),
                 initializer=_init_worker,
                 initargs=(evaluator,),
@@ -74,7 +74,9 @@ class ParallelEvaluator:
         if self._pool is None or len(g) < self.workers * self.min_chunk:
             return self.evaluator.evaluate(g)
         chunks = np.array_split(g, self.workers)
-        parts = list(self._pool.map(_evaluate_chunk, chunks))
+        futures = [self._pool.submit(_evaluate_chunk, chunk) for chunk in chunks[1:]]
+        own = self.evaluator.evaluate(chunks[0])
+        parts = [(own.genomes, own.objectives)] + [future.result() for future in futures]
         objectives = {key: np.concatenate([part[1][key] for part in parts]) for key in parts[0][1]}
         return Evaluation(
             objectives=objectives,
