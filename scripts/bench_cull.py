@@ -1,13 +1,13 @@
 """Benchmark collision culling of paper-initialised gaits (section IV.A start + IV.C culling).
 
-Culls `--n` random gaits (`gait.random_genomes`) with the exact agent, poses and swept motions, on
-one core, and runs a naive reference on a smaller set in the same process: a Python loop over
-gaits and vias that sends every pose (via and swept sample) through Pinocchio's per-pose
-`computeCollisions` on the same capsule geometry model, without the numpy bound. Prints one
-JSON object: timings (CPU seconds of this process: `time.process_time`), per-gait and per-pose
-figures, how many swept samples the swept bound skipped, the ratio, and whether both paths gave
-the same culled genomes on the reference set. Run it pinned to one core
-(`taskset -c 0 python scripts/bench_cull.py`).
+Culls `--n` random gaits (`gait.random_genomes`) with the exact agent, poses and swept motions,
+on one core, and runs the naive reference (`gaitbounce.reference.NaiveEvaluator.cull_genome`) on
+a smaller set in the same process: a Python loop over gaits and vias that sends every pose (via
+and swept sample) through Pinocchio's per-pose `computeCollisions` on the same capsule geometry
+model, without the numpy bound. Prints one JSON object: timings (CPU seconds of this process:
+`time.process_time`), per-gait and per-pose figures, how many swept samples the swept bound
+skipped, the ratio, and whether both paths gave the same culled genomes on the reference set.
+Run it pinned to one core (`taskset -c 0 python scripts/bench_cull.py`).
 
 Usage: python scripts/bench_cull.py [--n 1024] [--reference 128] [--seed 0] [--repeat 3]
 """
@@ -28,41 +28,10 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 from gaitbounce import collision  # noqa: E402
-from gaitbounce.gait import N_VIAS, joint_limits_deg, random_genomes  # noqa: E402
+from gaitbounce.gait import random_genomes  # noqa: E402
+from gaitbounce.reference import NaiveEvaluator  # noqa: E402
 from gaitbounce.robot import Robot  # noqa: E402
-
-
-def naive_cull(robot: Robot, genomes: np.ndarray, step_deg: float) -> np.ndarray:
-    """Reference culling: a Python loop over gaits, vias and swept samples, one Pinocchio
-    `computeCollisions` call (contacts enabled) per pose, no numpy bound."""
-    checker = collision.exact_checker(robot)
-    geom = checker.geometry_model
-    gdata = geom.createData()
-    for request in gdata.collisionRequests:
-        request.enable_contact = True
-    data = robot.model.createData()
-    lower, upper = joint_limits_deg(robot)
-
-    def hit(q_deg: np.ndarray) -> bool:
-        full = robot.full_configuration(np.radians(q_deg))
-        return pin.computeCollisions(robot.model, data, geom, gdata, full, True)
-
-    out = genomes.copy()
-    for g in out:
-        last = g[:3].astype(float)
-        for k in range(N_VIAS):
-            delta = g[3 + 3 * k : 6 + 3 * k]
-            if not delta.any():
-                continue
-            cand = last + delta
-            n = max(int(np.ceil(np.abs(delta).max() / step_deg - 1e-9)), 1)
-            bad = bool(np.any(cand < lower) or np.any(cand > upper)) or hit(cand)
-            bad = bad or any(hit(last + (i / n) * delta) for i in range(1, n))
-            if bad:
-                g[3 + 3 * k : 6 + 3 * k] = 0
-            else:
-                last = cand
-    return out
+from gaitbounce.soils import default_soils  # noqa: E402
 
 
 def main() -> int:
@@ -91,11 +60,12 @@ def main() -> int:
     step = collision.DEFAULT_STEP_DEG
     fast = collision.cull_genomes(robot, ref, swept=True)
     fast_s = min(_timed(lambda: collision.cull_genomes(robot, ref, swept=True)) for _ in range(3))
+    reference = NaiveEvaluator(robot, default_soils(), step_deg=step)
     start = time.process_time()
-    naive = naive_cull(robot, ref, step)
+    naive = np.array([reference.cull_genome(g) for g in ref])
     naive_s = time.process_time() - start
 
-    agent = _agent_timings(robot, genomes, step)
+    agent = _agent_timings(robot, reference, genomes, step)
 
     report = {
         "gaits": args.n,
@@ -127,7 +97,9 @@ def main() -> int:
     return 0
 
 
-def _agent_timings(robot: Robot, genomes: np.ndarray, step: float) -> dict[str, float]:
+def _agent_timings(
+    robot: Robot, reference: NaiveEvaluator, genomes: np.ndarray, step: float
+) -> dict[str, float]:
     """The exact agent alone on the via poses and swept samples of the gaits as encoded, us/pose:
     numpy bound + Pinocchio pool (the default), the pool without the bound, direct per-pair Coal
     calls after the bound, and a per-pose `computeCollisions` loop (on the first 10,000)."""
@@ -136,16 +108,13 @@ def _agent_timings(robot: Robot, genomes: np.ndarray, step: float) -> dict[str, 
     samples, _ = collision.swept_poses(start.astype(float), end.astype(float), step)
     q = np.radians(np.concatenate([poses.reshape(-1, 3), samples]).astype(float))
     checker = collision.exact_checker(robot)
-    geom = checker.geometry_model
-    gdata = geom.createData()
-    for request in gdata.collisionRequests:
-        request.enable_contact = True
-    data = robot.model.createData()
     head = checker.full_configurations(q[:10_000])
+    model, data = robot.model, reference.data
+    geom, gdata = reference.geometry, reference.geometry_data  # contacts enabled
 
     def loop() -> None:
         for k in range(head.shape[1]):
-            pin.computeCollisions(robot.model, data, geom, gdata, head[:, k], True)
+            pin.computeCollisions(model, data, geom, gdata, head[:, k], True)
 
     n = len(q)
     return {

@@ -27,6 +27,7 @@ from pathlib import Path
 import pytest
 
 from gaitbounce.viewer import serve_loopback
+from tests.procfs import listening_sockets
 
 pytestmark = pytest.mark.skipif(
     not sys.platform.startswith("linux"), reason="reads /proc to find addresses and processes"
@@ -92,26 +93,6 @@ def other_addresses() -> list[tuple[int, str]]:
     return usable
 
 
-def _listening(pid: int) -> set[tuple[str, int]]:
-    """(hex local address, port) of the TCP sockets process `pid` listens on (/proc)."""
-    inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        try:
-            target = os.readlink(fd)
-        except OSError:
-            continue
-        if target.startswith("socket:["):
-            inodes.add(target[8:-1])
-    found = set()
-    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
-        for line in Path(table).read_text().splitlines()[1:]:
-            fields = line.split()
-            if fields[3] == "0A" and fields[9] in inodes:  # 0A = LISTEN
-                address, port = fields[1].split(":")
-                found.add((address, int(port, 16)))
-    return found
-
-
 def _descendants(pid: int) -> set[int]:
     """Process ids of every descendant of `pid` (/proc/*/stat parent links)."""
     parents: dict[int, int] = {}
@@ -170,7 +151,7 @@ def test_serve_loopback_accepts_127_0_0_1_only_and_ends_on_close(other_addresses
         web = re.fullmatch(r"http://127\.0\.0\.1:(\d+)/static/", server.web_url)
         web_port = int(web.group(1))
         pid = server.pid
-        assert {port for _, port in _listening(pid)} == {zmq_port, web_port}
+        assert {port for _, port in listening_sockets(pid)} == {zmq_port, web_port}
         _check_loopback_only((zmq_port, web_port), other_addresses)
         with urllib.request.urlopen(server.web_url, timeout=10) as page:  # it is meshcat
             assert page.status == 200 and b"meshcat" in page.read().lower()
@@ -215,7 +196,7 @@ def test_view_server_is_loopback_only_and_ends_with_the_command(other_addresses,
     try:
         children = _descendants(proc.pid)
         assert server_pid in children
-        listening = _listening(server_pid)
+        listening = listening_sockets(server_pid)
         assert {address for address, _ in listening} == {"0100007F"} and len(listening) == 2
         ports = sorted(port for _, port in listening)
         _check_loopback_only(ports, other_addresses)

@@ -31,6 +31,7 @@ from gaitbounce.viewer import (
     pitch_transform,
     soil_color,
 )
+from tests.procfs import listening_sockets
 
 pytestmark = pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated")
 
@@ -311,20 +312,6 @@ def test_browser_draws_the_robot_and_the_stroke_moves_it(swimming_html, tmp_path
 
 
 # ----------------------------------------------------------------------------- server
-def _listening_addresses(pid: int) -> set[str]:
-    """Local addresses of the TCP sockets process `pid` listens on (Linux /proc)."""
-    inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        target = os.readlink(fd)
-        if target.startswith("socket:["):
-            inodes.add(target[8:-1])
-    found = set()
-    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
-        for line in Path(table).read_text().splitlines()[1:]:
-            fields = line.split()
-            if fields[3] == "0A" and fields[9] in inodes:  # 0A = LISTEN
-                found.add(fields[1].split(":")[0])
-    return found
 
 
 def _gone(pid: int) -> bool:
@@ -369,7 +356,7 @@ def test_ctrl_c_stops_the_viewer_and_its_server():
         assert match is not None
         url, pid = match.group(1), int(match.group(2))
         # both sockets (ZMQ commands, HTTP/websocket page) listen on 127.0.0.1 only
-        assert _listening_addresses(pid) == {"0100007F"}
+        assert {address for address, _ in listening_sockets(pid)} == {"0100007F"}
         assert url.startswith("http://127.0.0.1:")
         time.sleep(0.5)  # mid-loop
         proc.send_signal(signal.SIGINT)

@@ -1,4 +1,4 @@
-"""Limb/terrain interaction model: contact, fingertip load (Eq. 2) and gait bounce (Eq. 3, 4).
+"""Limb/terrain interaction model: ground contact and gait bounce (Eq. 3, 4; load: robot.py).
 
 The gait bounce B is the body's pitch, rad, while the fingertips push it up off the ground.
 Every function works on whole batches (population x samples, and soils in front for B).
@@ -37,7 +37,6 @@ __all__ = [
     "bounce_noncompliant",
     "contact",
     "depth_below_ground",
-    "fingertip_load",
 ]
 
 BOUNCE_MODELS = ("geometric", "paper")
@@ -58,21 +57,6 @@ def contact(tip_m: np.ndarray, body_radius_m: float) -> np.ndarray:
 
     """
     return np.asarray(tip_m)[..., 2] < -body_radius_m
-
-
-def fingertip_load(robot: object, tip_m: np.ndarray, com_m: np.ndarray) -> np.ndarray:
-    """Static load on each fingertip, N (Eq. 2 as a moment balance about the back contact).
-
-    Args:
-        robot: a `Robot` (its `load_from_points` implements Eq. 2).
-        tip_m: (..., 3) fingertip positions, m.
-        com_m: (..., 3) whole-robot centre of mass, m.
-
-    Returns:
-        (...) load per fingertip, N; zero off the ground.
-
-    """
-    return robot.load_from_points(tip_m, com_m)  # type: ignore[attr-defined]
 
 
 def depth_below_ground(tip_m: np.ndarray, body_radius_m: float) -> np.ndarray:

@@ -78,7 +78,6 @@ class TerrainClassifier:
         self.method: str | None = None
         self.centroids: np.ndarray | None = None
         self._lda = None
-        self._n_classes = 0
 
     def fit(self, x: np.ndarray, y: np.ndarray) -> TerrainClassifier:
         """Fit on training spectra.
@@ -104,7 +103,6 @@ class TerrainClassifier:
         means = np.stack([x[y == c].mean(axis=0) for c in range(n_classes)])
         within = float(np.sum((x - means[y]) ** 2))
         scale = float(np.sum(x**2)) or 1.0
-        self._n_classes = n_classes
         if within <= _DEGENERATE_RTOL * scale:
             self.method, self._lda, self.centroids = "centroid", None, means
             return self

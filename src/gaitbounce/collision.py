@@ -1126,12 +1126,6 @@ class CullResult:
         return {str(n): int(c) / total for n, c in zip(names, counts, strict=True)}
 
 
-def _agent_hits(robot: Robot, agents: tuple[str, ...], q_deg: np.ndarray) -> np.ndarray:
-    """(len(agents), N) bool verdicts; an agent checks only poses no earlier agent flagged."""
-    first, _ = _first_flags(robot, agents, q_deg, None)
-    return first[None, :] == np.arange(len(agents))[:, None]
-
-
 def _first_flags(
     robot: Robot,
     agents: tuple[str, ...],

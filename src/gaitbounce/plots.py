@@ -24,7 +24,8 @@ if TYPE_CHECKING:
 __all__ = ["plot_bounce", "plot_spectra", "plot_tip_path"]
 
 
-def _figure():
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend (figures are only written)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -45,14 +46,28 @@ def _needs(evaluation: Evaluation, index: int, *names: str) -> int:
     return int(index)
 
 
-def _save(fig, path: str | Path) -> Path:
+def _finish(fig, ax, path: str | Path) -> Path:
+    """The house style of a one-axes figure (grid, small legend, tight layout), saved."""
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def save_figure(fig, path: str | Path) -> Path:
+    """Write `fig` as a PNG (120 dpi) atomically and close it; returns the path.
+
+    Raises:
+        GaitbounceError: the file cannot be written.
+
+    """
     path = Path(path)
     try:
         atomic.write_with(path, lambda handle: fig.savefig(handle, format="png", dpi=120))
     except OSError as err:
         raise GaitbounceError(f"cannot write figure {path}: {err}") from err
     finally:
-        _figure().close(fig)
+        pyplot().close(fig)
     return path
 
 
@@ -84,17 +99,14 @@ def plot_bounce(
     traj = evaluation.trajectory
     n = int(traj.lengths[i])
     t = traj.time_s[:n]
-    plt = _figure()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
     for label, b in zip(_labels(evaluation, soils), evaluation.bounce[:, i, :n], strict=True):
         ax.plot(t, np.degrees(b), label=label)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("gait bounce B (deg)")
     ax.set_title("Gait bounce per soil (Eq. 4)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    fig.tight_layout()
-    return _save(fig, path)
+    return _finish(fig, ax, path)
 
 
 def plot_spectra(
@@ -123,7 +135,7 @@ def plot_spectra(
     i = _needs(evaluation, index, "spectra")
     spectra = evaluation.spectra[:, i, :]
     bins = int(np.clip(bins, 1, spectra.shape[-1]))
-    plt = _figure()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
     k = np.arange(bins)
     for label, f in zip(_labels(evaluation, soils), spectra, strict=True):
@@ -131,10 +143,7 @@ def plot_spectra(
     ax.set_xlabel("frequency (cycles per gait)")
     ax.set_ylabel("amplitude (deg)")
     ax.set_title("Bounce spectra per soil (F of Eq. 5)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    fig.tight_layout()
-    return _save(fig, path)
+    return _finish(fig, ax, path)
 
 
 def plot_tip_path(evaluation: Evaluation, robot: Robot, index: int, path: str | Path) -> Path:
@@ -158,7 +167,7 @@ def plot_tip_path(evaluation: Evaluation, robot: Robot, index: int, path: str | 
     tip = evaluation.fingertip[i, :n] * 1000.0
     alpha = evaluation.contact[i, :n]
     r = robot.params.body_radius_m * 1000.0
-    plt = _figure()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(tip[:, 1], tip[:, 2], color="0.6", lw=1, label="fingertip path")
     ax.scatter(tip[alpha, 1], tip[alpha, 2], s=8, color="tab:red", label="in contact")
@@ -169,10 +178,7 @@ def plot_tip_path(evaluation: Evaluation, robot: Robot, index: int, path: str | 
     ax.set_ylabel("z, up (mm)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_title("Fingertip path (left arm)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    fig.tight_layout()
-    return _save(fig, path)
+    return _finish(fig, ax, path)
 
 
 def plot_gait(

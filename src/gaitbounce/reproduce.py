@@ -258,12 +258,12 @@ def plot_fig6(spectra: np.ndarray, soil_names: tuple[str, ...], path: str | Path
         The written path.
 
     """
-    from gaitbounce.plots import _figure, _save
+    from gaitbounce.plots import pyplot, save_figure
 
     g, t, k = spectra.shape
     scores, share = pca_3(spectra.reshape(g * t, k))
     scores = scores.reshape(g, t, 3)
-    plt = _figure()
+    plt = pyplot()
     fig = plt.figure(figsize=(11, 5))
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
     ax2 = fig.add_subplot(1, 2, 2)
@@ -288,15 +288,15 @@ def plot_fig6(spectra: np.ndarray, soil_names: tuple[str, ...], path: str | Path
     ax2.grid(True, alpha=0.3)
     ax2.legend(fontsize="x-small", loc="best")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_bounce_curves(evaluation, soil_names: tuple[str, ...], path: str | Path) -> Path:
     """Bounce B(t) (Eq. 4), one panel per gait kind, one line per soil."""
-    from gaitbounce.plots import _figure, _save
+    from gaitbounce.plots import pyplot, save_figure
 
     traj = evaluation.trajectory
-    plt = _figure()
+    plt = pyplot()
     n = len(evaluation.genomes)
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.8), sharey=True, squeeze=False)
     for gi, ax in enumerate(axes[0]):
@@ -309,4 +309,4 @@ def plot_bounce_curves(evaluation, soil_names: tuple[str, ...], path: str | Path
     axes[0, 0].set_ylabel("gait bounce B (deg)")
     axes[0, -1].legend(fontsize="x-small")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -885,14 +885,14 @@ def _figures(
     entry: EvolveObjective,
     ga: GeneticAlgorithm,
 ) -> None:
-    from gaitbounce.plots import _figure, _save, plot_bounce, plot_spectra
+    from gaitbounce.plots import plot_bounce, plot_spectra, pyplot, save_figure
 
     evaluation = setup.evaluator.evaluate_gait(gait)
     plot_bounce(evaluation, setup.soils, 0, out / "best_bounce.png")
     plot_spectra(evaluation, setup.soils, 0, out / "best_spectra.png")
     plot_convergence(history, history_header(entry), out / "convergence.png")
     if entry.pareto:
-        plt = _figure()
+        plt = pyplot()
         fig, ax = plt.subplots(figsize=(6.5, 4.5))
         d = ga.info["discriminability"] * 1e3
         dist = ga.info["distance"] * 1e3
@@ -908,12 +908,12 @@ def _figures(
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize="small")
         fig.tight_layout()
-        _save(fig, out / "pareto.png")
+        save_figure(fig, out / "pareto.png")
 
 
 def plot_convergence(history: list[list[str]], header: list[str], path: str | Path) -> Path:
     """Best and mean of each objective per generation (history.csv) as a 2 x 2 figure."""
-    from gaitbounce.plots import _figure, _save
+    from gaitbounce.plots import pyplot, save_figure
 
     col = {name: i for i, name in enumerate(header)}
     rows = (
@@ -928,7 +928,7 @@ def plot_convergence(history: list[list[str]], header: list[str], path: str | Pa
         "probe": ("mm^2", 1e6),
         "energy": ("J", 1.0),
     }
-    plt = _figure()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
     for ax, key in zip(axes.ravel(), obj.OBJECTIVE_KEYS, strict=True):
         unit, scale = units[key]
@@ -945,7 +945,7 @@ def plot_convergence(history: list[list[str]], header: list[str], path: str | Pa
     axes[0, 0].legend(fontsize="small")
     fig.suptitle("Population best and mean (band: +-1 std) of each objective per generation")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def with_overrides(config: RunConfig, **changes: Any) -> RunConfig:

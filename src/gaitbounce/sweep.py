@@ -796,9 +796,9 @@ def plot_summary(groups: Mapping[str, Sequence[RunOutcome]], path: str | Path) -
         The path written.
 
     """
-    from gaitbounce.plots import _figure, _save
+    from gaitbounce.plots import pyplot, save_figure
 
-    plt = _figure()
+    plt = pyplot()
     labels = list(groups)
     width = min(18.0, max(10.0, 3.0 + 1.4 * len(labels)))
     fig, axes = plt.subplots(2, 2, figsize=(width, 7.5), sharex=True)
@@ -829,7 +829,7 @@ def plot_summary(groups: Mapping[str, Sequence[RunOutcome]], path: str | Path) -
         "mean ± sample std across seeds per configuration"
     )
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _wrap(label: str, width: int = 28) -> str:

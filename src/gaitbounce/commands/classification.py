@@ -27,6 +27,7 @@ from gaitbounce.noise import (
     DEFAULT_SOIL_VARIABILITY,
     DEFAULT_TIMING_JITTER_S,
 )
+from gaitbounce.plots import pyplot, save_figure
 
 DEFAULT_TRIALS = 100
 DEFAULT_STUDY_NOISE_DEG = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
@@ -81,38 +82,17 @@ def _check_trials(value: int) -> None:
         raise ConfigError(f"--trials must be >= 2 (trials per soil), got {value}")
 
 
-def _atomic_write(path: Path, write) -> Path:
-    """Write through `write(binary_file)` atomically (`gaitbounce.atomic`)."""
+def _write_text(path: Path, text: str) -> Path:
+    """Write a report file atomically (`gaitbounce.atomic`)."""
     try:
-        return atomic.write_with(path, write)
+        return atomic.write_text(path, text)
     except OSError as err:
         raise GaitbounceError(f"cannot write {path}: {err}") from err
 
 
-def _write_text(path: Path, text: str) -> Path:
-    return _atomic_write(path, lambda handle: handle.write(text.encode("utf-8")))
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save_figure(fig, path: Path) -> Path:
-    plt = _pyplot()
-    try:
-        return _atomic_write(path, lambda handle: fig.savefig(handle, format="png", dpi=120))
-    finally:
-        plt.close(fig)
-
-
 def plot_confusion(result, title: str, path: Path) -> Path:
     """Confusion matrix (counts; row = true soil, column = predicted soil) as a PNG."""
-    plt = _pyplot()
+    plt = pyplot()
     n = len(result.soil_names)
     fig, ax = plt.subplots(figsize=(1.3 * n + 3.0, 1.1 * n + 2.2), layout="constrained")
     image = ax.imshow(result.confusion, cmap="Blues", vmin=0, vmax=result.trials)
@@ -127,7 +107,7 @@ def plot_confusion(result, title: str, path: Path) -> Path:
     ax.set_ylabel("true soil")
     ax.set_title(f"{title}\naccuracy {result.accuracy:.3f} (chance {1 / n:.3f})", fontsize=10)
     fig.colorbar(image, ax=ax, label="test trials")
-    return _save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 # ------------------------------------------------------------------------------- classify
@@ -396,7 +376,7 @@ def _study_markdown(summary: dict) -> str:
 
 
 def _plot_study(summary: dict, path: Path) -> Path:
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.5), sharey=True, layout="constrained")
     levels = summary["noise_levels_deg"]
     titles = (
@@ -418,7 +398,7 @@ def _plot_study(summary: dict, path: Path) -> Path:
         ax.grid(True, alpha=0.3)
     axes[0].set_ylabel(f"test accuracy ({len(summary['soils'])} soils)")
     axes[1].legend(fontsize=8, loc="lower left")
-    return _save_figure(fig, path)
+    return save_figure(fig, path)
 
 
 COMMANDS: list[Command] = [
