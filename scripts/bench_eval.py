@@ -131,7 +131,8 @@ def main():
     emit(kind="samples_per_s", default_rate=default_sps, at_400_hz=float(dense_samples / seconds))
 
     # GA bookkeeping (selection, crossover, mutation incl. start moves, survival) against the
-    # evaluation (with culling) of a generation, population 1,024, scalar and NSGA-II modes.
+    # evaluation (with culling) of a generation, population 1,024, scalar and NSGA-II modes,
+    # over five generations after the first.
     free = lambda q: ~np.asarray(collides_exact(robot, q), dtype=bool)  # noqa: E731
     objective = gb.scalar_fitness
     for label, columns in (("scalar", 1), ("nsga2", 3)):
@@ -144,7 +145,7 @@ def main():
             n_objectives=columns,
         )
         book = ev_s = 0.0
-        for _ in range(4):
+        for generation in range(6):  # the first (initial population, JIT cache load) not counted
             t0 = time.process_time()
             batch = ga.ask()
             t1 = time.process_time()
@@ -158,8 +159,9 @@ def main():
                 )
             ga.tell(fitness, evaluation.genomes)
             t3 = time.process_time()
-            book += (t1 - t0) + (t3 - t2)
-            ev_s += t2 - t1
+            if generation:
+                book += (t1 - t0) + (t3 - t2)
+                ev_s += t2 - t1
         emit(kind="ga_bookkeeping", mode=label, share_of_generation=book / (book + ev_s))
 
     # Two workers (both cores) on the largest population.

@@ -1,13 +1,24 @@
-"""Shared fixtures: the shipped robot, and URDF text built by scripts/make_urdf.py."""
+"""Shared fixtures: the shipped robot, URDF text built by scripts/make_urdf.py, and a warm-up.
+
+The numba functions compile on their first call in a fresh clone (~15 s in all) and are cached
+on disk; `_compiled_once` calls each of them once before any test, so that command-line tests
+with timeouts start from the cache instead of compiling.
+"""
 
 from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from gaitbounce.collision import make_culler
+from gaitbounce.evaluator import Evaluator
+from gaitbounce.ga import _nsga_positions, mutate_deltas
+from gaitbounce.gait import random_genomes
 from gaitbounce.robot import Robot
+from gaitbounce.soils import default_soils
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -17,6 +28,17 @@ def _load_script(name: str):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _compiled_once() -> None:
+    robot = Robot.default()
+    genomes = random_genomes(robot, 8, np.random.default_rng(0))
+    Evaluator(robot, default_soils(), cull=make_culler(robot)).evaluate(genomes)
+    for columns in (3, 4):
+        values = np.random.default_rng(1).random((10, columns))
+        _nsga_positions(values)  # non-dominated sort, crowding, merit order
+    mutate_deltas(genomes, np.random.default_rng(2), 0.5, 3, 0.5)
 
 
 @pytest.fixture(scope="session")

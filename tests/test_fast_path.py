@@ -41,7 +41,7 @@ def test_parallel_chunks_give_identical_values_in_population_order(robot, setup)
         split = parallel.evaluate(genomes)
     assert np.array_equal(split.genomes, whole.genomes)
     for key, value in whole.objectives.items():
-        np.testing.assert_allclose(split.objectives[key], value, rtol=1e-12, atol=1e-18)
+        assert np.array_equal(split.objectives[key], value), key  # bit for bit
 
 
 @pytest.mark.parametrize("workers", [0, -1, 2.5, True, 10_000])

@@ -180,6 +180,44 @@ def test_non_dominated_sort_ranks_a_hand_made_set():
     np.testing.assert_array_equal(non_dominated_sort(POINTS), [0, 0, 0, 1, 2, 0])
 
 
+def _textbook_ranks(f):
+    """Deb's O(M N^2) fast non-dominated sort, an independent oracle (NaN as +inf)."""
+    f = np.where(np.isnan(f), np.inf, f)
+    n = len(f)
+    dominates = [
+        [bool(np.all(f[i] <= f[j]) and np.any(f[i] < f[j])) for j in range(n)] for i in range(n)
+    ]
+    count = [sum(dominates[i][j] for i in range(n)) for j in range(n)]
+    rank = [-1] * n
+    front = [j for j in range(n) if count[j] == 0]
+    r = 0
+    while front:
+        nxt = []
+        for i in front:
+            rank[i] = r
+            for j in range(n):
+                if dominates[i][j]:
+                    count[j] -= 1
+                    if count[j] == 0:
+                        nxt.append(j)
+        front, r = nxt, r + 1
+    return np.array(rank)
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_non_dominated_sort_equals_the_textbook_sort(seed):
+    # m = 1..3 take the staircase path, m = 4 the sequential front search.
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(1, 160)), int(rng.integers(1, 5))
+    f = rng.integers(0, 6, size=(n, m)).astype(float)  # coarse grid: ties and duplicates
+    if seed % 2:
+        f = rng.normal(size=(n, m))
+    f[rng.random((n, m)) < 0.03] = np.nan
+    f[rng.random((n, m)) < 0.03] = np.inf
+    f[rng.random((n, m)) < 0.02] = -np.inf
+    np.testing.assert_array_equal(non_dominated_sort(f), _textbook_ranks(f))
+
+
 def test_crowding_distance_of_a_hand_made_front():
     pts = POINTS[:3]
     d = crowding_distance(pts, np.zeros(3, dtype=int))

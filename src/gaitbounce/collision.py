@@ -26,10 +26,11 @@ poses as free (about 0.17 % of uniformly random poses of this robot, among them 
 penetrations; see the tests). An independent numpy oracle agrees with this path on 100,000
 random poses outside a 1e-6 m band.
 
-Speed: a vectorised numpy bound clears most poses before Coal runs. `ExactChecker.clearance`
-gives, per pair, a lower bound on the distance between the two shapes (each shape enclosed in
-the capsule on its axis segment; against the body, also the gap to its end planes; a shape and
-its own mirror image, exactly twice the shape's distance from the plane x = 0); a pose whose
+Speed: a bound (numba, one pass over the poses) clears most poses before Coal runs.
+`ExactChecker.clearance` gives, per pair, a lower bound on the distance between the two shapes
+(each shape enclosed in the capsule on its axis segment; against the body, also the gap to its
+end planes; a shape and its own mirror image, exactly twice the shape's distance from the plane
+x = 0); a pose whose
 pairs all have more than `_BOUND_MARGIN_M` of clearance is free, Coal decides the rest. The
 swept check needs no sample that a bound proves free: along a straight joint-space motion a
 pair's distance changes by at most `ExactChecker.reach` (joint changes times distances from the
@@ -57,6 +58,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 import scipy.sparse
+from numba import njit
 
 from gaitbounce.errors import ConfigError, GaitError, RobotModelError
 from gaitbounce.gait import N_VIAS, joint_limits_deg, validate_genomes
@@ -529,6 +531,19 @@ class ExactChecker:
         out[:, 0, 0, 0] += placement.translation
         return out
 
+    def _state(self, q: np.ndarray) -> np.ndarray:
+        """(n_state, N): the `clearance` rows, then the measured axis distances of `reach`.
+
+        Every coordinate needed (dot-product factors of the pairs, shape centres and extents,
+        off-axis components in the joint frames) is one row of a constant sparse matrix times
+        the (27, N) `_features`; the rest is arithmetic per pair, in one compiled loop
+        (`_clearance_state`).
+        """
+        y = self._linear @ self._features(q)
+        out = np.empty((self.n_state, y.shape[1]))
+        _clearance_state(y, *self._state_constants, out)
+        return out
+
     def _features(self, q: np.ndarray) -> np.ndarray:
         """(27, N) products (1, cos q0, sin q0) x (1, cos q1, sin q1) x (1, cos q2, sin q2)."""
         q_rows = np.asarray(q, dtype=float).T
@@ -539,76 +554,27 @@ class ExactChecker:
         pair = (trig[0][:, None] * trig[1][None]).reshape(9, 1, -1)
         return (pair * trig[2][None]).reshape(27, -1)
 
-    def _state(self, q: np.ndarray) -> np.ndarray:
-        """(n_state, N): the `clearance` rows, then the measured axis distances of `reach`.
-
-        Every coordinate needed (dot-product factors of the pairs, shape centres and extents,
-        off-axis components in the joint frames) is one row of a constant sparse matrix times
-        the (27, N) `_features`; the rest is elementwise on (pairs, N) arrays.
-        """
-        y = self._linear @ self._features(q)
-        n = y.shape[1]
-        left, right, ext_c, ext_d, off = (y[s] for s in self._slices)
-        prod = left * right
-        nd = self._n_dots
-        dots = prod[:nd] + prod[nd : 2 * nd]
-        dots += prod[2 * nd :]
-        ns = self._n_seg
-        b, c, f, rr = dots[:ns], dots[ns : 2 * ns], dots[2 * ns : 3 * ns], dots[3 * ns : 4 * ns]
-        a, e = self._seg_a, self._seg_e
-        # Ericson, Real-Time Collision Detection, 5.1.9, on the segments a1 + s d1, a2 + t d2
-        # (r = a1 - a2): s minimises the distance between the lines (clamped; any s if they
-        # are parallel), then t the distance from that point (clamped), then s again for a
-        # clamped t; |r + s d1 - t d2|^2 expanded in the dot products.
-        denom = a * e - b * b
-        np.maximum(denom, 1e-300, out=denom)
-        s = b * f
-        s -= c * e
-        s /= denom
-        np.clip(s, 0.0, 1.0, out=s)
-        t = b * s
-        t += f
-        t /= e
-        tc = np.clip(t, 0.0, 1.0)
-        s2 = b * tc
-        s2 -= c
-        s2 /= a
-        np.clip(s2, 0.0, 1.0, out=s2)
-        s = np.where(t != tc, s2, s)
-        dist2 = a * s
-        dist2 += 2.0 * (c - b * tc)
-        dist2 *= s
-        dist2 += rr
-        dist2 += tc * (e * tc - 2.0 * f)
-        np.maximum(dist2, 0.0, out=dist2)
-        out = np.empty((self.n_state, n))
+    def _pack_state_constants(self) -> None:
+        """The constant arrays `_clearance_state` reads, in its argument order."""
         rows = self._pair_rows
-        out[rows["segment"]] = np.sqrt(dist2) - self._seg_radius
-        out[rows["sphere"]] = np.sqrt(dots[4 * ns :]) - self._sphere_radius
-        # exact half-extents: capsule |d| / 2 + rho, cylinder |d| / 2 + rho sqrt(1 - (d/L)^2)
-        side = ext_d / self._ext_length
-        side *= side
-        np.subtract(1.0, side, out=side)
-        np.maximum(side, 0.0, out=side)
-        np.sqrt(side, out=side)
-        side *= self._ext_radius
-        extent = np.abs(ext_d)
-        extent *= 0.5
-        extent += side
-        nm = self._n_mirror
-        out[rows["mirror"]] = 2.0 * (np.abs(ext_c[:nm]) - extent[:nm])
-        half = 0.5 * self.body_length
-        ends = np.abs(ext_c[nm:] + half)
-        ends -= half
-        ends -= extent[nm:]
-        nb = len(_BODY_PAIRS)
-        np.maximum(out[:nb], ends, out=out[:nb])
-        nv = len(self._var)
-        if nv:
-            off = off * off
-            sq = off.reshape(2, 2, nv, n).sum(axis=1).max(axis=0)
-            out[self.n_pairs :] = np.sqrt(sq) + self._var_radius
-        return out
+        starts = np.array([sl.start for sl in self._slices], dtype=np.int64)
+        self._state_constants = (
+            starts,
+            self._n_dots,
+            self._seg_a[:, 0].copy(),
+            self._seg_e[:, 0].copy(),
+            self._seg_radius[:, 0].copy(),
+            rows["segment"].astype(np.int64),
+            rows["sphere"].astype(np.int64),
+            rows["mirror"].astype(np.int64),
+            self._sphere_radius[:, 0].copy(),
+            self._ext_length[:, 0].copy(),
+            self._ext_radius[:, 0].copy(),
+            len(_BODY_PAIRS),
+            0.5 * self.body_length,
+            self._var_radius[:, 0].copy(),
+            self.n_pairs,
+        )
 
     def _setup_reach(self) -> None:
         """Constants of `reach` (see there); also the rows of the state after the clearance."""
@@ -667,6 +633,7 @@ class ExactChecker:
         self.n_state = self.n_pairs + n_var
         # A pose whose exact verdict is unknown: no clearance, no measured distance.
         self._unknown = np.concatenate([np.full(self.n_pairs, -np.inf), np.full(n_var, np.inf)])
+        self._pack_state_constants()
 
     def unknown_state(self, n: int) -> np.ndarray:
         """(n_state, n) state of poses not measured: no swept bound ever relies on them."""
@@ -986,6 +953,89 @@ def forearm_capsule_placement(robot: Robot, side: str) -> tuple[np.ndarray, np.n
     if length <= 0.0:
         raise RobotModelError(f"the {side} forearm has zero length (elbow frame = fingertip frame)")
     return _rotation_to(axis / length), 0.5 * (ends[0] + ends[1]), length / 2
+
+
+@njit(cache=True, nogil=True)
+def _clearance_state(
+    y,
+    starts,
+    n_dots,
+    seg_a,
+    seg_e,
+    seg_radius,
+    seg_rows,
+    sphere_rows,
+    mirror_rows,
+    sphere_radius,
+    ext_length,
+    ext_radius,
+    n_body,
+    half_body,
+    var_radius,
+    n_pairs,
+    out,
+):  # pragma: no cover - compiled
+    """`ExactChecker._state` from the coordinates y (rows, N) of N poses into out (n_state, N).
+
+    Pair by pair, with the poses in the inner loop (contiguous rows, vectorised by LLVM).
+    """
+    n = y.shape[1]
+    n_seg, n_sphere, n_mirror = seg_rows.shape[0], sphere_rows.shape[0], mirror_rows.shape[0]
+    n_var = var_radius.shape[0]
+    left, right, ext_c, ext_d, off = starts[0], starts[1], starts[2], starts[3], starts[4]
+    dots = np.empty((n_dots, n))
+    for i in range(n_dots):  # xyz-major factors: x block, y block, z block
+        lx, ly, lz = y[left + i], y[left + n_dots + i], y[left + 2 * n_dots + i]
+        rx, ry, rz = y[right + i], y[right + n_dots + i], y[right + 2 * n_dots + i]
+        d = dots[i]
+        for k in range(n):
+            d[k] = lx[k] * rx[k] + ly[k] * ry[k] + lz[k] * rz[k]
+    # Ericson, Real-Time Collision Detection, 5.1.9, on the segments a1 + s d1, a2 + t d2
+    # (r = a1 - a2): s minimises the distance between the lines (clamped; any s if they are
+    # parallel), then t the distance from that point (clamped), then s again for a clamped t;
+    # |r + s d1 - t d2|^2 expanded in the dot products b = d1.d2, c = d1.r, f = d2.r.
+    for i in range(n_seg):
+        bb, cc, ff, rr = dots[i], dots[n_seg + i], dots[2 * n_seg + i], dots[3 * n_seg + i]
+        aa, e, radius = seg_a[i], seg_e[i], seg_radius[i]
+        target = out[seg_rows[i]]
+        for k in range(n):
+            b, c, f = bb[k], cc[k], ff[k]
+            denom = max(aa * e - b * b, 1e-300)
+            s = min(max((b * f - c * e) / denom, 0.0), 1.0)
+            t = (b * s + f) / e
+            tc = min(max(t, 0.0), 1.0)
+            s2 = min(max((b * tc - c) / aa, 0.0), 1.0)
+            s = s2 if t != tc else s
+            dist2 = ((aa * s + 2.0 * (c - b * tc)) * s + rr[k]) + tc * (e * tc - 2.0 * f)
+            target[k] = math.sqrt(max(dist2, 0.0)) - radius
+    for i in range(n_sphere):
+        d, target, radius = dots[4 * n_seg + i], out[sphere_rows[i]], sphere_radius[i]
+        for k in range(n):
+            target[k] = math.sqrt(d[k]) - radius
+    # exact half-extents: capsule |d| / 2 + rho, cylinder |d| / 2 + rho sqrt(1 - (d/L)^2)
+    for i in range(n_mirror + n_body):
+        centre, along = y[ext_c + i], y[ext_d + i]
+        inv_length, radius = 1.0 / ext_length[i], ext_radius[i]
+        if i < n_mirror:
+            target = out[mirror_rows[i]]
+            for k in range(n):
+                side = along[k] * inv_length
+                extent = 0.5 * abs(along[k]) + radius * math.sqrt(max(1.0 - side * side, 0.0))
+                target[k] = 2.0 * (abs(centre[k]) - extent)
+        else:  # body pair i - n_mirror (the first rows): also the gap to the end planes
+            target = out[i - n_mirror]
+            for k in range(n):
+                side = along[k] * inv_length
+                extent = 0.5 * abs(along[k]) + radius * math.sqrt(max(1.0 - side * side, 0.0))
+                gap = abs(centre[k] + half_body) - half_body - extent
+                target[k] = max(target[k], gap)
+    for v in range(n_var):  # largest distance from the joint axis over the two ends
+        a0, a1 = y[off + v], y[off + n_var + v]
+        b0, b1 = y[off + 2 * n_var + v], y[off + 3 * n_var + v]
+        target, radius = out[n_pairs + v], var_radius[v]
+        for k in range(n):
+            best = max(a0[k] * a0[k] + a1[k] * a1[k], b0[k] * b0[k] + b1[k] * b1[k])
+            target[k] = math.sqrt(best) + radius
 
 
 def _joint_axis(model: pin.Model, jid: int) -> np.ndarray:

@@ -1,9 +1,11 @@
 """The model layer: genomes -> objective values (and the intermediate arrays behind them).
 
 One call runs the whole pipeline of DESIGN.md on a population at once: decode -> cull (or clip to
-the joint limits) -> constant-speed trajectory at the sensor rate -> batched kinematics ->
-contact and load (Eq. 2) -> Bekker sinkage per soil (Eq. 1) -> bounce (Eq. 3, 4) -> 128-bin
-spectra -> objectives (Eq. 5-8). No Python loop runs over gaits or samples.
+the joint limits) -> constant-speed trajectory at the sensor rate -> kinematics -> contact and
+load (Eq. 2) -> Bekker sinkage per soil (Eq. 1) -> bounce (Eq. 3, 4) -> 128-bin spectra ->
+objectives (Eq. 5-8). The per-sample stages run in one compiled loop per gait
+(`gaitbounce.kernel`), the spectra as one batched FFT per chunk of gaits; with
+`keep_intermediates` the numpy stage functions also return every intermediate array.
 """
 
 from __future__ import annotations
@@ -27,13 +29,16 @@ from gaitbounce.gait import (
     sample_trajectory,
     validate_genomes,
 )
+from gaitbounce.kernel import evaluate_vias, kernel_constants
 from gaitbounce.limits import check_population, check_soil_count, check_trajectory_size
 from gaitbounce.robot import Robot
 from gaitbounce.settings import from_mapping as table_to_settings
 from gaitbounce.soils import Soil, sinkage_table
-from gaitbounce.spectrum import bounce_spectrum
+from gaitbounce.spectrum import SPECTRUM_BINS, cycle_spectrum
 
 __all__ = ["Evaluation", "Evaluator", "EvaluatorSettings"]
+
+_CHUNK_GAITS = 64  # gaits per pass of the compiled loop, FFT and Eq. 5 (stays in cache)
 
 
 @dataclass(frozen=True)
@@ -175,6 +180,15 @@ class Evaluator:
         self.settings = settings
         self.cull = cull
         self._lower_deg, self._upper_deg = joint_limits_deg(robot)
+        self._constants = kernel_constants(
+            robot,
+            soils,
+            settings.joint_speed_rad_s,
+            settings.sample_rate_hz,
+            settings.bounce_model,
+            settings.energy_noncontact_j_per_rad,
+            settings.energy_contact_j_per_rad,
+        )
 
     def clip_to_limits(self, genomes: np.ndarray) -> np.ndarray:
         """Clip each absolute via angle to the joint limits and re-encode, (P, 27) int."""
@@ -208,10 +222,47 @@ class Evaluator:
                 raise GaitError(f"cull must return shape {g.shape}, got {culled.shape}")
             g = culled
         g = self.clip_to_limits(g)
-        p = self.robot.params
         s = self.settings
         vias = decode_genomes(g)
         check_trajectory_size(vias, s.joint_speed_rad_s, s.sample_rate_hz, len(self.soils))
+        # The compiled loop (gaitbounce.kernel) in chunks that stay in cache: trajectory,
+        # kinematics, Eq. 1-4 and 6-8 per sample, then each soil's cycle resampled and
+        # transformed (Eq. 5's F).
+        n_soils, n_pop = len(self.soils), len(g)
+        spectra = np.empty((n_soils, n_pop, SPECTRUM_BINS))
+        sums = np.empty((n_pop, 3))
+        disc = np.empty(n_pop)
+        for start in range(0, n_pop, _CHUNK_GAITS):
+            part = slice(start, start + _CHUNK_GAITS)
+            cycles, sums[part] = evaluate_vias(vias[part], self._constants)
+            spectra[:, part] = cycle_spectrum(cycles)
+            disc[part] = obj.discriminability(spectra[:, part])
+        values = {
+            "discriminability": disc,
+            "distance": sums[:, 0],
+            "probe": sums[:, 1],
+            "energy": sums[:, 2],
+        }
+        names = tuple(soil.name for soil in self.soils)
+        if not keep_intermediates:
+            return Evaluation(objectives=values, genomes=g, soil_names=names)
+        return self._with_intermediates(values, g, names, vias, spectra)
+
+    def _with_intermediates(
+        self,
+        values: dict[str, np.ndarray],
+        g: np.ndarray,
+        names: tuple[str, ...],
+        vias: np.ndarray,
+        spectra: np.ndarray,
+    ) -> Evaluation:
+        """The Evaluation with the model's intermediate arrays, from the numpy stage functions.
+
+        They are the documented model (robot, bounce, soils, objectives); the objective values
+        and spectra stay those of the compiled loop (equal to ~1e-15, tests/test_kernel.py).
+        """
+        p = self.robot.params
+        s = self.settings
         traj = sample_trajectory(vias, s.joint_speed_rad_s, s.sample_rate_hz)
         n_pop, n_samples = traj.mask.shape
         # Kinematics on valid samples only, soil terms on contact samples only (flat indices);
@@ -230,28 +281,9 @@ class Evaluator:
         b = np.zeros((n_soils, n_pop * n_samples))
         b[:, in_contact] = b_c  # Eq. 3, 4
         b = b.reshape(n_soils, n_pop, n_samples)
-        spectra = bounce_spectrum(b, traj.lengths)
         alpha = np.zeros(n_pop * n_samples, dtype=bool)
         alpha[in_contact] = True
         alpha = alpha.reshape(n_pop, n_samples)
-        tip_y = np.zeros(n_pop * n_samples)
-        tip_y[flat] = tip_v[:, 1]
-        tip_y = tip_y.reshape(n_pop, n_samples)
-        values = {
-            "discriminability": obj.discriminability(spectra),
-            "distance": obj.distance(tip_y, alpha, traj.mask),
-            "probe": obj.probe(tip_y, alpha, traj.mask),
-            "energy": obj.energy(
-                traj.q,
-                alpha,
-                traj.mask,
-                s.energy_noncontact_j_per_rad,
-                s.energy_contact_j_per_rad,
-            ),
-        }
-        names = tuple(soil.name for soil in self.soils)
-        if not keep_intermediates:
-            return Evaluation(objectives=values, genomes=g, soil_names=names)
 
         def padded(
             values_v: np.ndarray, index: np.ndarray, lead: tuple[int, ...] = ()

@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numba import njit
 
 from gaitbounce.errors import ConfigError, GaitbounceError
 from gaitbounce.gait import (
@@ -224,6 +225,19 @@ def proportional_select(fitness: np.ndarray, count: int, rng: np.random.Generato
     return rng.choice(len(f), size=count, p=p)
 
 
+def _any_joint(values: np.ndarray) -> np.ndarray:
+    """(..., 3) -> (...) bool: some of the three joint values is non-zero.
+
+    Column by column: numpy reduces a short last axis several times slower.
+    """
+    return (values[..., 0] != 0) | (values[..., 1] != 0) | (values[..., 2] != 0)
+
+
+def _all_joints(mask: np.ndarray) -> np.ndarray:
+    """(..., 3) bool -> (...) bool: all three are True (column by column, as `_any_joint`)."""
+    return mask[..., 0] & mask[..., 1] & mask[..., 2]
+
+
 # ------------------------------------------------------------------------------ crossover
 def _block_mask_to_genes(mask: np.ndarray) -> np.ndarray:
     """(N, 9) block mask -> (N, 27) gene mask (each block is 3 genes)."""
@@ -352,25 +366,43 @@ def mutate_deltas(
     g = validate_genomes(genomes).copy()
     n = len(g)
     deltas = g[:, 3:].reshape(n, N_VIAS, 3)
-    defined = deltas.any(axis=2)
-    step = rng.integers(1, step_deg + 1, size=deltas.shape) * (
-        2 * rng.integers(0, 2, size=deltas.shape) - 1
-    )
-    hit = (rng.random(deltas.shape) < gene_rate) & defined[..., None]
-    deltas = np.clip(deltas + np.where(hit, step, 0), -max_delta_deg, max_delta_deg)
+    defined = _any_joint(deltas)
+    magnitude = rng.integers(1, step_deg + 1, size=deltas.shape)
+    sign = rng.integers(0, 2, size=deltas.shape)
+    u_gene = rng.random(deltas.shape)
     toggle = rng.random((n, N_VIAS)) < toggle_rate
     fresh = rng.integers(-new_range_deg, new_range_deg + 1, size=deltas.shape)
     switch_on = toggle & ~defined
-    still_zero = switch_on & ~fresh.any(axis=2)
+    still_zero = switch_on & ~_any_joint(fresh)
     while still_zero.any():
         fresh[still_zero] = rng.integers(
             -new_range_deg, new_range_deg + 1, size=(int(still_zero.sum()), 3)
         )
-        still_zero = switch_on & ~fresh.any(axis=2)
-    deltas = np.where(switch_on[..., None], fresh, deltas)
-    deltas = np.where((toggle & defined)[..., None], 0, deltas)
+        still_zero = switch_on & ~_any_joint(fresh)
+    deltas = np.ascontiguousarray(deltas)
+    _apply_mutation(
+        deltas, defined, magnitude, sign, u_gene, gene_rate, toggle, fresh, max_delta_deg
+    )
     g[:, 3:] = deltas.reshape(n, -1)
     return g
+
+
+@njit(cache=True, nogil=True)
+def _apply_mutation(
+    deltas, defined, magnitude, sign, u_gene, gene_rate, toggle, fresh, max_delta
+):  # pragma: no cover - compiled
+    """`mutate_deltas` in place on deltas (N, 8, 3) from its random draws."""
+    n, n_vias, n_joints = deltas.shape
+    for i in range(n):
+        for v in range(n_vias):
+            for j in range(n_joints):
+                value = deltas[i, v, j]
+                if defined[i, v] and u_gene[i, v, j] < gene_rate:
+                    value += magnitude[i, v, j] * (2 * sign[i, v, j] - 1)
+                value = min(max(value, -max_delta), max_delta)
+                if toggle[i, v]:
+                    value = fresh[i, v, j] if not defined[i, v] else 0
+                deltas[i, v, j] = value
 
 
 class StartMutation:
@@ -414,11 +446,11 @@ class StartMutation:
     def valid(self, starts_deg: np.ndarray) -> np.ndarray:
         """(N,) bool: the start poses (N, 3) int deg pass the contact-region checks."""
         q = np.asarray(starts_deg, dtype=np.int64).reshape(-1, 3)
-        ok = np.all((q >= self.lower) & (q <= self.upper), axis=1)
+        ok = _all_joints((q >= self.lower) & (q <= self.upper))
         q_rad = np.radians(q.astype(float))
         tip = self.robot.fingertip_position(q_rad)
         ok &= self.robot.in_contact(tip)
-        ok &= np.all((tip >= self.box_lo) & (tip <= self.box_hi), axis=1)
+        ok &= _all_joints((tip >= self.box_lo) & (tip <= self.box_hi))
         if self.pose_is_free is not None and ok.any():
             idx = np.flatnonzero(ok)
             ok[idx[~np.asarray(self.pose_is_free(q_rad[idx]), dtype=bool)]] = False
@@ -429,7 +461,7 @@ class StartMutation:
         old = np.asarray(starts_deg, dtype=np.int64).reshape(-1, 3)
         n = len(old)
         step = rng.integers(-self.step_deg, self.step_deg + 1, size=(self.tries, n, 3))
-        zero = ~step.any(axis=2)
+        zero = ~_any_joint(step)
         step[zero, rng.integers(0, 3, size=int(zero.sum()))] = 1
         cand = old[None] + step
         ok = self.valid(cand.reshape(-1, 3)).reshape(self.tries, n)
@@ -443,6 +475,11 @@ def non_dominated_sort(objectives: np.ndarray) -> np.ndarray:
     """Pareto rank of each point (0 = non-dominated front), all objectives MINIMISED (NSGA-II).
 
     a dominates b when a <= b in every objective and a < b in at least one. NaN counts as +inf.
+    Efficient non-dominated sort (ENS; Zhang et al., IEEE TEVC 2015): in lexicographic order a
+    point can only be dominated by points before it, so each point joins the first front that
+    holds none of its dominators. Up to three objectives each front is a staircase searched in
+    O(log N) (`_staircase_ranks`); more objectives search the fronts in turn (`_ens_ranks`).
+    The ranks are those of the textbook O(M N^2) sort (tests/test_ga.py compares the two).
 
     Args:
         objectives: (N, M) values to minimise.
@@ -454,25 +491,180 @@ def non_dominated_sort(objectives: np.ndarray) -> np.ndarray:
     f = _clean(objectives)
     if f.ndim != 2:
         raise GaitbounceError(f"objectives must be (N, M), got shape {f.shape}")
-    n = len(f)
-    # One (N, N) comparison per objective: reducing a (N, N, M) array over its short last axis
-    # is several times slower.
-    le = np.ones((n, n), dtype=bool)
-    lt = np.zeros((n, n), dtype=bool)
-    for column in f.T:
-        le &= column[:, None] <= column[None, :]
-        lt |= column[:, None] < column[None, :]
-    dominates = le & lt  # [i, j]: i dominates j
-    count = np.count_nonzero(dominates, axis=0).astype(np.int64)  # how many dominate j
-    rank = np.full(n, -1, dtype=np.int64)
-    front = np.flatnonzero(count == 0)
-    r = 0
-    while len(front):
-        rank[front] = r
-        count -= np.count_nonzero(dominates[front], axis=0)
-        count[rank >= 0] = -1
-        front = np.flatnonzero(count == 0)
-        r += 1
+    if len(f) == 0:
+        return np.zeros(0, dtype=np.int64)
+    order = np.argsort(f[:, 0], kind="stable").astype(np.int64)
+    _sort_ties(np.ascontiguousarray(f), order)  # now lexicographic: ties by the next objectives
+    if f.shape[1] <= 3:
+        padded = np.zeros((len(f), 3))
+        padded[:, : f.shape[1]] = f
+        return _staircase_ranks(padded, order)
+    return _ens_ranks(np.ascontiguousarray(f), order)
+
+
+@njit(cache=True, nogil=True)
+def _sort_ties(f, order):  # pragma: no cover - compiled
+    """Make `order` (rows of f (N, M) sorted by column 0) lexicographic, in place.
+
+    Insertion sort of each run of equal first values by the next columns: with `np.argsort`
+    on the first column, `np.lexsort(f.T[::-1])` at the cost of one sort instead of M.
+    """
+    n, m = f.shape
+    start = 0
+    while start < n:
+        stop = start + 1
+        while stop < n and f[order[stop], 0] == f[order[start], 0]:
+            stop += 1
+        for i in range(start + 1, stop):
+            moving = order[i]
+            j = i
+            while j > start:
+                other = order[j - 1]
+                later = False
+                for col in range(1, m):
+                    if f[other, col] != f[moving, col]:
+                        later = f[other, col] > f[moving, col]
+                        break
+                if not later:
+                    break
+                order[j] = other
+                j -= 1
+            order[j] = moving
+        start = stop
+
+
+@njit(cache=True, nogil=True)
+def _staircase_ranks(f, order):  # pragma: no cover - compiled
+    """ENS-BS for M <= 3 objectives (f (N, 3), unused columns zero) in O(N log^2 N).
+
+    A point p = (a, b, c) visited in lexicographic order is dominated by a front member q
+    (q before p, so q_1 <= a) exactly when q_2 <= b, q_3 <= c and q != p. Each front therefore
+    keeps only its staircase: the members minimal in (f_2, f_3), sorted by f_2 (f_3 strictly
+    falling), each with the smallest f_1 among the members with its (f_2, f_3). The last step
+    with f_2 <= b has the smallest f_3 of all members with f_2 <= b, which decides.
+    """
+    n = f.shape[0]
+    rank = np.empty(n, dtype=np.int64)
+    start = np.zeros(n, dtype=np.int64)  # front k's steps: pool[start[k] : start[k] + size[k]]
+    size = np.zeros(n, dtype=np.int64)
+    capacity = np.zeros(n, dtype=np.int64)
+    pool = np.empty((max(4 * n, 64), 3))  # columns f_2, f_3, smallest f_1
+    used = 0
+    n_fronts = 0
+    for i in range(n):
+        p = order[i]
+        a, b, c = f[p, 0], f[p, 1], f[p, 2]
+        low, high = 0, n_fronts  # "dominated by front k" holds exactly for k < rank (see ENS-BS)
+        while low < high:
+            k = (low + high) // 2
+            step = _last_step_at_or_below(pool, start[k], size[k], b)
+            dominated = False
+            if step >= 0:
+                s2, s3 = pool[step, 0], pool[step, 1]
+                dominated = s3 < c or (s3 == c and (s2 < b or pool[step, 2] < a))
+            if dominated:
+                low = k + 1
+            else:
+                high = k
+        k = low
+        rank[p] = k
+        if k == n_fronts:
+            n_fronts += 1
+        if size[k] == capacity[k]:  # move the front to a new block twice as large
+            grown = max(8, 2 * capacity[k])
+            if used + grown > pool.shape[0]:
+                bigger = np.empty((max(2 * pool.shape[0], used + grown), 3))
+                _copy_rows(pool, 0, bigger, 0, used)
+                pool = bigger
+            _copy_rows(pool, start[k], pool, used, size[k])
+            start[k], capacity[k] = used, grown
+            used += grown
+        _add_step(pool, start[k], size, k, a, b, c)
+    return rank
+
+
+@njit(cache=True, nogil=True)
+def _copy_rows(source, first, target, at, count):  # pragma: no cover - compiled
+    """target[at : at + count] = source[first : first + count] for (K, 3) arrays, in order."""
+    for i in range(count):
+        for j in range(3):
+            target[at + i, j] = source[first + i, j]
+
+
+@njit(cache=True, nogil=True)
+def _last_step_at_or_below(pool, first, count, b):  # pragma: no cover - compiled
+    """Pool row of the last step with f_2 <= b among pool[first : first + count], else -1."""
+    low, high = first, first + count
+    while low < high:
+        mid = (low + high) // 2
+        if pool[mid, 0] <= b:
+            low = mid + 1
+        else:
+            high = mid
+    return low - 1 if low > first else -1
+
+
+@njit(cache=True, nogil=True)
+def _add_step(pool, first, size, k, a, b, c):  # pragma: no cover - compiled
+    """Put (a, b, c), not dominated by front k, into its staircase (room for one more)."""
+    count = size[k]
+    step = _last_step_at_or_below(pool, first, count, b)
+    if step >= 0 and pool[step, 0] == b:
+        if pool[step, 1] == c:
+            return  # same (f_2, f_3) as a step with f_1 <= a: nothing changes
+        at = step  # same f_2, lower f_3: replaces that step
+    else:
+        at = step + 1 if step >= 0 else first
+        for j in range(first + count, at, -1):  # make room
+            _copy_rows(pool, j - 1, pool, j, 1)
+        count += 1
+    pool[at, 0], pool[at, 1], pool[at, 2] = b, c, a
+    # the steps after it with f_3 >= c are now dominated in (f_2, f_3): drop them
+    end = first + count
+    drop = at + 1
+    while drop < end and pool[drop, 1] >= c:
+        drop += 1
+    removed = drop - (at + 1)
+    if removed:
+        for j in range(at + 1, end - removed):
+            _copy_rows(pool, j + removed, pool, j, 1)
+        count -= removed
+    size[k] = count
+
+
+@njit(cache=True, nogil=True)
+def _ens_ranks(f, order):  # pragma: no cover - compiled
+    """Front of every point of f (N, M), visited in lexicographic `order` (ENS-SS)."""
+    n, m = f.shape
+    rank = np.empty(n, dtype=np.int64)
+    last = np.full(n, -1, dtype=np.int64)  # last point added to front k
+    before = np.full(n, -1, dtype=np.int64)  # the point added to the same front before it
+    n_fronts = 0
+    for i in range(n):
+        p = order[i]
+        k = 0
+        while k < n_fronts:
+            dominated = False
+            q = last[k]
+            while q >= 0 and not dominated:  # newest members first: the likeliest dominators
+                no_worse = True
+                better = False
+                for j in range(m):
+                    if f[q, j] > f[p, j]:
+                        no_worse = False
+                        break
+                    if f[q, j] < f[p, j]:
+                        better = True
+                dominated = no_worse and better
+                q = before[q]
+            if not dominated:
+                break
+            k += 1
+        if k == n_fronts:
+            n_fronts += 1
+        rank[p] = k
+        before[p] = last[k]
+        last[k] = p
     return rank
 
 
@@ -492,30 +684,84 @@ def crowding_distance(objectives: np.ndarray, rank: np.ndarray) -> np.ndarray:
     """
     f = _clean(objectives)
     f = np.where(np.isfinite(f), f, np.nanmax(np.where(np.isfinite(f), f, np.nan)) + 1.0)
-    dist = np.zeros(len(f))
-    for r in np.unique(rank):
-        idx = np.flatnonzero(rank == r)
-        if len(idx) <= 2:
-            dist[idx] = np.inf
-            continue
-        for m in range(f.shape[1]):
-            order = idx[np.argsort(f[idx, m], kind="stable")]
-            values = f[order, m]
-            span = values[-1] - values[0]
-            dist[order[0]] = dist[order[-1]] = np.inf
+    rank = np.asarray(rank, dtype=np.int64)
+    if len(rank) and rank.min() < 0:  # any integer labels: renumber them 0, 1, ...
+        rank = np.unique(rank, return_inverse=True)[1].astype(np.int64)
+    by_value = np.array([np.argsort(column, kind="stable") for column in f.T], dtype=np.int64)
+    return _crowding(np.ascontiguousarray(f), rank, by_value.reshape(f.shape[1], len(f)))
+
+
+@njit(cache=True, nogil=True)
+def _crowding(f, rank, by_value):  # pragma: no cover - compiled
+    """`crowding_distance` of the finite f (N, M); by_value[j] sorts f[:, j] stably.
+
+    Taking the points of each front in the order of by_value[j] sorts the front by objective j,
+    ties by index, without a sort per front.
+    """
+    n, m = f.shape
+    dist = np.zeros(n)
+    grouped, bounds = _fronts(rank)
+    for front in range(len(bounds) - 1):
+        if bounds[front + 1] - bounds[front] <= 2:
+            for i in range(bounds[front], bounds[front + 1]):
+                dist[grouped[i]] = np.inf
+    for j in range(m):
+        order = _bucket_by_front(by_value[j], rank, bounds)
+        for front in range(len(bounds) - 1):
+            first, last = bounds[front], bounds[front + 1] - 1
+            if last - first < 2:
+                continue
+            span = f[order[last], j] - f[order[first], j]
+            dist[order[first]] = np.inf
+            dist[order[last]] = np.inf
             if span > 0:
-                dist[order[1:-1]] += (values[2:] - values[:-2]) / span
+                for i in range(first + 1, last):
+                    dist[order[i]] += (f[order[i + 1], j] - f[order[i - 1], j]) / span
     return dist
 
 
-def _nsga_positions(objectives: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(merit positions by rank then -crowding, rank, crowding)."""
-    rank = non_dominated_sort(objectives)
+@njit(cache=True, nogil=True)
+def _bucket_by_front(order, rank, bounds):  # pragma: no cover - compiled
+    """The points of `order` grouped by front (front k at [bounds[k], bounds[k+1])), in order."""
+    fill = bounds[:-1].copy()
+    out = np.empty(len(order), dtype=np.int64)
+    for i in order:
+        out[fill[rank[i]]] = i
+        fill[rank[i]] += 1
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _fronts(rank):  # pragma: no cover - compiled
+    """(indices grouped by front, each front in index order; front k = [bounds[k], bounds[k+1]))."""
+    n_fronts = rank.max() + 1 if len(rank) else 0
+    bounds = np.zeros(n_fronts + 1, dtype=np.int64)
+    for r in rank:
+        bounds[r + 1] += 1
+    for k in range(n_fronts):
+        bounds[k + 1] += bounds[k]
+    return _bucket_by_front(np.arange(len(rank)), rank, bounds), bounds
+
+
+@njit(cache=True, nogil=True)
+def _merit_positions(rank, by_crowding):  # pragma: no cover - compiled
+    """Position of each point ordered by rank, then crowding (by_crowding: larger first)."""
+    _, bounds = _fronts(rank)
+    order = _bucket_by_front(by_crowding, rank, bounds)
+    positions = np.empty(len(rank), dtype=np.int64)
+    for i in range(len(order)):
+        positions[order[i]] = i
+    return positions
+
+
+def _nsga_positions(
+    objectives: np.ndarray, rank: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(merit positions by rank then -crowding, rank, crowding); `rank` if already known."""
+    rank = non_dominated_sort(objectives) if rank is None else rank
     crowd = crowding_distance(objectives, rank)
-    order = np.lexsort((np.arange(len(rank)), -crowd, rank))
-    pos = np.empty(len(order), dtype=np.int64)
-    pos[order] = np.arange(len(order))
-    return pos, rank, crowd
+    by_crowding = np.argsort(-crowd, kind="stable").astype(np.int64)  # ties by index
+    return _merit_positions(np.asarray(rank, dtype=np.int64), by_crowding), rank, crowd
 
 
 # ------------------------------------------------------------------------------ algorithm
@@ -573,6 +819,7 @@ class GeneticAlgorithm:
         self.stall = 0
         self._best_key: np.ndarray | None = None
         self._pending: np.ndarray | None = None
+        self._rank: np.ndarray | None = None  # Pareto ranks of `fitness`, when known
 
     # ------------------------------------------------------------ properties
     @property
@@ -600,7 +847,10 @@ class GeneticAlgorithm:
         assert pop is not None and fit is not None
         n_pairs = (count + 1) // 2
         if self.pareto:
-            positions = _nsga_positions(fit)[0]
+            # The survivors are whole fronts plus part of the last one, so every dominator of a
+            # survivor survives: their ranks among themselves are those `tell` found (the
+            # crowding of the last front is not, and is recomputed).
+            positions = _nsga_positions(fit, self._rank)[0]
             idx = tournament_select(positions, 2 * n_pairs, s.tournament_size, rng)
         elif s.selection == "tournament":
             idx = tournament_select(rank_positions(fit[:, 0]), 2 * n_pairs, s.tournament_size, rng)
@@ -706,10 +956,11 @@ class GeneticAlgorithm:
                 fit = np.concatenate([self.fitness[elite], f])
                 kept = {k: np.concatenate([self.info[k][elite], extra[k]]) for k in extra}
         if self.pareto:
-            positions = _nsga_positions(fit)[0]
+            positions, rank, _ = _nsga_positions(fit)
             keep = np.argsort(positions, kind="stable")[: self.settings.population]
             pop, fit = pop[keep], fit[keep]
             kept = {k: v[keep] for k, v in kept.items()}
+            self._rank = rank[keep]
         self.population, self.fitness, self.info = pop, fit, kept
         self.evaluations += n
         self.generation += 1

@@ -100,7 +100,9 @@ def discriminability(spectra: np.ndarray) -> np.ndarray:
         raise GaitbounceError(
             f"discriminability (Eq. 5) needs spectra of shape (T >= 2, P, K), got {f.shape}"
         )
-    return np.mean(np.sum(np.diff(f, axis=0) ** 2, axis=2), axis=0)
+    step = f[1:] - f[:-1]
+    step *= step
+    return step.sum(axis=2).mean(axis=0)
 
 
 def _row_sum(values: np.ndarray) -> np.ndarray:

@@ -1,12 +1,11 @@
 """Evaluate a population in chunks on several processes (one `Evaluator` per worker).
 
-The batched evaluator runs in numpy on one core; `ParallelEvaluator` splits a population into one
-contiguous chunk per worker and joins the objective values in order. The result equals
-`Evaluator.evaluate` on the whole population (each genome's value depends on that genome only)
-up to floating-point rounding (~1e-16 relative: BLAS may order a product's sums by batch shape);
-runs are reproducible for a given `workers` setting. Workers are forked once and keep their
-copy of the evaluator; only the integer genomes and the objective arrays cross process
-boundaries (no pickle of user data from disk).
+The evaluator runs on one core; `ParallelEvaluator` splits a population into one contiguous
+chunk per worker and joins the objective values in order. The result equals `Evaluator.evaluate`
+on the whole population bit for bit (each genome's value is computed from that genome alone, by
+the same operations whatever the batch), so runs do not depend on the `workers` setting.
+Workers are forked once and keep their copy of the evaluator; only the integer genomes and the
+objective arrays cross process boundaries (no pickle of user data from disk).
 """
 
 from __future__ import annotations

@@ -255,6 +255,27 @@ class Robot:
         com = self._chain.com_from_arm(arm_com)
         return tip.reshape(q.shape), com.reshape(q.shape)
 
+    def chain_constants(self) -> dict[str, np.ndarray | float]:
+        """Constant arrays of the left-arm chain for `gaitbounce.kernel` (SI units).
+
+        push_w (3, 9, 3) and push_t (3, 3): per joint k, the Rodrigues push t + W0 x +
+        cos(q_k) W1 x + sin(q_k) W2 x of a point x from joint k's frame to its parent's (the
+        root placement folded into joint 0); tip_frame (3,) m and levers (3, 3) m: the fingertip
+        and each arm joint's link centre of mass in that joint's frame; masses (3,) kg; and the
+        whole-robot COM y = com_offset_y + com_arm_gain_y * (left-arm COM y), m.
+        """
+        chain = self._chain
+        gain = chain.masses.sum() * (1.0 + MIRROR[1]) / chain.total_mass
+        return {
+            "push_w": np.array([w for w, _ in chain._push]),
+            "push_t": np.array([t for _, t in chain._push]),
+            "tip_frame": chain.tip_frame.copy(),
+            "levers": chain.levers.copy(),
+            "masses": chain.masses.copy(),
+            "com_offset_y": float(chain.root_mass * chain.root_com[1] / chain.total_mass),
+            "com_arm_gain_y": float(gain),
+        }
+
     def fingertip_position(self, q: np.ndarray) -> np.ndarray:
         """Left fingertip contact point (frame `left_fingertip`), (..., 3) m."""
         return self.kinematics(q).fingertip

@@ -73,6 +73,7 @@ __all__ = [
     "Soil",
     "bekker_sinkage",
     "default_soils",
+    "eq1_coefficients",
     "get_soil",
     "load_soils",
     "resolve_soils",
@@ -510,7 +511,7 @@ def sinkage_table(
     soils = tuple(soils)
     if not soils or not all(isinstance(soil, Soil) for soil in soils):
         raise SoilError(f"soils must be a non-empty sequence of Soil, got {soils!r}")
-    scale, exponent = _eq1_coefficients(soils, width, diameter)
+    scale, exponent = eq1_coefficients(soils, width, diameter)
     per_soil = (len(soils),) + (1,) * load.ndim
     sinkage = np.power(load * scale.reshape(per_soil), exponent.reshape(per_soil))
     if not np.isfinite(sinkage).all():
@@ -519,7 +520,7 @@ def sinkage_table(
 
 
 @functools.lru_cache(maxsize=64)
-def _eq1_coefficients(
+def eq1_coefficients(
     soils: tuple[Soil, ...], width_m: float, diameter_m: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per-soil (scale, exponent) with s = (W * scale)^exponent; rigid soils get (0, 1)."""

@@ -7,7 +7,7 @@ Convention (exact, so that spectra of different gaits are comparable):
 2. The samples are resampled by linear interpolation to `N_RESAMPLE` = 256 points spread
    uniformly over the cycle, t_j = j / 256 of the cycle for j = 0..255 (the end point is left
    out because it repeats the start).
-3. `np.fft.rfft` of those 256 points, without a window (one cycle of a signal that starts and
+3. `scipy.fft.rfft` of those 256 points, without a window (one cycle of a signal that starts and
    ends at zero is periodic); bins 0..127 are kept and the Nyquist bin 128 is dropped.
 4. Magnitudes are scaled so that bin k reads "amplitude at k cycles per gait": a sinusoid of
    amplitude A completing k cycles over the gait gives A at bin k (1 <= k <= 127), and bin 0
@@ -18,19 +18,16 @@ A signal with one valid sample is a constant; one with none gives zeros.
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
+import scipy.fft
 
 from gaitbounce.errors import GaitbounceError
+from gaitbounce.kernel import N_RESAMPLE, amplitudes, resample_cycles
 
-__all__ = ["N_RESAMPLE", "SPECTRUM_BINS", "bounce_spectrum"]
+__all__ = ["N_RESAMPLE", "SPECTRUM_BINS", "bounce_spectrum", "cycle_spectrum"]
 
 SPECTRUM_BINS = 128
 """Length of the frequency vector F (the paper's 1 x 128)."""
-
-N_RESAMPLE = 256
-"""Points per gait cycle before the FFT; 2 * SPECTRUM_BINS, so bins 0..127 lie below Nyquist."""
 
 
 def bounce_spectrum(signals: object, lengths: object = None) -> np.ndarray:
@@ -65,43 +62,20 @@ def bounce_spectrum(signals: object, lengths: object = None) -> np.ndarray:
     if not (np.isfinite(x) | padding).all():
         raise GaitbounceError("signals contain NaN or inf among their valid samples")
 
-    # Resampling and the DFT are both linear, so for a signal of L valid samples F is one
-    # (L, 256) real matrix (`_transform`: real and imaginary parts of bins 0..127); signals are
-    # grouped by L and each group is one matrix product.
-    flat_x = x.reshape(-1, n_samples)
-    flat_count = count.reshape(-1)
-    real_imag = np.zeros((flat_x.shape[0], 2 * SPECTRUM_BINS))
-    for length in np.unique(flat_count):
-        if length == 0:
-            continue
-        rows = np.flatnonzero(flat_count == length)
-        real_imag[rows] = flat_x[rows, :length] @ _transform(int(length))
-    real_imag *= real_imag
-    spectrum = np.sqrt(real_imag[:, :SPECTRUM_BINS] + real_imag[:, SPECTRUM_BINS:])
-    return spectrum.reshape(*batch, SPECTRUM_BINS)
+    cycles = resample_cycles(x.reshape(-1, n_samples), count.reshape(-1))
+    return cycle_spectrum(cycles).reshape(*batch, SPECTRUM_BINS)
 
 
-@functools.lru_cache(maxsize=1024)
-def _transform(length: int) -> np.ndarray:
-    """(length, 256) matrix: valid samples -> [Re | Im] of the scaled bins 0..127 (steps 2-4).
+def cycle_spectrum(cycles: np.ndarray) -> np.ndarray:
+    """Steps 3-4 on signals already resampled to one cycle: (..., 256) rad -> (..., 128) rad.
 
-    Column block k holds the linear-interpolation weights of the 256 resampling points t_j =
-    j / 256 of the cycle spanned by samples 0..length-1, transformed by `np.fft.rfft` and scaled
-    by 1/256 (bin 0) or 2/256 (bins 1..127).
+    The evaluator's hot path (`gaitbounce.kernel`) hands its resampled bounce here directly.
     """
-    last = length - 1
-    position = last * (np.arange(N_RESAMPLE) / N_RESAMPLE)
-    lower = np.floor(position).astype(np.intp)
-    upper = np.minimum(lower + 1, last)
-    weight = position - lower
-    interpolate = np.zeros((N_RESAMPLE, length))
-    np.add.at(interpolate, (np.arange(N_RESAMPLE), lower), 1.0 - weight)
-    np.add.at(interpolate, (np.arange(N_RESAMPLE), upper), weight)
-    bins = np.fft.rfft(interpolate, axis=0)[:SPECTRUM_BINS] / N_RESAMPLE  # (128, length)
-    bins[1:] *= 2.0
-    matrix = np.concatenate([bins.real, bins.imag], axis=0).T.copy()
-    matrix.setflags(write=False)
-    return matrix
+    x = np.asarray(cycles, dtype=float)
+    if x.shape[-1] != N_RESAMPLE:
+        raise GaitbounceError(f"cycles must have {N_RESAMPLE} points per row, got {x.shape}")
+    bins = scipy.fft.rfft(x.reshape(-1, N_RESAMPLE), axis=-1)
+    return amplitudes(bins, SPECTRUM_BINS).reshape(*x.shape[:-1], SPECTRUM_BINS)
 
 
 def _valid_counts(lengths: object, batch: tuple[int, ...], n_samples: int) -> np.ndarray:

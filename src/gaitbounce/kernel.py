@@ -1,0 +1,341 @@
+"""The evaluator's compiled hot path: one fused loop per gait from vias to bounce cycles.
+
+`evaluate_vias` runs, for every gait and every trajectory sample, the same stages as the numpy
+model functions (`gait.sample_trajectory`, `Robot.tip_and_center_of_mass`, `bounce.contact`,
+`Robot.load_from_points` (Eq. 2), `soils.sinkage_table` (Eq. 1), `bounce.bounce` (Eq. 3, 4) and
+`objectives.distance` / `probe` / `energy` (Eq. 6-8)), without padding and without temporary
+arrays, and resamples each soil's bounce signal to the 256 points of one cycle that
+`spectrum.cycle_spectrum` transforms (the resampling of `spectrum`'s step 2, `resample_cycles`).
+The numpy functions stay the documented model (and give the intermediate arrays); tests hold the
+two to 1e-12 and the whole pipeline to a per-sample Pinocchio reference.
+
+Compiled with numba (`cache=True`: the first call in a fresh install compiles for a few seconds
+and stores the machine code next to this file; later processes load it).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numba import njit
+
+from gaitbounce.robot import Robot
+from gaitbounce.soils import Soil, eq1_coefficients
+
+__all__ = ["N_RESAMPLE", "amplitudes", "evaluate_vias", "kernel_constants", "resample_cycles"]
+
+N_RESAMPLE = 256
+"""Points per gait cycle handed to the FFT (see `gaitbounce.spectrum`)."""
+
+_MIN_LEVER_M = 1e-3  # as bounce._MIN_LEVER_M
+_LOAD_LEVER_M = 1e-9  # as Robot.load_from_points
+_SMALL_STEP_RAD = 0.05  # joint steps up to this use the rotation recurrence for cos / sin
+_TRIG_REFRESH = 32  # samples between direct cos / sin evaluations (bounds the drift)
+
+
+@njit(cache=True, nogil=True)
+def _resample_row(signal, length, out):  # pragma: no cover - compiled
+    """Linear interpolation of signal[:length] (one cycle) at t_j = j / 256 of the cycle."""
+    last = length - 1
+    for j in range(N_RESAMPLE):
+        position = last * (j / N_RESAMPLE)
+        lower = math.floor(position)
+        upper = min(lower + 1, last)
+        weight = position - lower
+        out[j] = (1.0 - weight) * signal[lower] + weight * signal[upper]
+
+
+@njit(cache=True, nogil=True)
+def _resample_rows(signals, lengths, out):  # pragma: no cover - compiled
+    for row in range(signals.shape[0]):
+        if lengths[row] == 0:
+            out[row, :] = 0.0
+        else:
+            _resample_row(signals[row], lengths[row], out[row])
+
+
+@njit(cache=True, nogil=True)
+def _amplitudes(bins, n_bins, out):  # pragma: no cover - compiled
+    scale = 2.0 / N_RESAMPLE
+    for row in range(bins.shape[0]):
+        value = bins[row, 0]
+        out[row, 0] = math.sqrt(value.real * value.real + value.imag * value.imag) / N_RESAMPLE
+        for k in range(1, n_bins):
+            value = bins[row, k]
+            out[row, k] = scale * math.sqrt(value.real * value.real + value.imag * value.imag)
+
+
+def amplitudes(bins: np.ndarray, n_bins: int) -> np.ndarray:
+    """(N, >= n_bins) complex rfft bins of 256-point cycles -> (N, n_bins) amplitudes.
+
+    |X_0| / 256 for bin 0 and 2 |X_k| / 256 for the others: a sinusoid of amplitude A at k
+    cycles per gait reads A (see `gaitbounce.spectrum`).
+    """
+    x = np.ascontiguousarray(bins, dtype=np.complex128)
+    out = np.empty((x.shape[0], n_bins))
+    _amplitudes(x, n_bins, out)
+    return out
+
+
+def resample_cycles(signals: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """(N, S) float signals with (N,) valid lengths -> (N, 256) points of one cycle each.
+
+    A row with no valid sample gives zeros; one with a single sample, that constant.
+    """
+    x = np.ascontiguousarray(signals, dtype=np.float64)
+    count = np.ascontiguousarray(lengths, dtype=np.int64)
+    out = np.empty((x.shape[0], N_RESAMPLE))
+    _resample_rows(x, count, out)
+    return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _push(w, t, x0, x1, x2, c, s):  # pragma: no cover - compiled
+    """T + W0 x + cos W1 x + sin W2 x: a point one joint outward (see robot._push_matrices)."""
+    y0 = t[0] + (w[0, 0] + c * w[3, 0] + s * w[6, 0]) * x0
+    y0 += (w[0, 1] + c * w[3, 1] + s * w[6, 1]) * x1 + (w[0, 2] + c * w[3, 2] + s * w[6, 2]) * x2
+    y1 = t[1] + (w[1, 0] + c * w[4, 0] + s * w[7, 0]) * x0
+    y1 += (w[1, 1] + c * w[4, 1] + s * w[7, 1]) * x1 + (w[1, 2] + c * w[4, 2] + s * w[7, 2]) * x2
+    y2 = t[2] + (w[2, 0] + c * w[5, 0] + s * w[8, 0]) * x0
+    y2 += (w[2, 1] + c * w[5, 1] + s * w[8, 1]) * x1 + (w[2, 2] + c * w[5, 2] + s * w[8, 2]) * x2
+    return y0, y1, y2
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _rotate(c, s, d):  # pragma: no cover - compiled
+    """(cos, sin) of q + d from those of q, for |d| <= _SMALL_STEP_RAD."""
+    d2 = d * d
+    cos_d = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0 - d2 / 40320.0)))
+    sin_d = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0 - d2 / 362880.0))))
+    return c * cos_d - s * sin_d, s * cos_d + c * sin_d
+
+
+@njit(cache=True, nogil=True)
+def _kernel(
+    vias,
+    speed,
+    rate,
+    push_w,
+    push_t,
+    tip_frame,
+    levers,
+    masses,
+    com_offset_y,
+    com_arm_gain_y,
+    body_radius,
+    body_length,
+    diameter,
+    half_weight,
+    soil_scale,
+    soil_exponent,
+    paper_model,
+    e_noncontact,
+    e_contact,
+    arms,
+    cycles,
+    objectives,
+):  # pragma: no cover - compiled
+    n_pop, n_vias = vias.shape[0], vias.shape[1]
+    n_seg = n_vias - 1
+    n_soils = soil_scale.shape[0]
+    seg = np.empty(max(n_seg, 1))
+    ends = np.empty(max(n_seg, 1))
+    # Longest gait of the batch sizes the per-gait buffers.
+    longest = 1
+    for p in range(n_pop):
+        total = 0.0
+        for i in range(n_seg):
+            largest = 0.0
+            for j in range(3):
+                largest = max(largest, abs(vias[p, i + 1, j] - vias[p, i, j]))
+            total += largest / speed
+        longest = max(longest, math.floor(total * rate + 1e-9) + 1)
+    bounce = np.zeros((longest, n_soils))
+    log_scale = np.empty(n_soils)  # -inf for rigid soils: exp(-inf) = 0 sinkage
+    for soil in range(n_soils):
+        log_scale[soil] = math.log(soil_scale[soil]) if soil_scale[soil] > 0 else -math.inf
+    lower = np.empty(N_RESAMPLE, dtype=np.int64)
+    weight = np.empty(N_RESAMPLE)
+    w0, w1, w2 = push_w[0], push_w[1], push_w[2]
+    t0, t1, t2 = push_t[0], push_t[1], push_t[2]
+    m1 = masses[1] + masses[2]
+    m0 = masses[0] + m1
+    for p in range(n_pop):
+        end = 0.0
+        for i in range(n_seg):
+            largest = 0.0
+            for j in range(3):
+                largest = max(largest, abs(vias[p, i + 1, j] - vias[p, i, j]))
+            seg[i] = largest / speed
+            end += seg[i]
+            ends[i] = end
+        total = ends[n_seg - 1] if n_seg > 0 else 0.0
+        length = math.floor(total * rate + 1e-9) + 1
+        distance_sum = 0.0
+        phase_net = 0.0
+        probe_sum = 0.0
+        energy_sum = 0.0
+        in_phase = False
+        was_contact = False
+        y_prev = 0.0
+        qp0 = qp1 = qp2 = 0.0
+        index = 0
+        trig_segment = -1
+        trig_age = 0
+        c0 = s0 = c1 = s1 = c2 = s2 = 0.0
+        for k in range(length):
+            # Constant-speed trajectory (gait.sample_trajectory): segment = number of segment
+            # ends at or before t (ends never decrease), the last one for t at the very end.
+            if n_seg == 0:
+                q0, q1, q2 = vias[p, 0, 0], vias[p, 0, 1], vias[p, 0, 2]
+            else:
+                t = k / rate
+                while index < n_seg - 1 and ends[index] <= t:
+                    index += 1
+                dur = seg[index]
+                frac = 1.0
+                if dur > 0:
+                    frac = min(max((t - (ends[index] - dur)) / dur, 0.0), 1.0)
+                a, b = vias[p, index], vias[p, index + 1]
+                q0 = a[0] + frac * (b[0] - a[0])
+                q1 = a[1] + frac * (b[1] - a[1])
+                q2 = a[2] + frac * (b[2] - a[2])
+            # Fingertip and arm centre of mass, pushed from the elbow frame to the model frame;
+            # after each joint the next link's centre of mass merges into the arm's.
+            # cos and sin of the joint angles: directly at a segment's first sample and every
+            # `_TRIG_REFRESH` samples, else rotated on from the previous sample by the small
+            # step d (Taylor series of cos d and sin d, error < 1e-19 for |d| <= _SMALL_STEP).
+            d0, d1, d2 = q0 - qp0, q1 - qp1, q2 - qp2
+            small = max(abs(d0), abs(d1), abs(d2)) <= _SMALL_STEP_RAD
+            if index != trig_segment or trig_age >= _TRIG_REFRESH or not small:
+                c0, s0 = math.cos(q0), math.sin(q0)
+                c1, s1 = math.cos(q1), math.sin(q1)
+                c2, s2 = math.cos(q2), math.sin(q2)
+                trig_segment = index
+                trig_age = 0
+            else:
+                c0, s0 = _rotate(c0, s0, d0)
+                c1, s1 = _rotate(c1, s1, d1)
+                c2, s2 = _rotate(c2, s2, d2)
+                trig_age += 1
+            x0, x1, x2 = _push(w2, t2, tip_frame[0], tip_frame[1], tip_frame[2], c2, s2)
+            g0, g1, g2 = _push(w2, t2, levers[2, 0], levers[2, 1], levers[2, 2], c2, s2)
+            g0 = (masses[2] * g0 + masses[1] * levers[1, 0]) / m1
+            g1 = (masses[2] * g1 + masses[1] * levers[1, 1]) / m1
+            g2 = (masses[2] * g2 + masses[1] * levers[1, 2]) / m1
+            x0, x1, x2 = _push(w1, t1, x0, x1, x2, c1, s1)
+            g0, g1, g2 = _push(w1, t1, g0, g1, g2, c1, s1)
+            g0 = (m1 * g0 + masses[0] * levers[0, 0]) / m0
+            g1 = (m1 * g1 + masses[0] * levers[0, 1]) / m0
+            g2 = (m1 * g2 + masses[0] * levers[0, 2]) / m0
+            x0, tip_y, tip_z = _push(w0, t0, x0, x1, x2, c0, s0)
+            contact = tip_z < -body_radius
+            # Load (Eq. 2), sinkage (Eq. 1) and bounce (Eq. 3, 4) per soil.
+            if contact:
+                _, com_y, _ = _push(w0, t0, g0, g1, g2, c0, s0)
+                com_y = com_offset_y + com_arm_gain_y * com_y
+                lever_tip = tip_y + body_length
+                load = half_weight
+                if lever_tip > _LOAD_LEVER_M:
+                    load = half_weight * (com_y + body_length) / lever_tip
+                load = min(max(load, 0.0), half_weight)
+                log_load = math.log(load)
+                depth = -body_radius - tip_z
+                lever = max(body_length + tip_y, _MIN_LEVER_M)
+                for soil in range(n_soils):
+                    sink = math.exp(soil_exponent[soil] * (log_load + log_scale[soil]))
+                    if paper_model:
+                        value = math.atan(max(depth, 0.0) / lever) - sink / diameter
+                    else:
+                        value = math.atan(max(depth - sink, 0.0) / lever)
+                    bounce[k, soil] = max(value, 0.0)
+            else:
+                for soil in range(n_soils):
+                    bounce[k, soil] = 0.0
+            # Distance, probe and energy over the step k-1 -> k (Eq. 6-8).
+            if k > 0:
+                step_contact = contact and was_contact
+                rotation = abs(q0 - qp0) + abs(q1 - qp1) + abs(q2 - qp2)
+                energy_sum += (e_contact if step_contact else e_noncontact) * rotation
+                if step_contact:
+                    dy = tip_y - y_prev
+                    distance_sum += dy
+                    phase_net = phase_net + dy if in_phase else dy
+                    in_phase = True
+                elif in_phase:
+                    probe_sum += phase_net * phase_net
+                    in_phase = False
+            was_contact = contact
+            y_prev = tip_y
+            qp0, qp1, qp2 = q0, q1, q2
+        if in_phase:
+            probe_sum += phase_net * phase_net
+        objectives[p, 0] = -distance_sum
+        objectives[p, 1] = probe_sum
+        objectives[p, 2] = arms * energy_sum
+        # Resampling to 256 points of the cycle (spectrum step 2), shared by all soils.
+        last = length - 1
+        for j in range(N_RESAMPLE):
+            position = last * (j / N_RESAMPLE)
+            lower[j] = math.floor(position)
+            weight[j] = position - lower[j]
+        for soil in range(n_soils):
+            out = cycles[soil, p]
+            for j in range(N_RESAMPLE):
+                lo = lower[j]
+                hi = min(lo + 1, last)
+                out[j] = (1.0 - weight[j]) * bounce[lo, soil] + weight[j] * bounce[hi, soil]
+
+
+def kernel_constants(
+    robot: Robot,
+    soils: Sequence[Soil],
+    joint_speed_rad_s: float,
+    sample_rate_hz: float,
+    bounce_model: str,
+    energy_noncontact_j_per_rad: float,
+    energy_contact_j_per_rad: float,
+) -> dict[str, object]:
+    """The constant arguments of the compiled loop for a robot, soils and evaluator settings."""
+    p = robot.params
+    scale, exponent = eq1_coefficients(tuple(soils), p.tip_width_m, p.tip_diameter_m)
+    return {
+        "speed": float(joint_speed_rad_s),
+        "rate": float(sample_rate_hz),
+        **robot.chain_constants(),
+        "body_radius": p.body_radius_m,
+        "body_length": p.body_length_m,
+        "diameter": p.tip_diameter_m,
+        "half_weight": 0.5 * p.weight_n,
+        "soil_scale": np.array(scale, dtype=np.float64),
+        "soil_exponent": np.array(exponent, dtype=np.float64),
+        "paper_model": bounce_model == "paper",
+        "e_noncontact": float(energy_noncontact_j_per_rad),
+        "e_contact": float(energy_contact_j_per_rad),
+        "arms": 2.0,
+    }
+
+
+def evaluate_vias(
+    vias_rad: np.ndarray,
+    constants: dict[str, object],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Run the fused loop on (P, V, 3) absolute vias, rad.
+
+    Args:
+        vias_rad: (P, V, 3) float, finite, validated by the caller.
+        constants: from `kernel_constants`.
+
+    Returns:
+        (cycles (T, P, 256) rad: each soil's bounce resampled over one cycle, objectives (P, 3):
+        distance m (Eq. 6), probe m^2 (Eq. 7), energy J (Eq. 8)).
+
+    """
+    vias = np.ascontiguousarray(vias_rad, dtype=np.float64)
+    n_soils = len(constants["soil_scale"])  # type: ignore[arg-type]
+    cycles = np.empty((n_soils, len(vias), N_RESAMPLE))
+    objectives = np.empty((len(vias), 3))
+    _kernel(vias, cycles=cycles, objectives=objectives, **constants)
+    return cycles, objectives
