@@ -133,7 +133,14 @@ def main():
     # GA bookkeeping (selection, crossover, mutation incl. start moves, survival) against the
     # evaluation (with culling) of a generation, population 1,024, scalar and NSGA-II modes,
     # over five generations after the first.
-    free = lambda q: ~np.asarray(collides_exact(robot, q), dtype=bool)  # noqa: E731
+    checks = [0.0]  # CPU seconds in the start moves' collision checks (a model call)
+
+    def free(q):
+        start = time.process_time()
+        ok = ~np.asarray(collides_exact(robot, q), dtype=bool)
+        checks[0] += time.process_time() - start
+        return ok
+
     objective = gb.scalar_fitness
     for label, columns in (("scalar", 1), ("nsga2", 3)):
         ga = GeneticAlgorithm(
@@ -146,6 +153,8 @@ def main():
         )
         book = ev_s = 0.0
         for generation in range(6):  # the first (initial population, JIT cache load) not counted
+            if generation == 1:
+                checks[0] = 0.0
             t0 = time.process_time()
             batch = ga.ask()
             t1 = time.process_time()
@@ -162,7 +171,12 @@ def main():
             if generation:
                 book += (t1 - t0) + (t3 - t2)
                 ev_s += t2 - t1
-        emit(kind="ga_bookkeeping", mode=label, share_of_generation=book / (book + ev_s))
+        emit(
+            kind="ga_bookkeeping",
+            mode=label,
+            share_of_generation=book / (book + ev_s),
+            start_move_collision_checks_share=checks[0] / (book + ev_s),
+        )
 
     # Two workers (both cores) on the largest population.
     os.sched_setaffinity(0, set(cpus))

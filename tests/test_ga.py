@@ -15,6 +15,7 @@ from gaitbounce.ga import (
     GeneticAlgorithm,
     StartMutation,
     Termination,
+    _nsga_positions,
     crossover,
     crowding_distance,
     minimize,
@@ -216,6 +217,59 @@ def test_non_dominated_sort_equals_the_textbook_sort(seed):
     f[rng.random((n, m)) < 0.03] = np.inf
     f[rng.random((n, m)) < 0.02] = -np.inf
     np.testing.assert_array_equal(non_dominated_sort(f), _textbook_ranks(f))
+
+
+def _plain_crowding(f, rank):
+    """Crowding distance front by front with numpy sorts, an independent oracle."""
+    f = np.where(np.isnan(f), np.inf, f)
+    f = np.where(np.isfinite(f), f, np.nanmax(np.where(np.isfinite(f), f, np.nan)) + 1.0)
+    dist = np.zeros(len(f))
+    for r in np.unique(rank):
+        idx = np.flatnonzero(rank == r)
+        if len(idx) <= 2:
+            dist[idx] = np.inf
+            continue
+        for m in range(f.shape[1]):
+            order = idx[np.argsort(f[idx, m], kind="stable")]
+            values = f[order, m]
+            span = values[-1] - values[0]
+            dist[order[0]] = dist[order[-1]] = np.inf
+            if span > 0:
+                dist[order[1:-1]] += (values[2:] - values[:-2]) / span
+    return dist
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_crowding_distance_equals_a_plain_implementation(seed):
+    rng = np.random.default_rng(100 + seed)
+    n, m = int(rng.integers(1, 300)), int(rng.integers(1, 4))
+    f = rng.integers(0, 7, size=(n, m)).astype(float)  # ties: boundary choice by index
+    if seed % 2:
+        f = rng.normal(size=(n, m))
+    f[rng.random((n, m)) < 0.03] = np.inf
+    rank = non_dominated_sort(f)
+    np.testing.assert_array_equal(crowding_distance(f, rank), _plain_crowding(f, rank))
+
+
+@pytest.mark.parametrize("ties", [False, True])
+def test_nsga2_breeding_reuses_the_survivors_ranks_without_changing_them(ties):
+    # The survivors' merit order from the ranks `tell` kept equals a full recomputation.
+    rng = np.random.default_rng(21)
+    ga = GeneticAlgorithm(
+        GASettings(population=60, tournament_size=2),
+        np.random.default_rng(3),
+        lambda n, r: r.integers(-20, 21, size=(n, 27)),
+        n_objectives=3,
+    )
+    for _ in range(5):
+        batch = ga.ask()
+        fit = rng.normal(size=(len(batch), 3))
+        if ties:
+            fit = np.round(fit)
+            fit[::7, 1] = np.nan
+        ga.tell(fit)
+        full = _nsga_positions(ga.fitness)[0]
+        np.testing.assert_array_equal(ga._survivor_positions(), full)
 
 
 def test_crowding_distance_of_a_hand_made_front():

@@ -464,10 +464,19 @@ class StartMutation:
         zero = ~_any_joint(step)
         step[zero, rng.integers(0, 3, size=int(zero.sum()))] = 1
         cand = old[None] + step
-        ok = self.valid(cand.reshape(-1, 3)).reshape(self.tries, n)
-        first = np.argmax(ok, axis=0)
-        chosen = cand[first, np.arange(n)]
-        return np.where(ok.any(axis=0)[:, None], chosen, old)
+        # The first candidates of all starts, then the others of the starts still open (few:
+        # most first candidates are valid), each batch checked at once.
+        out = old.copy()
+        first = self.valid(cand[0])
+        out[first] = cand[0, first]
+        rest = np.flatnonzero(~first)
+        if self.tries > 1 and len(rest):
+            later = cand[1:, rest]  # (tries - 1, R, 3)
+            ok = self.valid(later.reshape(-1, 3)).reshape(len(later), len(rest))
+            found = ok.any(axis=0)
+            pick = np.argmax(ok, axis=0)
+            out[rest[found]] = later[pick[found], np.flatnonzero(found)]
+        return out
 
 
 # ------------------------------------------------------------------------------ NSGA-II
@@ -493,7 +502,7 @@ def non_dominated_sort(objectives: np.ndarray) -> np.ndarray:
         raise GaitbounceError(f"objectives must be (N, M), got shape {f.shape}")
     if len(f) == 0:
         return np.zeros(0, dtype=np.int64)
-    order = np.argsort(f[:, 0], kind="stable").astype(np.int64)
+    order = np.argsort(f[:, 0]).astype(np.int64)
     _sort_ties(np.ascontiguousarray(f), order)  # now lexicographic: ties by the next objectives
     if f.shape[1] <= 3:
         padded = np.zeros((len(f), 3))
@@ -548,7 +557,7 @@ def _staircase_ranks(f, order):  # pragma: no cover - compiled
     start = np.zeros(n, dtype=np.int64)  # front k's steps: pool[start[k] : start[k] + size[k]]
     size = np.zeros(n, dtype=np.int64)
     capacity = np.zeros(n, dtype=np.int64)
-    pool = np.empty((max(4 * n, 64), 3))  # columns f_2, f_3, smallest f_1
+    pool = np.empty((3, max(4 * n, 64)))  # rows f_2, f_3, smallest f_1 of each step
     used = 0
     n_fronts = 0
     for i in range(n):
@@ -557,11 +566,11 @@ def _staircase_ranks(f, order):  # pragma: no cover - compiled
         low, high = 0, n_fronts  # "dominated by front k" holds exactly for k < rank (see ENS-BS)
         while low < high:
             k = (low + high) // 2
-            step = _last_step_at_or_below(pool, start[k], size[k], b)
+            step = _last_step_at_or_below(pool[0], start[k], size[k], b)
             dominated = False
             if step >= 0:
-                s2, s3 = pool[step, 0], pool[step, 1]
-                dominated = s3 < c or (s3 == c and (s2 < b or pool[step, 2] < a))
+                s2, s3 = pool[0, step], pool[1, step]
+                dominated = s3 < c or (s3 == c and (s2 < b or pool[2, step] < a))
             if dominated:
                 low = k + 1
             else:
@@ -572,32 +581,37 @@ def _staircase_ranks(f, order):  # pragma: no cover - compiled
             n_fronts += 1
         if size[k] == capacity[k]:  # move the front to a new block twice as large
             grown = max(8, 2 * capacity[k])
-            if used + grown > pool.shape[0]:
-                bigger = np.empty((max(2 * pool.shape[0], used + grown), 3))
-                _copy_rows(pool, 0, bigger, 0, used)
+            if used + grown > pool.shape[1]:
+                bigger = np.empty((3, max(2 * pool.shape[1], used + grown)))
+                _move(pool, 0, bigger, 0, used)
                 pool = bigger
-            _copy_rows(pool, start[k], pool, used, size[k])
+            _move(pool, start[k], pool, used, size[k])
             start[k], capacity[k] = used, grown
             used += grown
-        _add_step(pool, start[k], size, k, a, b, c)
+        size[k] = _add_step(pool, start[k], size[k], a, b, c)
     return rank
 
 
 @njit(cache=True, nogil=True)
-def _copy_rows(source, first, target, at, count):  # pragma: no cover - compiled
-    """target[at : at + count] = source[first : first + count] for (K, 3) arrays, in order."""
-    for i in range(count):
-        for j in range(3):
-            target[at + i, j] = source[first + i, j]
+def _move(source, first, target, at, count):  # pragma: no cover - compiled
+    """target[:, at : at + count] = source[:, first : first + count] (overlap-safe), 3 rows."""
+    for row in range(3):
+        src, dst = source[row], target[row]
+        if at <= first:
+            for i in range(count):
+                dst[at + i] = src[first + i]
+        else:
+            for i in range(count - 1, -1, -1):
+                dst[at + i] = src[first + i]
 
 
 @njit(cache=True, nogil=True)
-def _last_step_at_or_below(pool, first, count, b):  # pragma: no cover - compiled
-    """Pool row of the last step with f_2 <= b among pool[first : first + count], else -1."""
+def _last_step_at_or_below(f2, first, count, b):  # pragma: no cover - compiled
+    """Index of the last step with f_2 <= b among f2[first : first + count], else -1."""
     low, high = first, first + count
     while low < high:
         mid = (low + high) // 2
-        if pool[mid, 0] <= b:
+        if f2[mid] <= b:
             low = mid + 1
         else:
             high = mid
@@ -605,31 +619,26 @@ def _last_step_at_or_below(pool, first, count, b):  # pragma: no cover - compile
 
 
 @njit(cache=True, nogil=True)
-def _add_step(pool, first, size, k, a, b, c):  # pragma: no cover - compiled
-    """Put (a, b, c), not dominated by front k, into its staircase (room for one more)."""
-    count = size[k]
-    step = _last_step_at_or_below(pool, first, count, b)
-    if step >= 0 and pool[step, 0] == b:
-        if pool[step, 1] == c:
-            return  # same (f_2, f_3) as a step with f_1 <= a: nothing changes
-        at = step  # same f_2, lower f_3: replaces that step
+def _add_step(pool, first, count, a, b, c):  # pragma: no cover - compiled
+    """Put (a, b, c), not dominated by the front, into its staircase; returns its new size.
+
+    The new step goes where f_2 = b belongs; the steps from there on with f_3 >= c (a step with
+    the same f_2 and a larger f_3 included) are dominated in (f_2, f_3) and dropped.
+    """
+    end = first + count
+    step = _last_step_at_or_below(pool[0], first, count, b)
+    if step >= 0 and pool[0, step] == b:
+        if pool[1, step] == c:
+            return count  # same (f_2, f_3) as a step with f_1 <= a: nothing changes
+        at = step
     else:
         at = step + 1 if step >= 0 else first
-        for j in range(first + count, at, -1):  # make room
-            _copy_rows(pool, j - 1, pool, j, 1)
-        count += 1
-    pool[at, 0], pool[at, 1], pool[at, 2] = b, c, a
-    # the steps after it with f_3 >= c are now dominated in (f_2, f_3): drop them
-    end = first + count
-    drop = at + 1
-    while drop < end and pool[drop, 1] >= c:
-        drop += 1
-    removed = drop - (at + 1)
-    if removed:
-        for j in range(at + 1, end - removed):
-            _copy_rows(pool, j + removed, pool, j, 1)
-        count -= removed
-    size[k] = count
+    dropped = at
+    while dropped < end and pool[1, dropped] >= c:
+        dropped += 1
+    _move(pool, dropped, pool, at + 1, end - dropped)  # the steps kept after the new one
+    pool[0, at], pool[1, at], pool[2, at] = b, c, a
+    return count + 1 - (dropped - at)
 
 
 @njit(cache=True, nogil=True)
@@ -687,8 +696,20 @@ def crowding_distance(objectives: np.ndarray, rank: np.ndarray) -> np.ndarray:
     rank = np.asarray(rank, dtype=np.int64)
     if len(rank) and rank.min() < 0:  # any integer labels: renumber them 0, 1, ...
         rank = np.unique(rank, return_inverse=True)[1].astype(np.int64)
-    by_value = np.array([np.argsort(column, kind="stable") for column in f.T], dtype=np.int64)
-    return _crowding(np.ascontiguousarray(f), rank, by_value.reshape(f.shape[1], len(f)))
+    by_value = np.empty((f.shape[1], len(f)), dtype=np.int64)
+    for j, column in enumerate(f.T):
+        by_value[j] = _stable_argsort(column)
+    return _crowding(np.ascontiguousarray(f), rank, by_value)
+
+
+def _stable_argsort(values: np.ndarray) -> np.ndarray:
+    """`np.argsort(values, kind="stable")` for NaN-free values: quicksort, then ties by index."""
+    order = np.argsort(values).astype(np.int64)
+    keyed = np.empty((len(values), 2))
+    keyed[:, 0] = values
+    keyed[:, 1] = np.arange(len(values))
+    _sort_ties(keyed, order)
+    return order
 
 
 @njit(cache=True, nogil=True)
@@ -754,13 +775,11 @@ def _merit_positions(rank, by_crowding):  # pragma: no cover - compiled
     return positions
 
 
-def _nsga_positions(
-    objectives: np.ndarray, rank: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(merit positions by rank then -crowding, rank, crowding); `rank` if already known."""
-    rank = non_dominated_sort(objectives) if rank is None else rank
+def _nsga_positions(objectives: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(merit positions by rank then -crowding, rank, crowding)."""
+    rank = non_dominated_sort(objectives)
     crowd = crowding_distance(objectives, rank)
-    by_crowding = np.argsort(-crowd, kind="stable").astype(np.int64)  # ties by index
+    by_crowding = _stable_argsort(-crowd)  # ties by index
     return _merit_positions(np.asarray(rank, dtype=np.int64), by_crowding), rank, crowd
 
 
@@ -819,7 +838,7 @@ class GeneticAlgorithm:
         self.stall = 0
         self._best_key: np.ndarray | None = None
         self._pending: np.ndarray | None = None
-        self._rank: np.ndarray | None = None  # Pareto ranks of `fitness`, when known
+        self._rank: np.ndarray | None = None  # Pareto ranks of `fitness` from the last `tell`
 
     # ------------------------------------------------------------ properties
     @property
@@ -847,10 +866,7 @@ class GeneticAlgorithm:
         assert pop is not None and fit is not None
         n_pairs = (count + 1) // 2
         if self.pareto:
-            # The survivors are whole fronts plus part of the last one, so every dominator of a
-            # survivor survives: their ranks among themselves are those `tell` found (the
-            # crowding of the last front is not, and is recomputed).
-            positions = _nsga_positions(fit, self._rank)[0]
+            positions = self._survivor_positions()
             idx = tournament_select(positions, 2 * n_pairs, s.tournament_size, rng)
         elif s.selection == "tournament":
             idx = tournament_select(rank_positions(fit[:, 0]), 2 * n_pairs, s.tournament_size, rng)
@@ -872,6 +888,20 @@ class GeneticAlgorithm:
             if moving.any():
                 children[moving, :3] = self.mutate_start(children[moving, :3], rng)
         return children
+
+    def _survivor_positions(self) -> np.ndarray:
+        """NSGA-II merit positions of the population, with the ranks `tell` found.
+
+        The survivors are whole fronts plus part of the last one, so every dominator of a
+        survivor survives: their ranks among themselves are those of the merged set. Crowding
+        is recomputed: the last front lost members, and within any front the order of equal
+        values (which one is a boundary) follows the survivors' new order.
+        """
+        assert self.fitness is not None
+        if self._rank is None:  # e.g. after `from_state`
+            return _nsga_positions(self.fitness)[0]
+        crowd = crowding_distance(self.fitness, self._rank)
+        return _merit_positions(self._rank, _stable_argsort(-crowd))
 
     def ask(self) -> np.ndarray:
         """Genomes to evaluate next, (N, 27) int: the initial population, then the children.
@@ -957,7 +987,9 @@ class GeneticAlgorithm:
                 kept = {k: np.concatenate([self.info[k][elite], extra[k]]) for k in extra}
         if self.pareto:
             positions, rank, _ = _nsga_positions(fit)
-            keep = np.argsort(positions, kind="stable")[: self.settings.population]
+            by_merit = np.empty_like(positions)  # positions are a permutation: invert it
+            by_merit[positions] = np.arange(len(positions))
+            keep = by_merit[: self.settings.population]
             pop, fit = pop[keep], fit[keep]
             kept = {k: v[keep] for k, v in kept.items()}
             self._rank = rank[keep]

@@ -17,12 +17,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
-from gaitbounce.robot import Robot
 from gaitbounce.soils import Soil, eq1_coefficients
+
+if TYPE_CHECKING:
+    from gaitbounce.robot import Robot
 
 __all__ = ["N_RESAMPLE", "amplitudes", "evaluate_vias", "kernel_constants", "resample_cycles"]
 
@@ -112,6 +115,74 @@ def _rotate(c, s, d):  # pragma: no cover - compiled
     return c * cos_d - s * sin_d, s * cos_d + c * sin_d
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _chain_point(push_w, push_t, x, c0, s0, c1, s1, c2, s2):  # pragma: no cover - compiled
+    """A point x (3,) of the elbow joint's frame in the model frame (joints 2, 1, 0 outward)."""
+    y0, y1, y2 = _push(push_w[2], push_t[2], x[0], x[1], x[2], c2, s2)
+    y0, y1, y2 = _push(push_w[1], push_t[1], y0, y1, y2, c1, s1)
+    return _push(push_w[0], push_t[0], y0, y1, y2, c0, s0)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _arm_com(push_w, push_t, levers, masses, c0, s0, c1, s1, c2, s2):  # pragma: no cover
+    """Left-arm centre of mass in the model frame.
+
+    After each joint the next link's centre of mass (in that joint's frame) merges into the
+    mass-weighted mean of the links beyond it (an affine map preserves mass-weighted means).
+    """
+    m1 = masses[1] + masses[2]
+    m0 = masses[0] + m1
+    g0, g1, g2 = _push(push_w[2], push_t[2], levers[2, 0], levers[2, 1], levers[2, 2], c2, s2)
+    g0 = (masses[2] * g0 + masses[1] * levers[1, 0]) / m1
+    g1 = (masses[2] * g1 + masses[1] * levers[1, 1]) / m1
+    g2 = (masses[2] * g2 + masses[1] * levers[1, 2]) / m1
+    g0, g1, g2 = _push(push_w[1], push_t[1], g0, g1, g2, c1, s1)
+    g0 = (m1 * g0 + masses[0] * levers[0, 0]) / m0
+    g1 = (m1 * g1 + masses[0] * levers[0, 1]) / m0
+    g2 = (m1 * g2 + masses[0] * levers[0, 2]) / m0
+    return _push(push_w[0], push_t[0], g0, g1, g2, c0, s0)
+
+
+@njit(cache=True, nogil=True)
+def _arm_points(q, push_w, push_t, tip_frame, elbow_frame, levers, masses, tip, elbow, com):
+    """`arm_points` into tip, elbow, com (N, 3)."""  # pragma: no cover - compiled
+    for n in range(q.shape[0]):
+        c0, s0 = math.cos(q[n, 0]), math.sin(q[n, 0])
+        c1, s1 = math.cos(q[n, 1]), math.sin(q[n, 1])
+        c2, s2 = math.cos(q[n, 2]), math.sin(q[n, 2])
+        tip[n, 0], tip[n, 1], tip[n, 2] = _chain_point(
+            push_w, push_t, tip_frame, c0, s0, c1, s1, c2, s2
+        )
+        elbow[n, 0], elbow[n, 1], elbow[n, 2] = _chain_point(
+            push_w, push_t, elbow_frame, c0, s0, c1, s1, c2, s2
+        )
+        com[n, 0], com[n, 1], com[n, 2] = _arm_com(
+            push_w, push_t, levers, masses, c0, s0, c1, s1, c2, s2
+        )
+
+
+def arm_points(q: np.ndarray, chain: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
+    """Left fingertip, elbow and arm centre of mass, each (N, 3) m, for q (N, 3) rad.
+
+    `chain` is `Robot.chain_constants()` (Rodrigues pushes read off the Pinocchio model).
+    """
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    tip, elbow, com = (np.empty((len(q), 3)) for _ in range(3))
+    _arm_points(
+        q,
+        chain["push_w"],
+        chain["push_t"],
+        chain["tip_frame"],
+        chain["elbow_frame"],
+        chain["levers"],
+        chain["masses"],
+        tip,
+        elbow,
+        com,
+    )
+    return tip, elbow, com
+
+
 @njit(cache=True, nogil=True)
 def _kernel(
     vias,
@@ -158,10 +229,6 @@ def _kernel(
         log_scale[soil] = math.log(soil_scale[soil]) if soil_scale[soil] > 0 else -math.inf
     lower = np.empty(N_RESAMPLE, dtype=np.int64)
     weight = np.empty(N_RESAMPLE)
-    w0, w1, w2 = push_w[0], push_w[1], push_w[2]
-    t0, t1, t2 = push_t[0], push_t[1], push_t[2]
-    m1 = masses[1] + masses[2]
-    m0 = masses[0] + m1
     for p in range(n_pop):
         end = 0.0
         for i in range(n_seg):
@@ -202,8 +269,6 @@ def _kernel(
                 q0 = a[0] + frac * (b[0] - a[0])
                 q1 = a[1] + frac * (b[1] - a[1])
                 q2 = a[2] + frac * (b[2] - a[2])
-            # Fingertip and arm centre of mass, pushed from the elbow frame to the model frame;
-            # after each joint the next link's centre of mass merges into the arm's.
             # cos and sin of the joint angles: directly at a segment's first sample and every
             # `_TRIG_REFRESH` samples, else rotated on from the previous sample by the small
             # step d (Taylor series of cos d and sin d, error < 1e-19 for |d| <= _SMALL_STEP).
@@ -220,21 +285,12 @@ def _kernel(
                 c1, s1 = _rotate(c1, s1, d1)
                 c2, s2 = _rotate(c2, s2, d2)
                 trig_age += 1
-            x0, x1, x2 = _push(w2, t2, tip_frame[0], tip_frame[1], tip_frame[2], c2, s2)
-            g0, g1, g2 = _push(w2, t2, levers[2, 0], levers[2, 1], levers[2, 2], c2, s2)
-            g0 = (masses[2] * g0 + masses[1] * levers[1, 0]) / m1
-            g1 = (masses[2] * g1 + masses[1] * levers[1, 1]) / m1
-            g2 = (masses[2] * g2 + masses[1] * levers[1, 2]) / m1
-            x0, x1, x2 = _push(w1, t1, x0, x1, x2, c1, s1)
-            g0, g1, g2 = _push(w1, t1, g0, g1, g2, c1, s1)
-            g0 = (m1 * g0 + masses[0] * levers[0, 0]) / m0
-            g1 = (m1 * g1 + masses[0] * levers[0, 1]) / m0
-            g2 = (m1 * g2 + masses[0] * levers[0, 2]) / m0
-            x0, tip_y, tip_z = _push(w0, t0, x0, x1, x2, c0, s0)
+            # Fingertip (and, in contact, the arm's centre of mass) in the model frame.
+            _, tip_y, tip_z = _chain_point(push_w, push_t, tip_frame, c0, s0, c1, s1, c2, s2)
             contact = tip_z < -body_radius
             # Load (Eq. 2), sinkage (Eq. 1) and bounce (Eq. 3, 4) per soil.
             if contact:
-                _, com_y, _ = _push(w0, t0, g0, g1, g2, c0, s0)
+                _, com_y, _ = _arm_com(push_w, push_t, levers, masses, c0, s0, c1, s1, c2, s2)
                 com_y = com_offset_y + com_arm_gain_y * com_y
                 lever_tip = tip_y + body_length
                 load = half_weight
@@ -301,10 +357,11 @@ def kernel_constants(
     """The constant arguments of the compiled loop for a robot, soils and evaluator settings."""
     p = robot.params
     scale, exponent = eq1_coefficients(tuple(soils), p.tip_width_m, p.tip_diameter_m)
+    chain = {k: v for k, v in robot.chain_constants().items() if k != "elbow_frame"}
     return {
         "speed": float(joint_speed_rad_s),
         "rate": float(sample_rate_hz),
-        **robot.chain_constants(),
+        **chain,
         "body_radius": p.body_radius_m,
         "body_length": p.body_length_m,
         "diameter": p.tip_diameter_m,

@@ -26,6 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from gaitbounce.errors import ConfigError, RobotModelError, UnreachableTargetError
+from gaitbounce.kernel import arm_points
 from gaitbounce.limits import MAX_FILE_BYTES, MAX_URDF_NUMBER, read_text
 
 SIDES = ("left", "right")
@@ -246,12 +247,9 @@ class Robot:
         return ArmKinematics(tip.reshape(shape), elbow.reshape(shape), com.reshape(shape))
 
     def tip_and_center_of_mass(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Fingertip position and whole-robot centre of mass, (..., 3) m each (no elbow).
-
-        The evaluator's hot path: the same values as `kinematics`, about a third cheaper.
-        """
+        """Fingertip position and whole-robot centre of mass, (..., 3) m each (no elbow)."""
         q = _as_joint_array(q)
-        tip, arm_com = self._chain.tip_and_arm_moment(q.reshape(-1, 3))
+        tip, _, arm_com = self._chain.points(q.reshape(-1, 3))
         com = self._chain.com_from_arm(arm_com)
         return tip.reshape(q.shape), com.reshape(q.shape)
 
@@ -261,7 +259,8 @@ class Robot:
         push_w (3, 9, 3) and push_t (3, 3): per joint k, the Rodrigues push t + W0 x +
         cos(q_k) W1 x + sin(q_k) W2 x of a point x from joint k's frame to its parent's (the
         root placement folded into joint 0); tip_frame (3,) m and levers (3, 3) m: the fingertip
-        and each arm joint's link centre of mass in that joint's frame; masses (3,) kg; and the
+        (elbow_frame (3,) m: the elbow) and each arm joint's link centre of mass in that joint's
+        frame; masses (3,) kg; and the
         whole-robot COM y = com_offset_y + com_arm_gain_y * (left-arm COM y), m.
         """
         chain = self._chain
@@ -270,6 +269,7 @@ class Robot:
             "push_w": np.array([w for w, _ in chain._push]),
             "push_t": np.array([t for _, t in chain._push]),
             "tip_frame": chain.tip_frame.copy(),
+            "elbow_frame": chain.elbow_frame.copy(),
             "levers": chain.levers.copy(),
             "masses": chain.masses.copy(),
             "com_offset_y": float(chain.root_mass * chain.root_com[1] / chain.total_mass),
@@ -511,7 +511,7 @@ class _LeftArmChain:
         self.total_mass = self.root_mass + 2.0 * self.masses.sum()
         self.joint_ids = ids
         self._push = self._push_matrices()
-        self._terms = [_sparse_terms(w) for w, _ in self._push]
+        self._constants: dict[str, np.ndarray] | None = None  # for `points`, built on first use
 
     def _push_matrices(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per joint k, (W_k (9, 3), t_k (3,)) that map points in joint k's frame to its parent.
@@ -548,47 +548,23 @@ class _LeftArmChain:
         return rots, poss
 
     def points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Fingertip, elbow and mass-weighted arm COM sum for q (N, 3), each (N, 3)."""
-        tip, elbow, com = self._push_cloud(q, with_elbow=True)
-        return tip, elbow, self.masses.sum() * com
+        """Fingertip, elbow and mass-weighted arm COM sum for q (N, 3), each (N, 3).
 
-    def tip_and_arm_moment(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Fingertip and mass-weighted arm COM sum for q (N, 3): the evaluator's hot path."""
-        tip, com = self._push_cloud(q, with_elbow=False)
-        return tip, self.masses.sum() * com
-
-    def _push_cloud(self, q: np.ndarray, with_elbow: bool) -> tuple[np.ndarray, ...]:
-        """Points of the arm in the model frame for q (N, 3): tip, [elbow,] arm COM, each (N, 3).
-
-        Instead of composing (N, 3, 3) rotation matrices, the points attached to the elbow
-        joint (tip, elbow, forearm COM) are pushed outward joint by joint as one (3, M, N) cloud
-        (`_push_matrices`). The arm's centre of mass is carried as one point: an affine map
-        preserves mass-weighted means, so after each joint the COM so far is merged with the
-        next link's COM. Equal to Pinocchio's `forwardKinematics` / `centerOfMass` to ~1e-16 m.
+        One compiled pass (`gaitbounce.kernel.arm_points`) pushes each point outward joint by
+        joint with the Rodrigues matrices of `_push_matrices`; equal to Pinocchio's
+        `forwardKinematics` / `centerOfMass` to ~1e-16 m.
         """
-        q_rows = np.ascontiguousarray(np.asarray(q, dtype=float).T)  # (3, N), rows contiguous
-        cos, sin = np.cos(q_rows), np.sin(q_rows)
-        points = [self.tip_frame, self.elbow_frame] if with_elbow else [self.tip_frame]
-        cloud = np.stack([*points, self.levers[2]], axis=1)  # (3, M) in the elbow joint's frame
-        mass = self.masses[2]
-        for k in (2, 1, 0):
-            w, trans = self._push[k]
-            if cloud.ndim == 2:  # constant points: the products do not depend on q
-                y = w @ cloud  # (9, M)
-                cloud = (
-                    (trans[:, None] + y[0:3])[:, :, None]
-                    + cos[k] * y[3:6, :, None]
-                    + sin[k] * y[6:9, :, None]
-                )
-            else:
-                cloud = _push_sparse(self._terms[k], trans, cloud, cos[k], sin[k])
-            if k > 0:  # merge link k-1's centre of mass (in joint k-1's frame) into the COM
-                link = self.masses[k - 1]
-                cloud[:, -1] = (mass * cloud[:, -1] + link * self.levers[k - 1][:, None]) / (
-                    mass + link
-                )
-                mass += link
-        return tuple(cloud[:, i].T for i in range(cloud.shape[1]))
+        if self._constants is None:
+            self._constants = {
+                "push_w": np.array([w for w, _ in self._push]),
+                "push_t": np.array([t for _, t in self._push]),
+                "tip_frame": self.tip_frame,
+                "elbow_frame": self.elbow_frame,
+                "levers": self.levers,
+                "masses": self.masses,
+            }
+        tip, elbow, com = arm_points(q, self._constants)
+        return tip, elbow, self.masses.sum() * com
 
     def com_from_arm(self, arm_moment: np.ndarray) -> np.ndarray:
         """Whole-robot COM from the left arm's mass moment, using the right arm as its mirror."""
@@ -601,53 +577,6 @@ class _LeftArmChain:
         tip = poss[2] + rots[2] @ self.tip_frame
         cols = [np.cross(rots[k] @ self.axes[k], tip - poss[k]) for k in range(3)]
         return np.stack(cols, axis=-1)
-
-
-def _sparse_terms(w: np.ndarray) -> list[list[tuple[int, int, float]]]:
-    """Non-zero entries of a (9, 3) push matrix as, per output row i, (kind, j, weight).
-
-    kind 0, 1, 2 multiplies input row j by 1, cos q or sin q. Joint axes and placements of a
-    real arm are mostly axis-aligned, so 4-6 of the 27 entries are non-zero.
-    """
-    terms = []
-    for i in range(3):
-        row = []
-        for kind in range(3):
-            for j in range(3):
-                weight = float(w[3 * kind + i, j])
-                if abs(weight) > 1e-15:
-                    row.append((kind, j, weight))
-        terms.append(row)
-    return terms
-
-
-def _push_sparse(
-    terms: list[list[tuple[int, int, float]]],
-    trans: np.ndarray,
-    cloud: np.ndarray,
-    cos: np.ndarray,
-    sin: np.ndarray,
-) -> np.ndarray:
-    """Move a (3, M, N) cloud one joint outward: t + W0 x + cos W1 x + sin W2 x, sparse W."""
-    scaled: dict[tuple[int, int], np.ndarray] = {}
-    out = np.empty_like(cloud)
-    for i, row in enumerate(terms):
-        acc = out[i]
-        acc.fill(trans[i])
-        for kind, j, weight in row:
-            if kind == 0:
-                source = cloud[j]
-            else:
-                source = scaled.get((kind, j))
-                if source is None:
-                    source = scaled[kind, j] = cloud[j] * (cos if kind == 1 else sin)
-            if weight == 1.0:
-                acc += source
-            elif weight == -1.0:
-                acc -= source
-            else:
-                acc += weight * source
-    return out
 
 
 def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
