@@ -17,6 +17,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import json  # noqa: E402
+import struct  # noqa: E402
 import time  # noqa: E402
 import tracemalloc  # noqa: E402
 
@@ -44,6 +45,44 @@ def best_time(fn, repeats, clock=time.process_time):
         fn()
         best = min(best, clock() - start)
     return best
+
+
+class _PinnedWorkers:
+    """One forked process per core, each evaluating its own part when told (wall seconds back)."""
+
+    def __init__(self, evaluator, parts, cpus):
+        self.links = []
+        for cpu, part in zip(cpus, parts, strict=False):
+            go_r, go_w = os.pipe()
+            done_r, done_w = os.pipe()
+            if os.fork() == 0:  # child: pin, warm up, then evaluate on every "g"
+                os.sched_setaffinity(0, {cpu})
+                evaluator.evaluate(part)
+                while os.read(go_r, 1) == b"g":
+                    start = time.perf_counter()
+                    evaluator.evaluate(part)
+                    os.write(done_w, struct.pack("d", time.perf_counter() - start))
+                os._exit(0)
+            self.links.append((go_w, done_r))
+
+    def run(self, which):
+        """Start the workers `which` at once; their wall times, s."""
+        for k in which:
+            os.write(self.links[k][0], b"g")
+        return [struct.unpack("d", os.read(self.links[k][1], 8))[0] for k in which]
+
+    def close(self):
+        for go_w, _ in self.links:
+            os.write(go_w, b"q")
+        while True:
+            try:
+                os.wait()
+            except ChildProcessError:
+                break
+
+
+def best_wall(fn, repeats):
+    return best_time(fn, repeats, time.perf_counter)
 
 
 def peak_mb(fn):
@@ -191,7 +230,22 @@ def main():
             )
             two_s = best_time(lambda: parallel.evaluate(big), args.repeats, time.perf_counter)
         one_s = best_time(lambda: evaluator.evaluate(big), args.repeats, time.perf_counter)
-        two = emit(kind="two_workers", population=len(big), speedup=one_s / two_s, identical=same)
+        # What the machine allows: two pinned processes evaluating one half each at once, with
+        # no data exchanged (same processes every time, no fork in the timing), against one
+        # process evaluating the whole population. On this VM two busy cores slow each other
+        # down (each half takes longer than alone), which no division of the work avoids.
+        workers = _PinnedWorkers(evaluator, np.array_split(big, 2), cpus)
+        alone = min(workers.run([0])[0] for _ in range(args.repeats))
+        together = min(max(workers.run([0, 1])) for _ in range(args.repeats))
+        workers.close()
+        two = emit(
+            kind="two_workers",
+            population=len(big),
+            speedup=one_s / two_s,
+            identical=same,
+            independent_processes_speedup=one_s / together,
+            half_alone_vs_together=alone / together,
+        )
 
     emit(
         gaits_per_s=results[1024]["gaits_per_s"],

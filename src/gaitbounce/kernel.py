@@ -1,16 +1,19 @@
-"""The evaluator's compiled hot path: one fused loop per gait from vias to bounce cycles.
+"""Compiled loops of the model (numba): arm kinematics and one fused loop per gait.
 
-`evaluate_vias` runs, for every gait and every trajectory sample, the same stages as the numpy
-model functions (`gait.sample_trajectory`, `Robot.tip_and_center_of_mass`, `bounce.contact`,
-`Robot.load_from_points` (Eq. 2), `soils.sinkage_table` (Eq. 1), `bounce.bounce` (Eq. 3, 4) and
-`objectives.distance` / `probe` / `energy` (Eq. 6-8)), without padding and without temporary
-arrays, and resamples each soil's bounce signal to the 256 points of one cycle that
-`spectrum.cycle_spectrum` transforms (the resampling of `spectrum`'s step 2, `resample_cycles`).
-The numpy functions stay the documented model (and give the intermediate arrays); tests hold the
-two to 1e-12 and the whole pipeline to a per-sample Pinocchio reference.
+`arm_points` is the batched forward kinematics behind `Robot.kinematics` (fingertip, elbow and
+arm centre of mass pushed outward joint by joint with Rodrigues matrices read off the Pinocchio
+model). `evaluate_vias`, the evaluator's hot path, runs, for every gait and every trajectory
+sample, the same stages as the numpy model functions (`gait.sample_trajectory`, the kinematics
+of `arm_points`, `bounce.contact`, `Robot.load_from_points` (Eq. 2),
+`soils.sinkage_table` (Eq. 1), `bounce.bounce` (Eq. 3, 4) and `objectives.distance` / `probe` /
+`energy` (Eq. 6-8)), without padding and without temporary arrays, and resamples each soil's
+bounce signal to the 256 points of one cycle that `spectrum.cycle_spectrum` transforms (the
+resampling of `spectrum`'s step 2, `resample_cycles`). The numpy functions stay the documented
+model (and give the intermediate arrays); tests hold the two to ~1e-13 (tests/test_kernel.py)
+and the whole pipeline to a per-sample Pinocchio reference.
 
-Compiled with numba (`cache=True`: the first call in a fresh install compiles for a few seconds
-and stores the machine code next to this file; later processes load it).
+`cache=True`: the first call in a fresh install compiles (a few seconds per function) and stores
+the machine code in `__pycache__` next to this file; later processes load it.
 """
 
 from __future__ import annotations
@@ -183,6 +186,23 @@ def arm_points(q: np.ndarray, chain: dict[str, np.ndarray]) -> tuple[np.ndarray,
     return tip, elbow, com
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _segments(vias, p, speed, seg, ends):  # pragma: no cover - compiled
+    """Durations seg and end times ends of gait p's segments, s; returns the cycle's duration.
+
+    A segment lasts (largest joint change) / speed, as in `gait.sample_trajectory`.
+    """
+    end = 0.0
+    for i in range(vias.shape[1] - 1):
+        largest = 0.0
+        for j in range(3):
+            largest = max(largest, abs(vias[p, i + 1, j] - vias[p, i, j]))
+        seg[i] = largest / speed
+        end += seg[i]
+        ends[i] = end
+    return end
+
+
 @njit(cache=True, nogil=True)
 def _kernel(
     vias,
@@ -216,12 +236,7 @@ def _kernel(
     # Longest gait of the batch sizes the per-gait buffers.
     longest = 1
     for p in range(n_pop):
-        total = 0.0
-        for i in range(n_seg):
-            largest = 0.0
-            for j in range(3):
-                largest = max(largest, abs(vias[p, i + 1, j] - vias[p, i, j]))
-            total += largest / speed
+        total = _segments(vias, p, speed, seg, ends)
         longest = max(longest, math.floor(total * rate + 1e-9) + 1)
     bounce = np.zeros((longest, n_soils))
     log_scale = np.empty(n_soils)  # -inf for rigid soils: exp(-inf) = 0 sinkage
@@ -230,15 +245,7 @@ def _kernel(
     lower = np.empty(N_RESAMPLE, dtype=np.int64)
     weight = np.empty(N_RESAMPLE)
     for p in range(n_pop):
-        end = 0.0
-        for i in range(n_seg):
-            largest = 0.0
-            for j in range(3):
-                largest = max(largest, abs(vias[p, i + 1, j] - vias[p, i, j]))
-            seg[i] = largest / speed
-            end += seg[i]
-            ends[i] = end
-        total = ends[n_seg - 1] if n_seg > 0 else 0.0
+        total = _segments(vias, p, speed, seg, ends)
         length = math.floor(total * rate + 1e-9) + 1
         distance_sum = 0.0
         phase_net = 0.0

@@ -6,9 +6,10 @@ at y = -l. A joint vector `q` is the left arm's (shoulder roll, shoulder pitch, 
 rad with shape (..., 3); the right arm mirrors the left in the plane x = 0, which is how the paper
 treats gaits ("considered only symmetric gaits").
 
-Pinocchio is the kinematic reference. The batched functions here run a vectorised numpy copy of
-Pinocchio's joint placements and axes for the left arm (tests hold it to Pinocchio within 1e-12 m)
-so that a population of gaits needs no per-sample Python loop.
+Pinocchio is the kinematic reference. The batched functions here run a compiled copy
+(`gaitbounce.kernel.arm_points`) of Pinocchio's joint placements and axes for the left arm (tests
+hold it to Pinocchio within 1e-9 m; measured ~1e-16 m) so that a population of gaits needs no
+per-sample Python loop.
 """
 
 from __future__ import annotations
@@ -518,8 +519,8 @@ class _LeftArmChain:
 
         With a the joint axis, K = [a]x and the placement (P_k, t_k) of joint k in its parent
         (the root transform folded into joint 0), Rodrigues gives
-        T_parent(x) = t_k + P_k (a a^T) x + cos(q) P_k (I - a a^T) x + sin(q) P_k K x, so one
-        (9, 3) matrix product and two scalings move a whole cloud of points one joint outward.
+        T_parent(x) = t_k + P_k (a a^T) x + cos(q) P_k (I - a a^T) x + sin(q) P_k K x: the
+        rows of W_k are those three 3 x 3 blocks stacked.
         """
         push = []
         for k in range(3):
