@@ -170,8 +170,7 @@ def main():
     emit(kind="samples_per_s", default_rate=default_sps, at_400_hz=float(dense_samples / seconds))
 
     # GA bookkeeping (selection, crossover, mutation incl. start moves, survival) against the
-    # evaluation (with culling) of a generation, population 1,024, scalar and NSGA-II modes,
-    # over five generations after the first.
+    # evaluation (with culling) of a generation, population 1,024, scalar and NSGA-II modes.
     checks = [0.0]  # CPU seconds in the start moves' collision checks (a model call)
 
     def free(q):
@@ -191,8 +190,10 @@ def main():
             n_objectives=columns,
         )
         book = ev_s = 0.0
-        for generation in range(6):  # the first (initial population, JIT cache load) not counted
-            if generation == 1:
+        # Six generations counted after two that are not: the initial population, and the first
+        # breeding, whose first calls load the compiled operators from numba's cache.
+        for generation in range(8):
+            if generation == 2:
                 checks[0] = 0.0
             t0 = time.process_time()
             batch = ga.ask()
@@ -207,7 +208,7 @@ def main():
                 )
             ga.tell(fitness, evaluation.genomes)
             t3 = time.process_time()
-            if generation:
+            if generation >= 2:
                 book += (t1 - t0) + (t3 - t2)
                 ev_s += t2 - t1
         emit(

@@ -408,7 +408,7 @@ class ExactChecker:
         # point x of joint k's frame into its parent gives t_k + P_k (a a^T) x +
         # cos q_k P_k (I - a a^T) x + sin q_k P_k [a]x x (Rodrigues). `_push_coefficients`
         # tracks those combinations; `_state` gets every coordinate it needs from one product
-        # of a constant sparse (rows, 27) matrix with the (27, N) `_features`.
+        # of a constant sparse (rows, 27) matrix with those 27 products (`_pose_coordinates`).
         ends = [
             (
                 s.translation - s.half_length * s.rotation[:, 2],
@@ -536,23 +536,15 @@ class ExactChecker:
 
         Every coordinate needed (dot-product factors of the pairs, shape centres and extents,
         off-axis components in the joint frames) is one row of a constant sparse matrix times
-        the (27, N) `_features`; the rest is arithmetic per pair, in one compiled loop
-        (`_clearance_state`).
+        the 27 trigonometric products of the pose (`_pose_coordinates`); the rest is arithmetic
+        per pair (`_clearance_state`). Both are compiled loops with the poses innermost.
         """
-        y = self._linear @ self._features(q)
-        out = np.empty((self.n_state, y.shape[1]))
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        y = np.zeros((len(self._linear.indptr) - 1, len(q)))
+        _pose_coordinates(q, self._linear.data, self._linear.indices, self._linear.indptr, y)
+        out = np.empty((self.n_state, len(q)))
         _clearance_state(y, *self._state_constants, out)
         return out
-
-    def _features(self, q: np.ndarray) -> np.ndarray:
-        """(27, N) products (1, cos q0, sin q0) x (1, cos q1, sin q1) x (1, cos q2, sin q2)."""
-        q_rows = np.asarray(q, dtype=float).T
-        trig = np.empty((3, 3, q_rows.shape[1]))
-        trig[:, 0] = 1.0
-        np.cos(q_rows, out=trig[:, 1])
-        np.sin(q_rows, out=trig[:, 2])
-        pair = (trig[0][:, None] * trig[1][None]).reshape(9, 1, -1)
-        return (pair * trig[2][None]).reshape(27, -1)
 
     def _pack_state_constants(self) -> None:
         """The constant arrays `_clearance_state` reads, in its argument order."""
@@ -953,6 +945,34 @@ def forearm_capsule_placement(robot: Robot, side: str) -> tuple[np.ndarray, np.n
     if length <= 0.0:
         raise RobotModelError(f"the {side} forearm has zero length (elbow frame = fingertip frame)")
     return _rotation_to(axis / length), 0.5 * (ends[0] + ends[1]), length / 2
+
+
+@njit(cache=True, nogil=True)
+def _pose_coordinates(q, data, indices, indptr, y):  # pragma: no cover - compiled
+    """Add the CSR matrix (rows, 27) times the 27 products of each pose q (N, 3) to y (rows, N).
+
+    The products are (1, cos q0, sin q0) x (1, cos q1, sin q1) x (1, cos q2, sin q2), in that
+    order (index 9 a + 3 b + c); y must start at zero.
+    """
+    n = q.shape[0]
+    products = np.empty((27, n))
+    for k in range(n):
+        c0, s0 = math.cos(q[k, 0]), math.sin(q[k, 0])
+        c1, s1 = math.cos(q[k, 1]), math.sin(q[k, 1])
+        c2, s2 = math.cos(q[k, 2]), math.sin(q[k, 2])
+        for a in range(3):
+            t0 = 1.0 if a == 0 else (c0 if a == 1 else s0)
+            for b in range(3):
+                t01 = t0 * (1.0 if b == 0 else (c1 if b == 1 else s1))
+                products[9 * a + 3 * b, k] = t01
+                products[9 * a + 3 * b + 1, k] = t01 * c2
+                products[9 * a + 3 * b + 2, k] = t01 * s2
+    for r in range(len(indptr) - 1):
+        row = y[r]
+        for i in range(indptr[r], indptr[r + 1]):
+            weight, column = data[i], products[indices[i]]
+            for k in range(n):
+                row[k] += weight * column[k]
 
 
 @njit(cache=True, nogil=True)

@@ -239,14 +239,23 @@ def _all_joints(mask: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ crossover
-def _block_mask_to_genes(mask: np.ndarray) -> np.ndarray:
-    """(N, 9) block mask -> (N, 27) gene mask (each block is 3 genes)."""
-    return np.repeat(mask, 3, axis=1)
-
-
 def _swap(a: np.ndarray, b: np.ndarray, take_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    genes = _block_mask_to_genes(take_b)
-    return np.where(genes, b, a), np.where(genes, a, b)
+    """Children of parents a, b (N, 27): child 1 takes b's blocks where take_b (N, 9), else a's."""
+    a = np.ascontiguousarray(a, dtype=np.int64)
+    b = np.ascontiguousarray(b, dtype=np.int64)
+    c1, c2 = np.empty_like(a), np.empty_like(b)
+    _swap_blocks(a, b, np.ascontiguousarray(take_b, dtype=np.bool_), c1, c2)
+    return c1, c2
+
+
+@njit(cache=True, nogil=True)
+def _swap_blocks(a, b, take_b, c1, c2):  # pragma: no cover - compiled
+    for i in range(a.shape[0]):
+        for block in range(take_b.shape[1]):
+            swap = take_b[i, block]
+            for k in range(3 * block, 3 * block + 3):
+                c1[i, k] = b[i, k] if swap else a[i, k]
+                c2[i, k] = a[i, k] if swap else b[i, k]
 
 
 def one_point_crossover(
@@ -364,14 +373,28 @@ def mutate_deltas(
 
     """
     g = validate_genomes(genomes).copy()
+    _mutate_in_place(g, rng, gene_rate, step_deg, toggle_rate, max_delta_deg, new_range_deg)
+    return g
+
+
+def _mutate_in_place(
+    g: np.ndarray,
+    rng: np.random.Generator,
+    gene_rate: float,
+    step_deg: int,
+    toggle_rate: float,
+    max_delta_deg: int,
+    new_range_deg: int,
+) -> None:
+    """`mutate_deltas` on a valid, C-contiguous (N, 27) int64 array that it may overwrite."""
     n = len(g)
-    deltas = g[:, 3:].reshape(n, N_VIAS, 3)
-    defined = _any_joint(deltas)
-    magnitude = rng.integers(1, step_deg + 1, size=deltas.shape)
-    sign = rng.integers(0, 2, size=deltas.shape)
-    u_gene = rng.random(deltas.shape)
+    shape = (n, N_VIAS, 3)
+    defined = _defined_vias(g)
+    magnitude = rng.integers(1, step_deg + 1, size=shape)
+    sign = rng.integers(0, 2, size=shape)
+    u_gene = rng.random(shape)
     toggle = rng.random((n, N_VIAS)) < toggle_rate
-    fresh = rng.integers(-new_range_deg, new_range_deg + 1, size=deltas.shape)
+    fresh = rng.integers(-new_range_deg, new_range_deg + 1, size=shape)
     switch_on = toggle & ~defined
     still_zero = switch_on & ~_any_joint(fresh)
     while still_zero.any():
@@ -379,30 +402,36 @@ def mutate_deltas(
             -new_range_deg, new_range_deg + 1, size=(int(still_zero.sum()), 3)
         )
         still_zero = switch_on & ~_any_joint(fresh)
-    deltas = np.ascontiguousarray(deltas)
-    _apply_mutation(
-        deltas, defined, magnitude, sign, u_gene, gene_rate, toggle, fresh, max_delta_deg
-    )
-    g[:, 3:] = deltas.reshape(n, -1)
-    return g
+    _apply_mutation(g, defined, magnitude, sign, u_gene, gene_rate, toggle, fresh, max_delta_deg)
+
+
+@njit(cache=True, nogil=True)
+def _defined_vias(g):  # pragma: no cover - compiled
+    """(N, 8) bool: via k's delta (genes 3 + 3k .. 5 + 3k) is not (0, 0, 0)."""
+    n = g.shape[0]
+    out = np.empty((n, N_VIAS), dtype=np.bool_)
+    for i in range(n):
+        for v in range(N_VIAS):
+            k = 3 + 3 * v
+            out[i, v] = g[i, k] != 0 or g[i, k + 1] != 0 or g[i, k + 2] != 0
+    return out
 
 
 @njit(cache=True, nogil=True)
 def _apply_mutation(
-    deltas, defined, magnitude, sign, u_gene, gene_rate, toggle, fresh, max_delta
+    g, defined, magnitude, sign, u_gene, gene_rate, toggle, fresh, max_delta
 ):  # pragma: no cover - compiled
-    """`mutate_deltas` in place on deltas (N, 8, 3) from its random draws."""
-    n, n_vias, n_joints = deltas.shape
-    for i in range(n):
-        for v in range(n_vias):
-            for j in range(n_joints):
-                value = deltas[i, v, j]
+    """`mutate_deltas` in place on the deltas of g (N, 27) from its random draws (N, 8, 3)."""
+    for i in range(g.shape[0]):
+        for v in range(N_VIAS):
+            for j in range(3):
+                value = g[i, 3 + 3 * v + j]
                 if defined[i, v] and u_gene[i, v, j] < gene_rate:
                     value += magnitude[i, v, j] * (2 * sign[i, v, j] - 1)
                 value = min(max(value, -max_delta), max_delta)
                 if toggle[i, v]:
                     value = fresh[i, v, j] if not defined[i, v] else 0
-                deltas[i, v, j] = value
+                g[i, 3 + 3 * v + j] = value
 
 
 class StartMutation:
@@ -875,13 +904,14 @@ class GeneticAlgorithm:
         a, b = pop[idx[:n_pairs]], pop[idx[n_pairs:]]
         c1, c2 = crossover(a, b, s.crossover, s.crossover_rate, rng)
         children = np.concatenate([c1, c2])[:count]
-        children = mutate_deltas(
+        _mutate_in_place(  # children: a fresh array of valid genomes
             children,
             rng,
             s.gene_mutation_rate,
             s.mutation_step_deg,
             s.via_toggle_rate,
             s.max_delta_deg,
+            DELTA_RANGE_DEG,
         )
         if self.mutate_start is not None:
             moving = rng.random(count) < s.start_mutation_rate
