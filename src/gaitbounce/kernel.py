@@ -99,7 +99,7 @@ def resample_cycles(signals: np.ndarray, lengths: np.ndarray) -> np.ndarray:
 
 @njit(cache=True, nogil=True, inline="always")
 def _push(w, t, x0, x1, x2, c, s):  # pragma: no cover - compiled
-    """T + W0 x + cos W1 x + sin W2 x: a point one joint outward (see robot._push_matrices)."""
+    """Move x one joint outward: t + W0 x + cos W1 x + sin W2 x (see robot._push_matrices)."""
     y0 = t[0] + (w[0, 0] + c * w[3, 0] + s * w[6, 0]) * x0
     y0 += (w[0, 1] + c * w[3, 1] + s * w[6, 1]) * x1 + (w[0, 2] + c * w[3, 2] + s * w[6, 2]) * x2
     y1 = t[1] + (w[1, 0] + c * w[4, 0] + s * w[7, 0]) * x0
@@ -167,7 +167,8 @@ def _arm_points(q, push_w, push_t, tip_frame, elbow_frame, levers, masses, tip, 
 def arm_points(q: np.ndarray, chain: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
     """Left fingertip, elbow and arm centre of mass, each (N, 3) m, for q (N, 3) rad.
 
-    `chain` is `Robot.chain_constants()` (Rodrigues pushes read off the Pinocchio model).
+    `chain` holds the arrays of `Robot.chain_constants()` (push_w, push_t, tip_frame,
+    elbow_frame, levers, masses: Rodrigues pushes and points read off the Pinocchio model).
     """
     q = np.ascontiguousarray(q, dtype=np.float64)
     tip, elbow, com = (np.empty((len(q), 3)) for _ in range(3))
