@@ -4,8 +4,10 @@ Usage: python scripts/bench_eval.py [--quick] [--repeats N]
 
 Runs on one core (sched_setaffinity to the first allowed CPU, BLAS/OpenMP threads 1) and times
 CPU seconds, except for the two-worker measurement, which compares wall times of one and two
-workers on both cores (run it on an otherwise idle machine). Prints one JSON line per
-measurement and, last, one JSON object with gaits_per_s (population 1,024, defaults),
+workers on both cores (run it on an otherwise idle machine) and, as the machine's ceiling, two
+pinned processes evaluating one half each with no data exchanged. GA bookkeeping is the CPU time
+of ask + tell against the evaluation, over six generations after the first two. Prints one JSON
+line per measurement and, last, one JSON object with gaits_per_s (population 1,024, defaults),
 samples_per_s, ratio_vs_naive and peak_mem_mb_4096.
 Evaluation = the default Evaluator (6 soils, 128-bin spectra) with exact via + swept culling.
 """
