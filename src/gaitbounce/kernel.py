@@ -41,25 +41,36 @@ _SMALL_STEP_RAD = 0.05  # joint steps up to this use the rotation recurrence for
 _TRIG_REFRESH = 32  # samples between direct cos / sin evaluations (bounds the drift)
 
 
-@njit(cache=True, nogil=True)
-def _resample_row(signal, length, out):  # pragma: no cover - compiled
-    """Linear interpolation of signal[:length] (one cycle) at t_j = j / 256 of the cycle."""
+@njit(cache=True, nogil=True, inline="always")
+def _resample_weights(length, lower, weight):  # pragma: no cover - compiled
+    """For t_j = j / 256 of a cycle of `length` samples: the sample below it and its weight."""
     last = length - 1
     for j in range(N_RESAMPLE):
         position = last * (j / N_RESAMPLE)
-        lower = math.floor(position)
-        upper = min(lower + 1, last)
-        weight = position - lower
-        out[j] = (1.0 - weight) * signal[lower] + weight * signal[upper]
+        lower[j] = math.floor(position)
+        weight[j] = position - lower[j]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _interpolate(signal, length, lower, weight, out):  # pragma: no cover - compiled
+    """Linear interpolation of signal[:length] (one cycle) at the 256 points of the weights."""
+    last = length - 1
+    for j in range(N_RESAMPLE):
+        low = lower[j]
+        high = min(low + 1, last)
+        out[j] = (1.0 - weight[j]) * signal[low] + weight[j] * signal[high]
 
 
 @njit(cache=True, nogil=True)
 def _resample_rows(signals, lengths, out):  # pragma: no cover - compiled
+    lower = np.empty(N_RESAMPLE, dtype=np.int64)
+    weight = np.empty(N_RESAMPLE)
     for row in range(signals.shape[0]):
         if lengths[row] == 0:
             out[row, :] = 0.0
         else:
-            _resample_row(signals[row], lengths[row], out[row])
+            _resample_weights(lengths[row], lower, weight)
+            _interpolate(signals[row], lengths[row], lower, weight, out[row])
 
 
 @njit(cache=True, nogil=True)
@@ -339,18 +350,10 @@ def _kernel(
         objectives[p, 0] = -distance_sum
         objectives[p, 1] = probe_sum
         objectives[p, 2] = arms * energy_sum
-        # Resampling to 256 points of the cycle (spectrum step 2), shared by all soils.
-        last = length - 1
-        for j in range(N_RESAMPLE):
-            position = last * (j / N_RESAMPLE)
-            lower[j] = math.floor(position)
-            weight[j] = position - lower[j]
+        # Resampling to 256 points of the cycle (spectrum step 2), weights shared by all soils.
+        _resample_weights(length, lower, weight)
         for soil in range(n_soils):
-            out = cycles[soil, p]
-            for j in range(N_RESAMPLE):
-                lo = lower[j]
-                hi = min(lo + 1, last)
-                out[j] = (1.0 - weight[j]) * bounce[lo, soil] + weight[j] * bounce[hi, soil]
+            _interpolate(bounce[:, soil], length, lower, weight, cycles[soil, p])
 
 
 def kernel_constants(
