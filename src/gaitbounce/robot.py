@@ -259,20 +259,15 @@ class Robot:
 
         push_w (3, 9, 3) and push_t (3, 3): per joint k, the Rodrigues push t + W0 x +
         cos(q_k) W1 x + sin(q_k) W2 x of a point x from joint k's frame to its parent's (the
-        root placement folded into joint 0); tip_frame (3,) m and levers (3, 3) m: the fingertip
-        (elbow_frame (3,) m: the elbow) and each arm joint's link centre of mass in that joint's
-        frame; masses (3,) kg; and the
-        whole-robot COM y = com_offset_y + com_arm_gain_y * (left-arm COM y), m.
+        root placement folded into joint 0); tip_frame and elbow_frame (3,) m, the fingertip and
+        the elbow in the elbow joint's frame; levers (3, 3) m, each arm joint's link centre of
+        mass in that joint's frame; masses (3,) kg; and the whole-robot COM
+        y = com_offset_y + com_arm_gain_y * (left-arm COM y), m.
         """
         chain = self._chain
         gain = chain.masses.sum() * (1.0 + MIRROR[1]) / chain.total_mass
         return {
-            "push_w": np.array([w for w, _ in chain._push]),
-            "push_t": np.array([t for _, t in chain._push]),
-            "tip_frame": chain.tip_frame.copy(),
-            "elbow_frame": chain.elbow_frame.copy(),
-            "levers": chain.levers.copy(),
-            "masses": chain.masses.copy(),
+            **{key: value.copy() for key, value in chain.arrays.items()},
             "com_offset_y": float(chain.root_mass * chain.root_com[1] / chain.total_mass),
             "com_arm_gain_y": float(gain),
         }
@@ -511,8 +506,15 @@ class _LeftArmChain:
         self.root_com = self.root_rotation @ root_lever + self.root_translation
         self.total_mass = self.root_mass + 2.0 * self.masses.sum()
         self.joint_ids = ids
-        self._push = self._push_matrices()
-        self._constants: dict[str, np.ndarray] | None = None  # for `points`, built on first use
+        push = self._push_matrices()
+        self.arrays = {  # what `gaitbounce.kernel.arm_points` reads
+            "push_w": np.array([w for w, _ in push]),
+            "push_t": np.array([t for _, t in push]),
+            "tip_frame": self.tip_frame,
+            "elbow_frame": self.elbow_frame,
+            "levers": self.levers,
+            "masses": self.masses,
+        }
 
     def _push_matrices(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per joint k, (W_k (9, 3), t_k (3,)) that map points in joint k's frame to its parent.
@@ -555,16 +557,7 @@ class _LeftArmChain:
         joint with the Rodrigues matrices of `_push_matrices`; equal to Pinocchio's
         `forwardKinematics` / `centerOfMass` to ~1e-16 m.
         """
-        if self._constants is None:
-            self._constants = {
-                "push_w": np.array([w for w, _ in self._push]),
-                "push_t": np.array([t for _, t in self._push]),
-                "tip_frame": self.tip_frame,
-                "elbow_frame": self.elbow_frame,
-                "levers": self.levers,
-                "masses": self.masses,
-            }
-        tip, elbow, com = arm_points(q, self._constants)
+        tip, elbow, com = arm_points(q, self.arrays)
         return tip, elbow, self.masses.sum() * com
 
     def com_from_arm(self, arm_moment: np.ndarray) -> np.ndarray:
