@@ -804,9 +804,11 @@ def _merit_positions(rank, by_crowding):  # pragma: no cover - compiled
     return positions
 
 
-def _nsga_positions(objectives: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(merit positions by rank then -crowding, rank, crowding)."""
-    rank = non_dominated_sort(objectives)
+def _nsga_positions(
+    objectives: np.ndarray, rank: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(merit positions by rank then -crowding, rank, crowding); `rank` when already known."""
+    rank = non_dominated_sort(objectives) if rank is None else rank
     crowd = crowding_distance(objectives, rank)
     by_crowding = _stable_argsort(-crowd)  # ties by index
     return _merit_positions(np.asarray(rank, dtype=np.int64), by_crowding), rank, crowd
@@ -928,10 +930,7 @@ class GeneticAlgorithm:
         values (which one is a boundary) follows the survivors' new order.
         """
         assert self.fitness is not None
-        if self._rank is None:  # e.g. after `from_state`
-            return _nsga_positions(self.fitness)[0]
-        crowd = crowding_distance(self.fitness, self._rank)
-        return _merit_positions(self._rank, _stable_argsort(-crowd))
+        return _nsga_positions(self.fitness, self._rank)[0]  # no rank after `from_state`
 
     def ask(self) -> np.ndarray:
         """Genomes to evaluate next, (N, 27) int: the initial population, then the children.
