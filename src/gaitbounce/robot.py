@@ -725,22 +725,10 @@ def _check_urdf_structure(text: str, source: str) -> ET.Element:
     if root.tag != "robot":
         raise RobotModelError(f"{source}: the root element must be <robot>, found <{root.tag}>")
     _check_numbers(root, source)
-    links: dict[str, ET.Element] = {}
-    for link in root.findall("link"):
-        name = link.get("name")
-        if not name:
-            raise RobotModelError(f"{source}: a <link> has no name")
-        if name in links:
-            raise RobotModelError(f"{source}: link {name!r} is defined twice")
-        links[name] = link
-    joints: dict[str, ET.Element] = {}
+    links = _named_elements(root, "link", source)
+    joints = _named_elements(root, "joint", source)
     parent_of: dict[str, str] = {}
-    for joint in root.findall("joint"):
-        name = joint.get("name")
-        if not name:
-            raise RobotModelError(f"{source}: a <joint> has no name")
-        if name in joints:
-            raise RobotModelError(f"{source}: joint {name!r} is defined twice")
+    for name, joint in joints.items():
         if joint.get("type") not in _JOINT_TYPES:
             raise RobotModelError(
                 f"{source}: joint {name!r} has type {joint.get('type')!r}; "
@@ -759,7 +747,6 @@ def _check_urdf_structure(text: str, source: str) -> ET.Element:
         if child in parent_of:
             raise RobotModelError(f"{source}: link {child!r} is the child of two joints")
         parent_of[child] = parent
-        joints[name] = joint
     shared = sorted(set(links) & set(joints))
     if shared:
         raise RobotModelError(
@@ -800,6 +787,19 @@ def _check_urdf_structure(text: str, source: str) -> ET.Element:
             if _finite_attr(geom, key, f"{source}: link {name!r} cylinder") <= 0.0:
                 raise RobotModelError(f"{source}: link {name!r} cylinder {key} must be > 0")
     return root
+
+
+def _named_elements(root: ET.Element, tag: str, source: str) -> dict[str, ET.Element]:
+    """The <tag> children of the URDF root by name; each must have a name, used once."""
+    found: dict[str, ET.Element] = {}
+    for element in root.findall(tag):
+        name = element.get("name")
+        if not name:
+            raise RobotModelError(f"{source}: a <{tag}> has no name")
+        if name in found:
+            raise RobotModelError(f"{source}: {tag} {name!r} is defined twice")
+        found[name] = element
+    return found
 
 
 def _check_tree(links: dict[str, ET.Element], parent_of: dict[str, str], source: str) -> None:
