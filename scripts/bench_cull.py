@@ -28,10 +28,10 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 from gaitbounce import collision  # noqa: E402
-from gaitbounce.gait import random_genomes  # noqa: E402
+from gaitbounce.model.gait import random_genomes  # noqa: E402
+from gaitbounce.model.robot import Robot  # noqa: E402
+from gaitbounce.model.soils import default_soils  # noqa: E402
 from gaitbounce.reference import NaiveEvaluator  # noqa: E402
-from gaitbounce.robot import Robot  # noqa: E402
-from gaitbounce.soils import default_soils  # noqa: E402
 
 
 def main() -> int:

@@ -4,7 +4,7 @@ All three maximise discriminability (Eq. 5) on the six default soils with the sa
 and the same exact (Coal) culling before fitness, start from the same kind of random genomes
 (`random_genomes`, the paper's initialisation) and get the same number of fitness evaluations.
 
-- ours: `gaitbounce.ga.GeneticAlgorithm` with its default settings (tournament, two-point
+- ours: `gaitbounce.evolution.ga.GeneticAlgorithm` with its default settings (tournament, two-point
   via-boundary crossover, delta / via-toggle / start mutation, elitism 2);
 - random: `budget` genomes from `random_genomes`, best kept;
 - pymoo: `pymoo.algorithms.soo.nonconvex.GA` with pymoo's integer recipe (SBX and polynomial
@@ -23,13 +23,19 @@ import time
 
 import numpy as np
 
-from gaitbounce.collision import collides_exact, make_culler
-from gaitbounce.evaluator import Evaluator
-from gaitbounce.ga import GASettings, GeneticAlgorithm, StartMutation, Termination, minimize
-from gaitbounce.gait import GENOME_LENGTH, joint_limits_deg, random_genomes
-from gaitbounce.objectives import OBJECTIVE_SCALES
-from gaitbounce.robot import Robot
-from gaitbounce.soils import default_soils
+from gaitbounce.collision.exact import collides_exact, make_culler
+from gaitbounce.evolution.ga import (
+    GASettings,
+    GeneticAlgorithm,
+    StartMutation,
+    Termination,
+    minimize,
+)
+from gaitbounce.model.evaluator import Evaluator
+from gaitbounce.model.gait import GENOME_LENGTH, joint_limits_deg, random_genomes
+from gaitbounce.model.objectives import OBJECTIVE_SCALES
+from gaitbounce.model.robot import Robot
+from gaitbounce.model.soils import default_soils
 
 
 def setup():

@@ -29,8 +29,8 @@ def run_target(name: str, cases: int, seed: int) -> dict[str, object]:
     from hypothesis import seed as hseed
     from tests import fuzz_targets as ft
 
-    from gaitbounce.robot import Robot
-    from gaitbounce.soils import default_soils
+    from gaitbounce.model.robot import Robot
+    from gaitbounce.model.soils import default_soils
 
     warnings.simplefilter("error", RuntimeWarning)  # a NaN born anywhere fails the case
     outcomes: Counter[str] = Counter()

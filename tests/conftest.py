@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaitbounce.collision import make_culler
-from gaitbounce.evaluator import Evaluator
-from gaitbounce.ga import _nsga_positions, mutate_deltas
-from gaitbounce.gait import random_genomes
-from gaitbounce.robot import Robot
-from gaitbounce.soils import default_soils
+from gaitbounce.collision.exact import make_culler
+from gaitbounce.evolution.ga import _nsga_positions, mutate_deltas
+from gaitbounce.model.evaluator import Evaluator
+from gaitbounce.model.gait import random_genomes
+from gaitbounce.model.robot import Robot
+from gaitbounce.model.soils import default_soils
 
 ROOT = Path(__file__).resolve().parents[1]
 

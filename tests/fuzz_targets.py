@@ -25,13 +25,13 @@ from hypothesis import strategies as st
 
 from gaitbounce import cli
 from gaitbounce.errors import GaitbounceError
-from gaitbounce.evaluator import Evaluator, EvaluatorSettings
-from gaitbounce.ga import GASettings
-from gaitbounce.gait import GENOME_LENGTH, Gait, resolve_gait
-from gaitbounce.objectives import OBJECTIVE_KEYS
-from gaitbounce.robot import Robot, default_urdf_path
-from gaitbounce.runner import EVOLVE_OBJECTIVES, resolve_config
-from gaitbounce.soils import Soil, load_soils, sinkage_table
+from gaitbounce.evolution.ga import GASettings
+from gaitbounce.evolution.runner import EVOLVE_OBJECTIVES, resolve_config
+from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
+from gaitbounce.model.gait import GENOME_LENGTH, Gait, resolve_gait
+from gaitbounce.model.objectives import OBJECTIVE_KEYS
+from gaitbounce.model.robot import Robot, default_urdf_path
+from gaitbounce.model.soils import Soil, load_soils, sinkage_table
 
 COUNTS: Counter[str] = Counter()
 SHIPPED_URDF = default_urdf_path().read_text(encoding="utf-8")

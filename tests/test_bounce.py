@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from gaitbounce.bounce import bounce, bounce_noncompliant, contact
 from gaitbounce.errors import ConfigError
-from gaitbounce.evaluator import Evaluator
-from gaitbounce.gait import Gait
-from gaitbounce.soils import default_soils, get_soil
+from gaitbounce.model.bounce import bounce, bounce_noncompliant, contact
+from gaitbounce.model.evaluator import Evaluator
+from gaitbounce.model.gait import Gait
+from gaitbounce.model.soils import default_soils, get_soil
 
 R = 0.0375  # body radius r, m
 L = 0.2032  # body length l, m
@@ -72,7 +72,7 @@ def test_unknown_bounce_model_is_rejected():
 
 
 def _bounce_of(robot, gait, soils, **settings):
-    from gaitbounce.evaluator import EvaluatorSettings
+    from gaitbounce.model.evaluator import EvaluatorSettings
 
     ev = Evaluator(robot, soils, EvaluatorSettings(**settings)).evaluate_gait(gait)
     n = ev.trajectory.lengths[0]

@@ -9,7 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from gaitbounce.classify import (
+from gaitbounce.cli import main
+from gaitbounce.errors import ConfigError
+from gaitbounce.model.evaluator import Evaluator
+from gaitbounce.model.gait import Gait
+from gaitbounce.model.soils import bekker_sinkage, default_soils, resolve_soils
+from gaitbounce.sensing.classify import (
     ROBUST_SCALE,
     ROBUST_SEED,
     ROBUST_TRIALS,
@@ -19,18 +24,13 @@ from gaitbounce.classify import (
     robust_discriminability,
     robust_fitness,
 )
-from gaitbounce.cli import main
-from gaitbounce.errors import ConfigError
-from gaitbounce.evaluator import Evaluator
-from gaitbounce.gait import Gait
-from gaitbounce.noise import (
+from gaitbounce.sensing.noise import (
     NOISE_FREE,
     NoiseSettings,
     draw_noise,
     perturb_soils,
     simulate_trials,
 )
-from gaitbounce.soils import bekker_sinkage, default_soils, resolve_soils
 
 THREE_SOILS = "snow_sweden,dry_sand_lll,grenville_loam"
 

@@ -1,4 +1,4 @@
-"""Collision culling (gaitbounce.collision): corpus, independent oracle, Coal trap, culling."""
+"""Collision culling (gaitbounce.collision.exact): corpus, independent oracle, Coal trap, culling."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitbounce import collision as col
+from gaitbounce.collision import exact as col
 from gaitbounce.errors import ConfigError, GaitError
-from gaitbounce.gait import N_VIAS, joint_limits_deg, random_genomes
+from gaitbounce.model.gait import N_VIAS, joint_limits_deg, random_genomes
 
 CORPUS = json.loads((Path(__file__).parent / "data" / "collision_cases.json").read_text())
 POSE_CASES = {case["name"]: case for case in CORPUS["pose_cases"]}

@@ -23,7 +23,7 @@ Complete and valid means:
   history is a prefix of the reference's; every `state-GGGGGG.npz` loads with
   `allow_pickle=False`;
 - no other file, except hidden temporary files `.NAME.XXXXXXXX.tmp` (the names
-  `gaitbounce.atomic` writes into before `os.replace`). A SIGKILL between creating one and
+  `gaitbounce.files` writes into before `os.replace`). A SIGKILL between creating one and
   renaming it leaves it behind; gaitbounce never reads such a name, it is never taken for an
   output, and the next run or `--resume` in the folder deletes it, so a run that ends by itself
   leaves none. Anything else (a half-written file under a real name) fails the test.
@@ -52,8 +52,13 @@ import pytest
 
 from gaitbounce.cli import main
 from gaitbounce.errors import ConfigError
-from gaitbounce.gait import Gait
-from gaitbounce.runner import OUTPUT_FILES, TIMINGS_HEADER, prepare_out_dir, stale_temp_files
+from gaitbounce.evolution.runner import (
+    OUTPUT_FILES,
+    TIMINGS_HEADER,
+    prepare_out_dir,
+    stale_temp_files,
+)
+from gaitbounce.model.gait import Gait
 
 GENERATIONS = 12
 BUDGET = [

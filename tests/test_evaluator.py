@@ -10,9 +10,9 @@ import pytest
 
 from gaitbounce.cli import main
 from gaitbounce.errors import ConfigError, GaitError
-from gaitbounce.evaluator import Evaluator, EvaluatorSettings
-from gaitbounce.gait import Gait, random_genomes
-from gaitbounce.soils import bekker_sinkage, default_soils, get_soil
+from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
+from gaitbounce.model.gait import Gait, random_genomes
+from gaitbounce.model.soils import bekker_sinkage, default_soils, get_soil
 
 
 @pytest.fixture(scope="module")

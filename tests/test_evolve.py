@@ -19,10 +19,10 @@ import numpy as np
 import pytest
 
 from gaitbounce.cli import main
-from gaitbounce.ga import non_dominated_sort
-from gaitbounce.gait import Gait
-from gaitbounce.reproduce import reproduce
-from gaitbounce.runner import RunConfig, with_overrides
+from gaitbounce.evolution.ga import non_dominated_sort
+from gaitbounce.evolution.reproduce import reproduce
+from gaitbounce.evolution.runner import RunConfig, with_overrides
+from gaitbounce.model.gait import Gait
 
 SMALL = ["--population", "12", "--generations", "6", "--no-progress"]
 COMPARED = (

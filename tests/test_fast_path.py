@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from gaitbounce.collision import make_culler
+from gaitbounce.collision.exact import make_culler
 from gaitbounce.errors import ConfigError
-from gaitbounce.evaluator import Evaluator
-from gaitbounce.gait import Gait, random_genomes
-from gaitbounce.parallel import ParallelEvaluator
+from gaitbounce.model.evaluator import Evaluator
+from gaitbounce.model.gait import Gait, random_genomes
+from gaitbounce.model.parallel import ParallelEvaluator
+from gaitbounce.model.soils import default_soils
 from gaitbounce.reference import NaiveEvaluator
-from gaitbounce.soils import default_soils
 
 
 @pytest.fixture(scope="module")

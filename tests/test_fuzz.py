@@ -14,7 +14,7 @@ import textwrap
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from gaitbounce.soils import default_soils
+from gaitbounce.model.soils import default_soils
 from tests import fuzz_targets as ft
 
 # A NaN born anywhere (0/0, inf - inf) warns before it reaches a result: make that a failure.

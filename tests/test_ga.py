@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gaitbounce.errors import ConfigError, GaitbounceError
-from gaitbounce.ga import (
+from gaitbounce.evolution.ga import (
     BLOCKS,
     GASettings,
     GeneticAlgorithm,
@@ -28,7 +28,7 @@ from gaitbounce.ga import (
     two_point_crossover,
     uniform_crossover,
 )
-from gaitbounce.gait import GENOME_LENGTH, N_VIAS, random_genomes
+from gaitbounce.model.gait import GENOME_LENGTH, N_VIAS, random_genomes
 
 TARGET = np.tile([3, -2, 5], BLOCKS)
 

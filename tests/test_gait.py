@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gaitbounce.errors import GaitError
-from gaitbounce.gait import (
+from gaitbounce.model.gait import (
     DELTA_RANGE_DEG,
     GENOME_LENGTH,
     N_VIAS,

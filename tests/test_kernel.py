@@ -1,15 +1,15 @@
-"""The compiled hot path (gaitbounce.kernel) against the numpy stage functions it fuses."""
+"""The compiled hot path (gaitbounce.model.kernel) against the numpy stage functions it fuses."""
 
 import numpy as np
 import pytest
 import scipy.fft
 
-from gaitbounce import objectives as obj
-from gaitbounce.evaluator import Evaluator, EvaluatorSettings
-from gaitbounce.gait import Gait, random_genomes
-from gaitbounce.kernel import N_RESAMPLE, amplitudes, resample_cycles
-from gaitbounce.soils import Soil, default_soils
-from gaitbounce.spectrum import bounce_spectrum
+from gaitbounce.model import objectives as obj
+from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
+from gaitbounce.model.gait import Gait, random_genomes
+from gaitbounce.model.kernel import N_RESAMPLE, amplitudes, resample_cycles
+from gaitbounce.model.soils import Soil, default_soils
+from gaitbounce.model.spectrum import bounce_spectrum
 
 RIGID = Soil("rigid", 1.0, 0.0, 0.0, 0.0, 0.0, "test", rigid=True)
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gaitbounce.errors import ConfigError, GaitbounceError
-from gaitbounce.objectives import (
+from gaitbounce.model.objectives import (
     OBJECTIVE_SCALES,
     discriminability,
     distance,

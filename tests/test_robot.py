@@ -7,7 +7,7 @@ import pytest
 import yourdfpy
 
 from gaitbounce.errors import GaitbounceError, RobotModelError, UnreachableTargetError
-from gaitbounce.robot import Robot
+from gaitbounce.model.robot import Robot
 
 from .conftest import ROOT
 

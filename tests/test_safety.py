@@ -22,10 +22,10 @@ import pytest
 
 from gaitbounce import cli, limits
 from gaitbounce.errors import ConfigError, GaitError, RobotModelError, SoilError
-from gaitbounce.evaluator import Evaluator, EvaluatorSettings
-from gaitbounce.gait import GENOME_LENGTH, Gait, validate_genomes
-from gaitbounce.robot import Robot, default_urdf_path
-from gaitbounce.soils import Soil, default_soils, load_soils
+from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
+from gaitbounce.model.gait import GENOME_LENGTH, Gait, validate_genomes
+from gaitbounce.model.robot import Robot, default_urdf_path
+from gaitbounce.model.soils import Soil, default_soils, load_soils
 
 ROOT = Path(__file__).resolve().parents[1]
 XML = ROOT / "tests" / "data" / "xml"
@@ -451,7 +451,7 @@ def test_a_crawling_joint_speed_is_a_limit_error_not_a_memory_error(robot, soils
     ],
 )
 def test_evolve_config_values_of_the_wrong_type_raise_config_errors(tmp_path, text, message):
-    from gaitbounce.runner import resolve_config
+    from gaitbounce.evolution.runner import resolve_config
 
     path = tmp_path / "config.toml"
     path.write_text(text)

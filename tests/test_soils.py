@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from gaitbounce.errors import GaitbounceError, SoilError
-from gaitbounce.soils import (
+from gaitbounce.model.soils import (
     DEFAULT_SOIL_KEYS,
     MAX_SINKAGE_FRACTION,
     Soil,
@@ -194,10 +194,10 @@ def test_default_soils_are_six_ordered_by_decreasing_sinkage_from_snow_to_loam()
 
 
 @pytest.mark.skipif(
-    importlib.util.find_spec("gaitbounce.robot") is None, reason="robot.py not written yet"
+    importlib.util.find_spec("gaitbounce.model.robot") is None, reason="robot.py not written yet"
 )
 def test_default_soils_without_arguments_use_the_robot_fingertip():
-    from gaitbounce.robot import Robot
+    from gaitbounce.model.robot import Robot
 
     p = Robot.default().params
     expected = default_soils(p.total_mass_kg * 9.81 / 4, p.tip_width_m, p.tip_diameter_m)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gaitbounce.errors import GaitbounceError
-from gaitbounce.spectrum import N_RESAMPLE, SPECTRUM_BINS, bounce_spectrum
+from gaitbounce.model.spectrum import N_RESAMPLE, SPECTRUM_BINS, bounce_spectrum
 
 
 def sinusoid(n_samples: int, amplitude: float, cycles: int, mean: float = 0.0) -> np.ndarray:

@@ -11,8 +11,15 @@ import pytest
 
 from gaitbounce.cli import main
 from gaitbounce.errors import ConfigError
-from gaitbounce.runner import resolve_config, run_evolution
-from gaitbounce.sweep import MAX_RUNS, execute_run, finished, load_sweep, parse_sweep, run_sweep
+from gaitbounce.evolution.runner import resolve_config, run_evolution
+from gaitbounce.evolution.sweep import (
+    MAX_RUNS,
+    execute_run,
+    finished,
+    load_sweep,
+    parse_sweep,
+    run_sweep,
+)
 
 pytest.importorskip("distributed", reason="the sweep tests need the 'sweep' extra (Dask)")
 
@@ -211,7 +218,7 @@ seed = [0, 1, 2]
     def kill_after_second_checkpoint(marker_path: str) -> None:
         import os
 
-        import gaitbounce.runner as runner
+        import gaitbounce.evolution.runner as runner
 
         write = runner._write_checkpoint
 

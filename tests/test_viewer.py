@@ -18,10 +18,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitbounce.collision import collides_exact, cull_genomes
-from gaitbounce.gait import Gait
-from gaitbounce.soils import get_soil, load_soils
-from gaitbounce.viewer import (
+from gaitbounce.collision.exact import collides_exact, cull_genomes
+from gaitbounce.model.gait import Gait
+from gaitbounce.model.soils import get_soil, load_soils
+from gaitbounce.viewer.scene import (
     COMPARE_SPACING_M,
     ViewerError,
     base_poses,

@@ -7,7 +7,7 @@ The model (robot, soils, gaits, evaluator, culling) is imported eagerly; the hea
 import importlib
 
 from gaitbounce._version import __version__
-from gaitbounce.collision import collides_exact, cull_genomes, make_culler
+from gaitbounce.collision.exact import collides_exact, cull_genomes, make_culler
 from gaitbounce.errors import (
     ConfigError,
     GaitbounceError,
@@ -16,33 +16,33 @@ from gaitbounce.errors import (
     SoilError,
     UnreachableTargetError,
 )
-from gaitbounce.evaluator import Evaluation, Evaluator, EvaluatorSettings
-from gaitbounce.gait import Gait, Trajectory, decode_genomes, encode_vias, random_genomes
-from gaitbounce.objectives import OBJECTIVE_KEYS, OBJECTIVE_SETS, scalar_fitness
-from gaitbounce.robot import ArmKinematics, Robot, RobotParams
-from gaitbounce.soils import Soil, bekker_sinkage, default_soils, get_soil, load_soils
-from gaitbounce.spectrum import bounce_spectrum
+from gaitbounce.model.evaluator import Evaluation, Evaluator, EvaluatorSettings
+from gaitbounce.model.gait import Gait, Trajectory, decode_genomes, encode_vias, random_genomes
+from gaitbounce.model.objectives import OBJECTIVE_KEYS, OBJECTIVE_SETS, scalar_fitness
+from gaitbounce.model.robot import ArmKinematics, Robot, RobotParams
+from gaitbounce.model.soils import Soil, bekker_sinkage, default_soils, get_soil, load_soils
+from gaitbounce.model.spectrum import bounce_spectrum
 
 _LAZY = {
-    "GASettings": "gaitbounce.ga",
-    "GeneticAlgorithm": "gaitbounce.ga",
-    "Termination": "gaitbounce.ga",
-    "EVOLVE_OBJECTIVES": "gaitbounce.runner",
-    "RunConfig": "gaitbounce.runner",
-    "register_objective": "gaitbounce.runner",
-    "resolve_config": "gaitbounce.runner",
-    "run_evolution": "gaitbounce.runner",
-    "reproduce": "gaitbounce.reproduce",
-    "ParallelEvaluator": "gaitbounce.parallel",
-    "NOISE_FREE": "gaitbounce.noise",
-    "NoiseSettings": "gaitbounce.noise",
-    "simulate_trials": "gaitbounce.noise",
-    "ClassificationResult": "gaitbounce.classify",
-    "TerrainClassifier": "gaitbounce.classify",
-    "classify_gait": "gaitbounce.classify",
-    "robust_discriminability": "gaitbounce.classify",
-    "export_html": "gaitbounce.viewer",
-    "gait_motion": "gaitbounce.viewer",
+    "GASettings": "gaitbounce.evolution.ga",
+    "GeneticAlgorithm": "gaitbounce.evolution.ga",
+    "Termination": "gaitbounce.evolution.ga",
+    "EVOLVE_OBJECTIVES": "gaitbounce.evolution.runner",
+    "RunConfig": "gaitbounce.evolution.runner",
+    "register_objective": "gaitbounce.evolution.runner",
+    "resolve_config": "gaitbounce.evolution.runner",
+    "run_evolution": "gaitbounce.evolution.runner",
+    "reproduce": "gaitbounce.evolution.reproduce",
+    "ParallelEvaluator": "gaitbounce.model.parallel",
+    "NOISE_FREE": "gaitbounce.sensing.noise",
+    "NoiseSettings": "gaitbounce.sensing.noise",
+    "simulate_trials": "gaitbounce.sensing.noise",
+    "ClassificationResult": "gaitbounce.sensing.classify",
+    "TerrainClassifier": "gaitbounce.sensing.classify",
+    "classify_gait": "gaitbounce.sensing.classify",
+    "robust_discriminability": "gaitbounce.sensing.classify",
+    "export_html": "gaitbounce.viewer.scene",
+    "gait_motion": "gaitbounce.viewer.scene",
 }
 
 

@@ -152,7 +152,7 @@ def check_trajectory_size(
 ) -> None:
     """Check the samples a population of gaits would need before any array is allocated.
 
-    Uses the sample count of `gaitbounce.gait.sample_trajectory`: a cycle lasts
+    Uses the sample count of `gaitbounce.model.gait.sample_trajectory`: a cycle lasts
     T = sum over segments of max_j |delta_j| / omega and gives floor(T f) + 1 samples.
 
     Args:

@@ -13,13 +13,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gaitbounce import atomic
+from gaitbounce import files
 from gaitbounce.errors import GaitbounceError
 
 if TYPE_CHECKING:
-    from gaitbounce.evaluator import Evaluation
-    from gaitbounce.robot import Robot
-    from gaitbounce.soils import Soil
+    from gaitbounce.model.evaluator import Evaluation
+    from gaitbounce.model.robot import Robot
+    from gaitbounce.model.soils import Soil
 
 __all__ = ["plot_bounce", "plot_spectra", "plot_tip_path"]
 
@@ -63,7 +63,7 @@ def save_figure(fig, path: str | Path) -> Path:
     """
     path = Path(path)
     try:
-        atomic.write_with(path, lambda handle: fig.savefig(handle, format="png", dpi=120))
+        files.write_with(path, lambda handle: fig.savefig(handle, format="png", dpi=120))
     except OSError as err:
         raise GaitbounceError(f"cannot write figure {path}: {err}") from err
     finally:

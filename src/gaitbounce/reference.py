@@ -15,11 +15,11 @@ from collections.abc import Sequence
 import numpy as np
 import pinocchio as pin
 
-from gaitbounce.evaluator import EvaluatorSettings
-from gaitbounce.gait import N_VIAS, joint_limits_deg
-from gaitbounce.robot import Robot
-from gaitbounce.soils import Soil, bekker_sinkage
-from gaitbounce.spectrum import N_RESAMPLE, SPECTRUM_BINS
+from gaitbounce.model.evaluator import EvaluatorSettings
+from gaitbounce.model.gait import N_VIAS, joint_limits_deg
+from gaitbounce.model.robot import Robot
+from gaitbounce.model.soils import Soil, bekker_sinkage
+from gaitbounce.model.spectrum import N_RESAMPLE, SPECTRUM_BINS
 
 __all__ = ["NaiveEvaluator"]
 
@@ -45,7 +45,7 @@ class NaiveEvaluator:
         cull: bool = True,
         step_deg: float | None = None,
     ) -> None:
-        from gaitbounce.collision import DEFAULT_STEP_DEG, capsule_geometry_model
+        from gaitbounce.collision.exact import DEFAULT_STEP_DEG, capsule_geometry_model
 
         self.robot = robot
         self.soils = tuple(soils)
@@ -175,7 +175,7 @@ class NaiveEvaluator:
 
 
 def _spectrum(curve: list[float]) -> np.ndarray:
-    """F of Eq. 5 by `np.interp` and `np.fft.rfft` (see `gaitbounce.spectrum`)."""
+    """F of Eq. 5 by `np.interp` and `np.fft.rfft` (see `gaitbounce.model.spectrum`)."""
     n = len(curve)
     points = np.interp(np.arange(N_RESAMPLE) / N_RESAMPLE * (n - 1), np.arange(n), curve)
     spectrum = np.abs(np.fft.rfft(points)[:SPECTRUM_BINS]) / N_RESAMPLE

@@ -12,7 +12,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from gaitbounce.robot import Robot
+    from gaitbounce.model.robot import Robot
 
 Command = tuple[str, str, Callable[[argparse.ArgumentParser], None], Callable[..., int]]
 
@@ -28,7 +28,7 @@ def add_soils_option(parser: argparse.ArgumentParser) -> None:
 
 def load_soils_arg(args: argparse.Namespace, robot: Robot) -> list:
     """Soils named by `--soils`, or the six default soils for this robot's fingertip."""
-    from gaitbounce.soils import default_soils, resolve_soils
+    from gaitbounce.model.soils import default_soils, resolve_soils
 
     if getattr(args, "soils", None):
         return resolve_soils(args.soils)
@@ -50,7 +50,7 @@ def add_urdf_option(parser: argparse.ArgumentParser) -> None:
 
 def load_robot(args: argparse.Namespace) -> Robot:
     """The robot named by `--urdf`, or the shipped one."""
-    from gaitbounce.robot import Robot
+    from gaitbounce.model.robot import Robot
 
     if not getattr(args, "urdf", None):
         return Robot.default()
@@ -60,8 +60,8 @@ def load_robot(args: argparse.Namespace) -> Robot:
 
 def evaluate_gait_args(args: argparse.Namespace) -> tuple:
     """(robot, gait, soils, evaluation) for a command's GAIT, --soils and --urdf arguments."""
-    from gaitbounce.evaluator import Evaluator
-    from gaitbounce.gait import resolve_gait
+    from gaitbounce.model.evaluator import Evaluator
+    from gaitbounce.model.gait import resolve_gait
 
     robot = load_robot(args)
     gait = resolve_gait(args.gait, robot)

@@ -13,7 +13,7 @@ import io
 import json
 from pathlib import Path
 
-from gaitbounce import atomic
+from gaitbounce import files
 from gaitbounce.commands import (
     Command,
     add_soils_option,
@@ -22,12 +22,12 @@ from gaitbounce.commands import (
     load_soils_arg,
 )
 from gaitbounce.errors import ConfigError, GaitbounceError
-from gaitbounce.noise import (
+from gaitbounce.plots import pyplot, save_figure
+from gaitbounce.sensing.noise import (
     DEFAULT_SENSOR_NOISE_DEG,
     DEFAULT_SOIL_VARIABILITY,
     DEFAULT_TIMING_JITTER_S,
 )
-from gaitbounce.plots import pyplot, save_figure
 
 DEFAULT_TRIALS = 100
 DEFAULT_STUDY_NOISE_DEG = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
@@ -68,7 +68,7 @@ def _add_noise_options(parser: argparse.ArgumentParser, sensor: bool = True) -> 
 
 
 def _noise(args: argparse.Namespace, sensor_deg: float):
-    from gaitbounce.noise import NoiseSettings
+    from gaitbounce.sensing.noise import NoiseSettings
 
     return NoiseSettings(
         sensor_noise_deg=sensor_deg,
@@ -83,9 +83,9 @@ def _check_trials(value: int) -> None:
 
 
 def _write_text(path: Path, text: str) -> Path:
-    """Write a report file atomically (`gaitbounce.atomic`)."""
+    """Write a report file atomically (`gaitbounce.files`)."""
     try:
-        return atomic.write_text(path, text)
+        return files.write_text(path, text)
     except OSError as err:
         raise GaitbounceError(f"cannot write {path}: {err}") from err
 
@@ -123,9 +123,9 @@ def _add_classify(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_classify(args: argparse.Namespace) -> int:
-    from gaitbounce.classify import classify_gait
-    from gaitbounce.evaluator import Evaluator
-    from gaitbounce.gait import resolve_gait
+    from gaitbounce.model.evaluator import Evaluator
+    from gaitbounce.model.gait import resolve_gait
+    from gaitbounce.sensing.classify import classify_gait
 
     _check_trials(args.trials)
     noise = _noise(args, args.noise_deg)
@@ -211,7 +211,7 @@ def _parse_levels(text: str) -> list[float]:
 
 
 def _study_gaits(args: argparse.Namespace, robot) -> list[tuple[str, object]]:
-    from gaitbounce.gait import resolve_gait
+    from gaitbounce.model.gait import resolve_gait
 
     items = [p.strip() for p in args.presets.split(",") if p.strip()] + list(args.gaits)
     if not items:
@@ -232,9 +232,9 @@ def _study_gaits(args: argparse.Namespace, robot) -> list[tuple[str, object]]:
 def _run_study(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from gaitbounce.classify import ROBUST_TRIALS, classify_gait, robust_discriminability
-    from gaitbounce.evaluator import Evaluator
-    from gaitbounce.noise import NoiseSettings
+    from gaitbounce.model.evaluator import Evaluator
+    from gaitbounce.sensing.classify import ROBUST_TRIALS, classify_gait, robust_discriminability
+    from gaitbounce.sensing.noise import NoiseSettings
 
     _check_trials(args.trials)
     levels = _parse_levels(args.noise_levels)

@@ -22,8 +22,8 @@ def _add_check(parser: argparse.ArgumentParser) -> None:
 def _run_check(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from gaitbounce import collision as col
-    from gaitbounce.gait import N_VIAS, resolve_gait
+    from gaitbounce.collision import exact as col
+    from gaitbounce.model.gait import N_VIAS, resolve_gait
 
     robot = load_robot(args)
     gait = resolve_gait(args.gait, robot)
@@ -63,7 +63,7 @@ def _motion_verdicts(robot, vias, step: float):
     """Exact verdict on the motion via k-1 -> via k (interior samples), as encoded (no culling)."""
     import numpy as np
 
-    from gaitbounce import collision as col
+    from gaitbounce.collision import exact as col
 
     poses, owner = col.swept_poses(vias[:-1].astype(float), vias[1:].astype(float), step)
     hit = np.zeros(len(vias) - 1, dtype=bool)
@@ -86,9 +86,9 @@ def _run_stats(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from gaitbounce import collision as col
+    from gaitbounce.collision import exact as col
     from gaitbounce.errors import ConfigError
-    from gaitbounce.gait import random_genomes
+    from gaitbounce.model.gait import random_genomes
 
     if args.n < 1:
         raise ConfigError(f"--n must be >= 1, got {args.n}")
@@ -144,8 +144,8 @@ def _plot_stats(stats: dict, path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from gaitbounce import atomic
-    from gaitbounce.collision import AGENTS
+    from gaitbounce import files
+    from gaitbounce.collision.exact import AGENTS
     from gaitbounce.errors import GaitbounceError
 
     labels = [
@@ -172,7 +172,7 @@ def _plot_stats(stats: dict, path: str) -> None:
     ax.set_xlim(0, max(values) * 1.25 + 0.5)
     fig.tight_layout()
     try:
-        atomic.write_with(path, lambda handle: fig.savefig(handle, format="png", dpi=120))
+        files.write_with(path, lambda handle: fig.savefig(handle, format="png", dpi=120))
     except OSError as err:
         raise GaitbounceError(f"cannot write figure {path}: {err}") from err
     finally:

@@ -22,7 +22,7 @@ def _add_soils(parser: argparse.ArgumentParser) -> None:
 def _run_soils(args: argparse.Namespace) -> int:
     import math
 
-    from gaitbounce.soils import DEFAULT_SOIL_KEYS, load_soils
+    from gaitbounce.model.soils import DEFAULT_SOIL_KEYS, load_soils
 
     library = load_soils(args.file)
     header = ("key", "name", "n", "k_c kN/m^(n+1)", "k_phi kN/m^(n+2)", "c kPa", "phi deg", "")

@@ -1,4 +1,4 @@
-"""`gaitbounce sweep`: a grid of evolution runs on Dask distributed (see `gaitbounce.sweep`)."""
+"""`gaitbounce sweep`: a grid of evolution runs on Dask distributed (see `gaitbounce.evolution.sweep`)."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def _add_sweep(parser: argparse.ArgumentParser) -> None:
 
 def _run_sweep(args: argparse.Namespace) -> int:
     from gaitbounce.errors import GaitbounceError
-    from gaitbounce.sweep import load_sweep, run_sweep
+    from gaitbounce.evolution.sweep import load_sweep, run_sweep
 
     spec = load_sweep(args.sweep_file)
     print(f"{len(spec.runs)} run(s) in {args.sweep_file}: " + _axes_text(spec.axes))

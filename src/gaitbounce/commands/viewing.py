@@ -56,9 +56,9 @@ def _add_view(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_view(args: argparse.Namespace) -> int:
-    from gaitbounce.gait import resolve_gait
-    from gaitbounce.soils import get_soil
-    from gaitbounce.viewer import (
+    from gaitbounce.model.gait import resolve_gait
+    from gaitbounce.model.soils import get_soil
+    from gaitbounce.viewer.scene import (
         COMPARE_SPACING_M,
         GaitScene,
         _check_speed,

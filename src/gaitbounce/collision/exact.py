@@ -61,8 +61,8 @@ import scipy.sparse
 from numba import njit
 
 from gaitbounce.errors import ConfigError, GaitError, RobotModelError
-from gaitbounce.gait import N_VIAS, joint_limits_deg, validate_genomes
-from gaitbounce.robot import ARM_JOINTS, MIRROR, Robot
+from gaitbounce.model.gait import N_VIAS, joint_limits_deg, validate_genomes
+from gaitbounce.model.robot import ARM_JOINTS, MIRROR, Robot
 
 PAPER_AGENTS = ("arm_arm", "in_body", "self_collision")
 AGENTS = (*PAPER_AGENTS, "exact")

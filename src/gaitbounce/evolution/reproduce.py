@@ -28,10 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from gaitbounce import atomic
+from gaitbounce import files
 from gaitbounce.errors import ConfigError
-from gaitbounce.gait import Gait
-from gaitbounce.runner import (
+from gaitbounce.evolution.runner import (
     RunConfig,
     _setup,
     csv_text,
@@ -40,6 +39,7 @@ from gaitbounce.runner import (
     run_evolution,
     with_overrides,
 )
+from gaitbounce.model.gait import Gait
 
 __all__ = ["GAIT_KINDS", "ReproduceResult", "pairwise_spectral_distances", "reproduce"]
 
@@ -182,7 +182,7 @@ def _compare(out: Path, base: RunConfig, gaits: dict[str, Gait], figures: bool) 
             "closest": f"{names[closest[0]]} / {names[closest[1]]}",
         }
     _write_table(out, rows)
-    atomic.write_text(
+    files.write_text(
         out / "summary.json",
         json.dumps(
             {
@@ -214,13 +214,13 @@ def _write_table(out: Path, rows: dict[str, dict[str, Any]]) -> None:
         ]
         for label, r in rows.items()
     ]
-    atomic.write_text(out / "table.csv", csv_text(TABLE_HEADER, cells))
+    files.write_text(out / "table.csv", csv_text(TABLE_HEADER, cells))
     lines = [
         "| " + " | ".join(TABLE_HEADER) + " |",
         "|" + "|".join("---" for _ in TABLE_HEADER) + "|",
         *("| " + " | ".join(c) + " |" for c in cells),
     ]
-    atomic.write_text(out / "table.md", "\n".join(lines) + "\n")
+    files.write_text(out / "table.md", "\n".join(lines) + "\n")
 
 
 def pca_3(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -435,7 +435,7 @@ def default_soils(
 
     """
     if load_n is None or width_m is None or diameter_m is None:
-        from gaitbounce.robot import Robot
+        from gaitbounce.model.robot import Robot
 
         params = Robot.default().params
         load_n = params.total_mass_kg * 9.81 / 4 if load_n is None else load_n

@@ -60,10 +60,9 @@ from typing import Any
 
 import numpy as np
 
-from gaitbounce import atomic
-from gaitbounce import objectives as obj
+from gaitbounce import files
 from gaitbounce.errors import ConfigError, GaitbounceError
-from gaitbounce.runner import (
+from gaitbounce.evolution.runner import (
     OBJECTIVE_SENSES,
     RunConfig,
     csv_text,
@@ -71,6 +70,7 @@ from gaitbounce.runner import (
     load_run_config,
     run_evolution,
 )
+from gaitbounce.model import objectives as obj
 
 __all__ = [
     "MAX_RUNS",
@@ -400,7 +400,7 @@ def execute_run(
             "wall_s": round(time.perf_counter() - start, 3),
             "error": None,
         }
-        atomic.write_text(out / DONE_FILE, json_text(doc))
+        files.write_text(out / DONE_FILE, json_text(doc))
         return doc
     except Exception as err:  # a failing run is recorded; the sweep goes on
         message = _error_text(err)
@@ -415,7 +415,7 @@ def _error_text(err: BaseException) -> str:
 
 def _write_error(out: Path, message: str, details: str = "") -> None:
     try:
-        atomic.write_text(out / ERROR_FILE, message + "\n" + (f"\n{details}" if details else ""))
+        files.write_text(out / ERROR_FILE, message + "\n" + (f"\n{details}" if details else ""))
     except OSError:
         pass  # the message still reaches the summary
 
@@ -545,7 +545,7 @@ def run_sweep(
             "gaitbounce sweep needs Dask distributed: pip install 'gaitbounce[sweep]'"
         )
     out.mkdir(parents=True, exist_ok=True)
-    atomic.write_text(out / "sweep.json", json_text(_spec_document(spec)))
+    files.write_text(out / "sweep.json", json_text(_spec_document(spec)))
     outcomes: dict[str, RunOutcome] = {}
     todo: list[SweepRun] = []
     for run in spec.runs:
@@ -743,7 +743,7 @@ def write_summary(spec: SweepSpec, result: SweepResult) -> None:
                 o.error or "",
             ]
         )
-    atomic.write_text(out / "summary.csv", csv_text(header, rows))
+    files.write_text(out / "summary.csv", csv_text(header, rows))
     groups = _groups(result)
     group_keys = [k for k in keys if k != "seed"]
     head = ["config", *group_keys, "runs", "done"]
@@ -759,7 +759,7 @@ def write_summary(spec: SweepSpec, result: SweepResult) -> None:
             mean, std = _mean_std([m.objectives[k] for m in done])
             row += [mean, std]
         rows.append(row)
-    atomic.write_text(out / "summary_by_config.csv", csv_text(head, rows))
+    files.write_text(out / "summary_by_config.csv", csv_text(head, rows))
     plot_summary(groups, out / "summary.png")
 
 

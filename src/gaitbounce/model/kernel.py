@@ -25,15 +25,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from gaitbounce.soils import Soil, eq1_coefficients
+from gaitbounce.model.soils import Soil, eq1_coefficients
 
 if TYPE_CHECKING:
-    from gaitbounce.robot import Robot
+    from gaitbounce.model.robot import Robot
 
 __all__ = ["N_RESAMPLE", "amplitudes", "evaluate_vias", "kernel_constants", "resample_cycles"]
 
 N_RESAMPLE = 256
-"""Points per gait cycle handed to the FFT (see `gaitbounce.spectrum`)."""
+"""Points per gait cycle handed to the FFT (see `gaitbounce.model.spectrum`)."""
 
 _MIN_LEVER_M = 1e-3  # as bounce._MIN_LEVER_M
 _LOAD_LEVER_M = 1e-9  # as Robot.load_from_points
@@ -88,7 +88,7 @@ def amplitudes(bins: np.ndarray, n_bins: int) -> np.ndarray:
     """(N, >= n_bins) complex rfft bins of 256-point cycles -> (N, n_bins) amplitudes.
 
     |X_0| / 256 for bin 0 and 2 |X_k| / 256 for the others: a sinusoid of amplitude A at k
-    cycles per gait reads A (see `gaitbounce.spectrum`).
+    cycles per gait reads A (see `gaitbounce.model.spectrum`).
     """
     x = np.ascontiguousarray(bins, dtype=np.complex128)
     out = np.empty((x.shape[0], n_bins))

@@ -13,7 +13,7 @@ ways, each drawn independently per trial from a seeded `numpy.random.Generator`:
    (n = 1.1) raises the sinkage under a 2 N fingertip by about a third.
 2. **Timing jitter** (`timing_jitter_s`, sigma_t in s): sample k is labelled t_k = k / f but
    taken at t_k + delta_k, delta_k ~ N(0, sigma_t^2) (clipped to the cycle). The spectrum F
-   (`gaitbounce.spectrum`) assumes uniform samples, so jitter distorts it. The bounce at the
+   (`gaitbounce.model.spectrum`) assumes uniform samples, so jitter distorts it. The bounce at the
    jittered time is read off the ideal per-trial signal by linear interpolation between its
    samples, the same piecewise-linear reading that F itself uses to resample a cycle.
    Default 2 ms: a tenth of the 20 ms sensor period at 50 Hz, typical of a sensor polled from a
@@ -38,13 +38,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from gaitbounce.bounce import bounce
 from gaitbounce.errors import ConfigError
-from gaitbounce.evaluator import Evaluation, Evaluator
-from gaitbounce.gait import validate_genomes
+from gaitbounce.model.bounce import bounce
+from gaitbounce.model.evaluator import Evaluation, Evaluator
+from gaitbounce.model.gait import validate_genomes
+from gaitbounce.model.soils import Soil, sinkage_table
+from gaitbounce.model.spectrum import bounce_spectrum
 from gaitbounce.settings import from_mapping as table_to_settings
-from gaitbounce.soils import Soil, sinkage_table
-from gaitbounce.spectrum import bounce_spectrum
 
 __all__ = [
     "DEFAULT_SENSOR_NOISE_DEG",

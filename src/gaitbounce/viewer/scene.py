@@ -1,7 +1,7 @@
 """3-D inspection of gaits with meshcat, built on `pinocchio.visualize.MeshcatVisualizer`.
 
 A gait is shown as the robot would crawl it on one soil: both arms follow the sampled joint
-trajectory (constant joint speed, sensor rate; see `gaitbounce.gait.sample_trajectory`) and the
+trajectory (constant joint speed, sensor rate; see `gaitbounce.model.gait.sample_trajectory`) and the
 whole body pitches by the gait bounce B of Eq. 3/4 computed on that soil by the `Evaluator`.
 The pitch is a rotation about the x axis through the back contact point (0, -l, -r), the pivot
 of Eq. 3, so B > 0 lifts the front: a point at height z_rel and lever y_rel = y + l about the
@@ -47,17 +47,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gaitbounce import atomic
+from gaitbounce import files
 from gaitbounce.errors import GaitbounceError
 
 if TYPE_CHECKING:
     import meshcat
 
-    from gaitbounce.collision import CullResult
-    from gaitbounce.evaluator import EvaluatorSettings
-    from gaitbounce.gait import Gait
-    from gaitbounce.robot import Robot
-    from gaitbounce.soils import Soil
+    from gaitbounce.collision.exact import CullResult
+    from gaitbounce.model.evaluator import EvaluatorSettings
+    from gaitbounce.model.gait import Gait
+    from gaitbounce.model.robot import Robot
+    from gaitbounce.model.soils import Soil
 
 __all__ = [
     "GaitMotion",
@@ -262,7 +262,7 @@ def gait_motion(
         soil: the soil the bounce (Eq. 4) is computed on.
         settings: evaluator settings (joint speed, sample rate, bounce model); default settings.
         offset_m: (3,) world offset, m.
-        cull_agents: culling agents (`gaitbounce.collision.AGENTS`, "paper", "all") to cull the
+        cull_agents: culling agents (`gaitbounce.collision.exact.AGENTS`, "paper", "all") to cull the
             gait with before it is shown; None shows the gait as given (clipped to the limits).
 
     Returns:
@@ -272,11 +272,11 @@ def gait_motion(
         GaitbounceError: a bad gait, soil, setting or agent name.
 
     """
-    from gaitbounce.evaluator import Evaluator
+    from gaitbounce.model.evaluator import Evaluator
 
     cull = culler = None
     if cull_agents is not None:
-        from gaitbounce.collision import cull_genomes, make_culler
+        from gaitbounce.collision.exact import cull_genomes, make_culler
 
         cull = cull_genomes(robot, gait.genome, cull_agents)  # what to draw
         culler = make_culler(robot, cull_agents)  # the same culling, inside the Evaluator
@@ -319,7 +319,7 @@ def _configurations(robot: Robot, q: np.ndarray, base: np.ndarray) -> np.ndarray
     """
     import pinocchio as pin
 
-    from gaitbounce.robot import ARM_JOINTS, SIDES
+    from gaitbounce.model.robot import ARM_JOINTS, SIDES
 
     model = robot.model
     out = np.tile(pin.neutral(model), (len(q), 1))
@@ -587,7 +587,7 @@ def culled_poses(robot: Robot, cull: CullResult) -> list[tuple[int, np.ndarray, 
 
     Args:
         robot: the robot.
-        cull: the result of `gaitbounce.collision.cull_genomes` for one genome.
+        cull: the result of `gaitbounce.collision.exact.cull_genomes` for one genome.
 
     Returns:
         List of (via index 1..8, pose (3,) deg, set of link names).
@@ -595,7 +595,7 @@ def culled_poses(robot: Robot, cull: CullResult) -> list[tuple[int, np.ndarray, 
     """
     import pinocchio as pin
 
-    from gaitbounce.collision import SWEPT_SUFFIX, capsule_geometry_model
+    from gaitbounce.collision.exact import SWEPT_SUFFIX, capsule_geometry_model
 
     original = cull.original[0]
     kept = cull.genomes[0]
@@ -777,7 +777,7 @@ def export_html(
     html = viewer.static_html()
     path = Path(path)
     try:
-        atomic.write_text(path, html)
+        files.write_text(path, html)
     except OSError as err:
         raise ViewerError(f"cannot write {path}: {err}") from err
     return path
@@ -791,7 +791,7 @@ def _check_speed(speed: float) -> None:
 
 
 # ------------------------------------------------------------------------- live server
-_SERVER_CODE = "from gaitbounce.viewer import _serve_forever; _serve_forever()"
+_SERVER_CODE = "from gaitbounce.viewer.scene import _serve_forever; _serve_forever()"
 
 
 def _exit_with_parent() -> None:

@@ -48,17 +48,23 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gaitbounce import atomic
-from gaitbounce import objectives as obj
+from gaitbounce import files
 from gaitbounce.errors import ConfigError, GaitbounceError
-from gaitbounce.evaluator import Evaluation, Evaluator, EvaluatorSettings
-from gaitbounce.ga import GASettings, GeneticAlgorithm, StartMutation, Termination, minimize
-from gaitbounce.gait import Gait, random_genomes
+from gaitbounce.evolution.ga import (
+    GASettings,
+    GeneticAlgorithm,
+    StartMutation,
+    Termination,
+    minimize,
+)
 from gaitbounce.limits import read_text
+from gaitbounce.model import objectives as obj
+from gaitbounce.model.evaluator import Evaluation, Evaluator, EvaluatorSettings
+from gaitbounce.model.gait import Gait, random_genomes
 
 if TYPE_CHECKING:
-    from gaitbounce.robot import Robot
-    from gaitbounce.soils import Soil
+    from gaitbounce.model.robot import Robot
+    from gaitbounce.model.soils import Soil
 
 __all__ = [
     "EVOLVE_OBJECTIVES",
@@ -183,7 +189,7 @@ for _name, _text in (
 def _robust_score(
     evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator
 ) -> np.ndarray:
-    from gaitbounce.classify import robust_fitness
+    from gaitbounce.sensing.classify import robust_fitness
 
     return robust_fitness(evaluator, evaluation)
 
@@ -437,9 +443,9 @@ class _Setup:
 
 
 def _setup(config: RunConfig) -> _Setup:
-    from gaitbounce.collision import collides_exact, make_culler
-    from gaitbounce.robot import Robot, default_urdf_path
-    from gaitbounce.soils import default_soils, resolve_soils
+    from gaitbounce.collision.exact import collides_exact, make_culler
+    from gaitbounce.model.robot import Robot, default_urdf_path
+    from gaitbounce.model.soils import default_soils, resolve_soils
 
     if config.urdf:
         robot = Robot.from_urdf(config.urdf, allow_outside_meshes=config.allow_outside_meshes)
@@ -532,7 +538,7 @@ def _write_checkpoint(
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     payload = buf.getvalue()
-    atomic.write_bytes(ck / name, payload)
+    files.write_bytes(ck / name, payload)
     doc = {
         "npz": name,
         "npz_sha256": hashlib.sha256(payload).hexdigest(),
@@ -540,7 +546,7 @@ def _write_checkpoint(
         "history": history,
         "timings": timings,
     }
-    atomic.write_text(ck / STATE_FILE, json_text(doc))
+    files.write_text(ck / STATE_FILE, json_text(doc))
     for old in ck.glob("state-*.npz"):
         if old.name != name:
             old.unlink(missing_ok=True)
@@ -624,7 +630,7 @@ def prepare_out_dir(out: Path, resume: bool, force: bool) -> None:
 
 
 def stale_temp_files(out: Path) -> list[Path]:
-    """Temporary files that `gaitbounce.atomic` left in `out` when a run was killed mid-write.
+    """Temporary files that `gaitbounce.files` left in `out` when a run was killed mid-write.
 
     Only the hidden temporary names of the run's own files match (`.history.csv.XXXXXXXX.tmp`,
     `checkpoint/.state-000004.npz.XXXXXXXX.tmp`, ...); anything else in the folder is left alone.
@@ -715,7 +721,7 @@ def run_evolution(
             )
     else:
         out.mkdir(parents=True, exist_ok=True)
-        atomic.write_text(out / "config.json", json_text(doc))
+        files.write_text(out / "config.json", json_text(doc))
 
     entry = setup.entry
     checkpoint = _read_checkpoint(out) if resume else None
@@ -764,7 +770,7 @@ def run_evolution(
         timings.append([str(g.generation), f"{wall0 + now - clock0:.3f}", f"{rate:.1f}"])
         if g.generation % config.checkpoint_every == 0 or termination.reason(g) is not None:
             _write_checkpoint(out, g, history, timings)
-            atomic.write_text(out / "history.csv", csv_text(history_header(entry), history))
+            files.write_text(out / "history.csv", csv_text(history_header(entry), history))
         if bar is not None:
             bar.n = g.generation
             bar.set_postfix_str(_postfix(g, entry, rate), refresh=False)
@@ -834,8 +840,8 @@ def _write_outputs(
         },
     )
     gait.to_json(out / "best_gait.json")
-    atomic.write_text(out / "history.csv", csv_text(history_header(entry), history))
-    atomic.write_text(out / "timings.csv", csv_text(TIMINGS_HEADER, timings))
+    files.write_text(out / "history.csv", csv_text(history_header(entry), history))
+    files.write_text(out / "timings.csv", csv_text(TIMINGS_HEADER, timings))
     front_rows: list[dict[str, Any]] = []
     if entry.pareto:
         idx = ga.front()
@@ -853,7 +859,7 @@ def _write_outputs(
                     "fitness": [float(v) for v in ga.fitness[i]],
                 }
             )
-        atomic.write_text(
+        files.write_text(
             out / "pareto.json",
             json_text(
                 {

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaitbounce.errors import ConfigError
-from gaitbounce.evaluator import Evaluation, Evaluator
-from gaitbounce.noise import NoiseSettings, NoisyTrials, simulate_trials
+from gaitbounce.model.evaluator import Evaluation, Evaluator
+from gaitbounce.sensing.noise import NoiseSettings, NoisyTrials, simulate_trials
 
 __all__ = [
     "ROBUST_SCALE",

@@ -22,7 +22,7 @@ import numpy as np
 import scipy.fft
 
 from gaitbounce.errors import GaitbounceError
-from gaitbounce.kernel import N_RESAMPLE, amplitudes, resample_cycles
+from gaitbounce.model.kernel import N_RESAMPLE, amplitudes, resample_cycles
 
 __all__ = ["N_RESAMPLE", "SPECTRUM_BINS", "bounce_spectrum", "cycle_spectrum"]
 
@@ -69,7 +69,7 @@ def bounce_spectrum(signals: object, lengths: object = None) -> np.ndarray:
 def cycle_spectrum(cycles: np.ndarray) -> np.ndarray:
     """Steps 3-4 on signals already resampled to one cycle: (..., 256) rad -> (..., 128) rad.
 
-    The evaluator's hot path (`gaitbounce.kernel`) hands its resampled bounce here directly.
+    The evaluator's hot path (`gaitbounce.model.kernel`) hands its resampled bounce here directly.
     """
     x = np.asarray(cycles, dtype=float)
     if x.shape[-1] != N_RESAMPLE:

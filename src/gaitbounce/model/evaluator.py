@@ -4,7 +4,7 @@ One call runs the whole pipeline of DESIGN.md on a population at once: decode ->
 the joint limits) -> constant-speed trajectory at the sensor rate -> kinematics -> contact and
 load (Eq. 2) -> Bekker sinkage per soil (Eq. 1) -> bounce (Eq. 3, 4) -> 128-bin spectra ->
 objectives (Eq. 5-8). The per-sample stages run in one compiled loop per gait
-(`gaitbounce.kernel`), the spectra as one batched FFT per chunk of gaits; with
+(`gaitbounce.model.kernel`), the spectra as one batched FFT per chunk of gaits; with
 `keep_intermediates` the numpy stage functions also return every intermediate array.
 """
 
@@ -16,10 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gaitbounce import objectives as obj
-from gaitbounce.bounce import BOUNCE_MODELS, bounce, contact
 from gaitbounce.errors import ConfigError, GaitError
-from gaitbounce.gait import (
+from gaitbounce.limits import check_population, check_soil_count, check_trajectory_size
+from gaitbounce.model import objectives as obj
+from gaitbounce.model.bounce import BOUNCE_MODELS, bounce, contact
+from gaitbounce.model.gait import (
     N_VIAS,
     Gait,
     Trajectory,
@@ -29,12 +30,11 @@ from gaitbounce.gait import (
     sample_trajectory,
     validate_genomes,
 )
-from gaitbounce.kernel import evaluate_vias, kernel_constants
-from gaitbounce.limits import check_population, check_soil_count, check_trajectory_size
-from gaitbounce.robot import Robot
+from gaitbounce.model.kernel import evaluate_vias, kernel_constants
+from gaitbounce.model.robot import Robot
+from gaitbounce.model.soils import Soil, sinkage_table
+from gaitbounce.model.spectrum import SPECTRUM_BINS, cycle_spectrum
 from gaitbounce.settings import from_mapping as table_to_settings
-from gaitbounce.soils import Soil, sinkage_table
-from gaitbounce.spectrum import SPECTRUM_BINS, cycle_spectrum
 
 __all__ = ["Evaluation", "Evaluator", "EvaluatorSettings"]
 
@@ -52,7 +52,7 @@ class EvaluatorSettings:
         sample_rate_hz: f, bounce sensor rate, Hz, in (0, 10000]. Default 50 Hz, a typical
             tiltmeter / inclinometer output rate (and a 25 fps video at two features per frame).
         bounce_model: "geometric" (default) or "paper", the reading of Eq. 4 (see
-            `gaitbounce.bounce`).
+            `gaitbounce.model.bounce`).
         energy_noncontact_j_per_rad: e_n of Eq. 8, J/rad, >= 0 (default 0.1).
         energy_contact_j_per_rad: e_c of Eq. 8, J/rad, >= 0 (default 0.4).
 
@@ -225,7 +225,7 @@ class Evaluator:
         s = self.settings
         vias = decode_genomes(g)
         check_trajectory_size(vias, s.joint_speed_rad_s, s.sample_rate_hz, len(self.soils))
-        # The compiled loop (gaitbounce.kernel) in chunks that stay in cache: trajectory,
+        # The compiled loop (gaitbounce.model.kernel) in chunks that stay in cache: trajectory,
         # kinematics, Eq. 1-4 and 6-8 per sample, then each soil's cycle resampled and
         # transformed (Eq. 5's F).
         n_soils, n_pop = len(self.soils), len(g)

@@ -17,8 +17,8 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from gaitbounce.errors import ConfigError
-from gaitbounce.evaluator import Evaluation, Evaluator
-from gaitbounce.gait import validate_genomes
+from gaitbounce.model.evaluator import Evaluation, Evaluator
+from gaitbounce.model.gait import validate_genomes
 
 __all__ = ["ParallelEvaluator"]
 

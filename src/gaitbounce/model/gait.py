@@ -25,12 +25,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gaitbounce import atomic
+from gaitbounce import files
 from gaitbounce.errors import GaitError
 from gaitbounce.limits import MAX_GENE_ABS_DEG, read_text
 
 if TYPE_CHECKING:
-    from gaitbounce.robot import Robot
+    from gaitbounce.model.robot import Robot
 
 __all__ = [
     "DELTA_RANGE_DEG",
@@ -198,7 +198,7 @@ def random_genomes(
         count: number of genomes, >= 0.
         rng: the run's random generator.
         pose_is_free: optional `q (N, 3) rad -> (N,) bool`, True where the pose is collision-free
-            (e.g. `gaitbounce.collision.collides_exact` negated); None skips the check.
+            (e.g. `gaitbounce.collision.exact.collides_exact` negated); None skips the check.
         region_m: ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)) of the start box, m.
         max_rounds: batches of candidate starts tried before giving up.
 
@@ -435,7 +435,7 @@ class Gait:
         if name not in PRESETS:
             raise GaitError(f"unknown gait preset {name!r}; valid presets: {', '.join(PRESETS)}")
         if robot is None:
-            from gaitbounce.robot import Robot
+            from gaitbounce.model.robot import Robot
 
             robot = Robot.default()
         waypoints = np.asarray(PRESETS[name], dtype=float)
@@ -526,7 +526,7 @@ def _check_vias_within_limits(vias_deg: np.ndarray, robot: Robot, where: str) ->
 
 def _atomic_write_text(path: Path, text: str) -> None:
     try:
-        atomic.write_text(path, text)
+        files.write_text(path, text)
     except OSError as err:
         raise GaitError(f"cannot write {path}: {err}") from err
 

@@ -7,7 +7,7 @@ rad with shape (..., 3); the right arm mirrors the left in the plane x = 0, whic
 treats gaits ("considered only symmetric gaits").
 
 Pinocchio is the kinematic reference. The batched functions here run a compiled copy
-(`gaitbounce.kernel.arm_points`) of Pinocchio's joint placements and axes for the left arm (tests
+(`gaitbounce.model.kernel.arm_points`) of Pinocchio's joint placements and axes for the left arm (tests
 hold it to Pinocchio within 1e-9 m; measured ~1e-16 m) so that a population of gaits needs no
 per-sample Python loop.
 """
@@ -27,8 +27,8 @@ import numpy as np
 import pinocchio as pin
 
 from gaitbounce.errors import ConfigError, RobotModelError, UnreachableTargetError
-from gaitbounce.kernel import arm_points
 from gaitbounce.limits import MAX_FILE_BYTES, MAX_URDF_NUMBER, read_text
+from gaitbounce.model.kernel import arm_points
 
 SIDES = ("left", "right")
 ARM_JOINTS = ("shoulder_roll", "shoulder_pitch", "elbow_flex")
@@ -255,7 +255,7 @@ class Robot:
         return tip.reshape(q.shape), com.reshape(q.shape)
 
     def chain_constants(self) -> dict[str, np.ndarray | float]:
-        """Constant arrays of the left-arm chain for `gaitbounce.kernel` (SI units).
+        """Constant arrays of the left-arm chain for `gaitbounce.model.kernel` (SI units).
 
         push_w (3, 9, 3) and push_t (3, 3): per joint k, the Rodrigues push t + W0 x +
         cos(q_k) W1 x + sin(q_k) W2 x of a point x from joint k's frame to its parent's (the
@@ -507,7 +507,7 @@ class _LeftArmChain:
         self.total_mass = self.root_mass + 2.0 * self.masses.sum()
         self.joint_ids = ids
         push = self._push_matrices()
-        self.arrays = {  # what `gaitbounce.kernel.arm_points` reads
+        self.arrays = {  # what `gaitbounce.model.kernel.arm_points` reads
             "push_w": np.array([w for w, _ in push]),
             "push_t": np.array([t for _, t in push]),
             "tip_frame": self.tip_frame,
@@ -553,7 +553,7 @@ class _LeftArmChain:
     def points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Fingertip, elbow and mass-weighted arm COM sum for q (N, 3), each (N, 3).
 
-        One compiled pass (`gaitbounce.kernel.arm_points`) pushes each point outward joint by
+        One compiled pass (`gaitbounce.model.kernel.arm_points`) pushes each point outward joint by
         joint with the Rodrigues matrices of `_push_matrices`; equal to Pinocchio's
         `forwardKinematics` / `centerOfMass` to ~1e-16 m.
         """

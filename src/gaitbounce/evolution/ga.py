@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from gaitbounce.errors import ConfigError, GaitbounceError
-from gaitbounce.gait import (
+from gaitbounce.model.gait import (
     DELTA_RANGE_DEG,
     GENOME_LENGTH,
     N_VIAS,
@@ -41,7 +41,7 @@ from gaitbounce.gait import (
 from gaitbounce.settings import from_mapping as table_to_settings
 
 if TYPE_CHECKING:
-    from gaitbounce.robot import Robot
+    from gaitbounce.model.robot import Robot
 
 __all__ = [
     "BLOCKS",
@@ -440,7 +440,7 @@ class StartMutation:
     Each start gets `tries` candidates: every joint moves by an integer step uniform in
     +-[0, step_deg] deg (not all zero). A candidate is valid under the checks `random_genomes`
     applies to a start: joint angles within the limits, fingertip on the ground (z < -r) and
-    inside the start box `gaitbounce.gait.START_REGION_M` (widened by `margin_m` for the whole-
+    inside the start box `gaitbounce.model.gait.START_REGION_M` (widened by `margin_m` for the whole-
     degree rounding, which moves the tip by up to ~2 mm), and `pose_is_free`. The first valid
     candidate replaces the start; with none valid the start is unchanged. Forward kinematics
     only (no IK), so the move is cheap and exactly reproducible.
@@ -830,7 +830,7 @@ class GeneticAlgorithm:
         initialize: `(count, rng) -> (count, 27)` initial genomes (e.g. `random_genomes`).
         mutate_start: optional `(starts (N, 3) deg, rng) -> (N, 3)` (e.g. `StartMutation`).
         cull: optional `genomes -> genomes` applied to every batch `ask` returns, so culling
-            runs before fitness (e.g. `gaitbounce.collision.make_culler`).
+            runs before fitness (e.g. `gaitbounce.collision.exact.make_culler`).
         n_objectives: 1 for a scalar fitness, >= 2 for NSGA-II.
 
     Raises:
