@@ -35,13 +35,12 @@ from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import GENOME_LENGTH, joint_limits_deg, random_genomes
 from gaitbounce.model.objectives import OBJECTIVE_SCALES
 from gaitbounce.model.robot import Robot
-from gaitbounce.model.soils import default_soils
+from gaitbounce.model.soils import soils_for
 
 
 def setup():
     robot = Robot.default()
-    p = robot.params
-    soils = default_soils(width_m=p.tip_width_m, diameter_m=p.tip_diameter_m)
+    soils = soils_for(robot)
     evaluator = Evaluator(robot, soils)
     cull = make_culler(robot, "exact")
 

@@ -25,12 +25,9 @@ At the batch limits the evaluator's largest arrays are (P x S x 3) float64 joint
 
 from __future__ import annotations
 
-import math
 import os
 import stat
 from pathlib import Path
-
-import numpy as np
 
 from gaitbounce.errors import ConfigError, GaitbounceError
 
@@ -45,7 +42,6 @@ __all__ = [
     "MAX_URDF_NUMBER",
     "check_population",
     "check_soil_count",
-    "check_trajectory_size",
     "read_text",
 ]
 
@@ -144,54 +140,4 @@ def check_soil_count(count: int, where: str = "the evaluator") -> None:
     if count > MAX_SOILS:
         raise ConfigError(
             f"{where}: {count} soils exceed the limit of {MAX_SOILS} (gaitbounce.limits.MAX_SOILS)"
-        )
-
-
-def check_trajectory_size(
-    vias_rad: np.ndarray, joint_speed_rad_s: float, sample_rate_hz: float, n_soils: int
-) -> None:
-    """Check the samples a population of gaits would need before any array is allocated.
-
-    Uses the sample count of `gaitbounce.model.gait.sample_trajectory`: a cycle lasts
-    T = sum over segments of max_j |delta_j| / omega and gives floor(T f) + 1 samples.
-
-    Args:
-        vias_rad: (P, V, 3) absolute via joint angles, rad.
-        joint_speed_rad_s: omega, rad/s, > 0.
-        sample_rate_hz: f, Hz, > 0.
-        n_soils: T, the number of soils.
-
-    Raises:
-        ConfigError: a gait's samples exceed `MAX_SAMPLES_PER_GAIT`, or the padded batch
-            exceeds `MAX_BATCH_SAMPLES` (P x S) or `MAX_SOIL_BATCH_SAMPLES` (T x P x S).
-
-    """
-    vias = np.asarray(vias_rad, dtype=float)
-    n_pop = vias.shape[0]
-    if n_pop == 0 or vias.shape[1] < 2:
-        return
-    seg = np.max(np.abs(np.diff(vias, axis=1)), axis=2)
-    with np.errstate(over="ignore", invalid="ignore"):
-        samples = np.floor(np.sum(seg, axis=1) / joint_speed_rad_s * sample_rate_hz + 1e-9) + 1
-    longest = float(np.max(samples))
-    if not math.isfinite(longest) or longest > MAX_SAMPLES_PER_GAIT:
-        worst = int(np.argmax(samples))
-        raise ConfigError(
-            f"gait {worst} needs {longest:.3g} samples per cycle ({sample_rate_hz:g} Hz x "
-            f"{(longest - 1) / sample_rate_hz:.3g} s at {joint_speed_rad_s:g} rad/s); the limit "
-            f"is {MAX_SAMPLES_PER_GAIT} (gaitbounce.limits.MAX_SAMPLES_PER_GAIT): raise the "
-            f"joint speed or lower the sample rate"
-        )
-    batch = n_pop * int(longest)
-    if batch > MAX_BATCH_SAMPLES:
-        raise ConfigError(
-            f"{n_pop} gaits x {int(longest)} samples = {batch} samples exceed the limit "
-            f"of {MAX_BATCH_SAMPLES} (gaitbounce.limits.MAX_BATCH_SAMPLES); evaluate smaller "
-            f"batches"
-        )
-    if batch * n_soils > MAX_SOIL_BATCH_SAMPLES:
-        raise ConfigError(
-            f"{n_soils} soils x {batch} samples = {batch * n_soils} exceed the limit of "
-            f"{MAX_SOIL_BATCH_SAMPLES} (gaitbounce.limits.MAX_SOIL_BATCH_SAMPLES); evaluate "
-            f"smaller batches or fewer soils"
         )

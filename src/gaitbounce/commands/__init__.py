@@ -27,13 +27,10 @@ def add_soils_option(parser: argparse.ArgumentParser) -> None:
 
 
 def load_soils_arg(args: argparse.Namespace, robot: Robot) -> list:
-    """Soils named by `--soils`, or the six default soils for this robot's fingertip."""
-    from gaitbounce.model.soils import default_soils, resolve_soils
+    """Soils named by `--soils`, or the six default soils ordered for this robot."""
+    from gaitbounce.model.soils import soils_for
 
-    if getattr(args, "soils", None):
-        return resolve_soils(args.soils)
-    p = robot.params
-    return default_soils(width_m=p.tip_width_m, diameter_m=p.tip_diameter_m)
+    return soils_for(robot, getattr(args, "soils", None) or None)
 
 
 def add_urdf_option(parser: argparse.ArgumentParser) -> None:

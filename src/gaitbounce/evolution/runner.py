@@ -49,7 +49,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gaitbounce import files
-from gaitbounce.errors import ConfigError, GaitbounceError
+from gaitbounce.errors import ConfigError, GaitbounceError, SoilError
 from gaitbounce.evolution.ga import (
     GASettings,
     GeneticAlgorithm,
@@ -61,6 +61,7 @@ from gaitbounce.limits import read_text
 from gaitbounce.model import objectives as obj
 from gaitbounce.model.evaluator import Evaluation, Evaluator, EvaluatorSettings
 from gaitbounce.model.gait import Gait, random_genomes
+from gaitbounce.model.soils import soil_names
 
 if TYPE_CHECKING:
     from gaitbounce.model.robot import Robot
@@ -269,12 +270,12 @@ class RunConfig:
         if not isinstance(self.cull_swept, bool):
             raise ConfigError(f"cull_swept must be true or false, got {self.cull_swept!r}")
         if self.soils is not None:
-            soils = self.soils
-            if isinstance(soils, str):
-                soils = tuple(s.strip() for s in soils.split(",") if s.strip())
-            if not isinstance(soils, list | tuple) or not all(isinstance(s, str) for s in soils):
-                raise ConfigError(f"soils must be a list of soil keys or names, got {soils!r}")
-            object.__setattr__(self, "soils", tuple(soils))
+            if not isinstance(self.soils, str | list | tuple):
+                raise ConfigError(f"soils must be a list of soil keys or names, got {self.soils!r}")
+            try:
+                object.__setattr__(self, "soils", soil_names(self.soils))
+            except SoilError as err:
+                raise ConfigError(str(err)) from err
         if self.urdf is not None and not isinstance(self.urdf, str):
             raise ConfigError(f"urdf must be a path string, got {self.urdf!r}")
         if not isinstance(self.allow_outside_meshes, bool):
@@ -445,18 +446,14 @@ class _Setup:
 def _setup(config: RunConfig) -> _Setup:
     from gaitbounce.collision.exact import collides_exact, make_culler
     from gaitbounce.model.robot import Robot, default_urdf_path
-    from gaitbounce.model.soils import default_soils, resolve_soils
+    from gaitbounce.model.soils import soils_for
 
     if config.urdf:
         robot = Robot.from_urdf(config.urdf, allow_outside_meshes=config.allow_outside_meshes)
     else:
         robot = Robot.default()
     urdf_path = Path(config.urdf) if config.urdf else default_urdf_path()
-    p = robot.params
-    if config.soils is None:
-        soils = default_soils(width_m=p.tip_width_m, diameter_m=p.tip_diameter_m)
-    else:
-        soils = resolve_soils(list(config.soils))
+    soils = soils_for(robot, config.soils)
     evaluator = Evaluator(robot, soils, config.evaluator)
     pose_is_free = None
     cull = None

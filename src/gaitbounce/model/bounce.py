@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from gaitbounce.errors import ConfigError
+from gaitbounce.model.kernel import MIN_LEVER_M
 
 __all__ = [
     "BOUNCE_MODELS",
@@ -41,9 +42,6 @@ __all__ = [
 
 BOUNCE_MODELS = ("geometric", "paper")
 """Valid readings of Eq. 4 (see the module docstring)."""
-
-_MIN_LEVER_M = 1e-3
-
 
 def contact(tip_m: np.ndarray, body_radius_m: float) -> np.ndarray:
     """Ground contact alpha: True where the fingertip is below the resting ground z = -r.
@@ -84,7 +82,7 @@ def bounce_noncompliant(
     """
     tip = np.asarray(tip_m, dtype=float)
     depth = np.maximum(depth_below_ground(tip, body_radius_m), 0.0)
-    lever = np.maximum(body_length_m + tip[..., 1], _MIN_LEVER_M)
+    lever = np.maximum(body_length_m + tip[..., 1], MIN_LEVER_M)
     return np.arctan(depth / lever)
 
 
@@ -116,7 +114,7 @@ def bounce(
     tip = np.asarray(tip_m, dtype=float)
     sink = np.asarray(sinkage_m, dtype=float)
     in_contact = contact(tip, body_radius_m)
-    lever = np.maximum(body_length_m + tip[..., 1], _MIN_LEVER_M)
+    lever = np.maximum(body_length_m + tip[..., 1], MIN_LEVER_M)
     if model == "geometric":
         depth = depth_below_ground(tip, body_radius_m)
         value = np.arctan(np.maximum(depth - sink, 0.0) / lever)

@@ -1,6 +1,6 @@
 """The model layer: genomes -> objective values (and the intermediate arrays behind them).
 
-One call runs the whole pipeline of DESIGN.md on a population at once: decode -> cull (or clip to
+One call runs the whole pipeline of docs/design.md on a population at once: decode -> cull (or clip to
 the joint limits) -> constant-speed trajectory at the sensor rate -> kinematics -> contact and
 load (Eq. 2) -> Bekker sinkage per soil (Eq. 1) -> bounce (Eq. 3, 4) -> 128-bin spectra ->
 objectives (Eq. 5-8). The per-sample stages run in one compiled loop per gait
@@ -17,26 +17,27 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaitbounce.errors import ConfigError, GaitError
-from gaitbounce.limits import check_population, check_soil_count, check_trajectory_size
+from gaitbounce.limits import check_population, check_soil_count
 from gaitbounce.model import objectives as obj
 from gaitbounce.model.bounce import BOUNCE_MODELS, bounce, contact
 from gaitbounce.model.gait import (
     N_VIAS,
     Gait,
     Trajectory,
+    check_trajectory_size,
     decode_genomes,
     encode_vias,
     joint_limits_deg,
     sample_trajectory,
     validate_genomes,
 )
-from gaitbounce.model.kernel import evaluate_vias, kernel_constants
+from gaitbounce.model.kernel import evaluate_vias
 from gaitbounce.model.robot import Robot
-from gaitbounce.model.soils import Soil, sinkage_table
+from gaitbounce.model.soils import Soil, eq1_coefficients, sinkage_table
 from gaitbounce.model.spectrum import SPECTRUM_BINS, cycle_spectrum
 from gaitbounce.settings import from_mapping as table_to_settings
 
-__all__ = ["Evaluation", "Evaluator", "EvaluatorSettings"]
+__all__ = ["Evaluation", "Evaluator", "EvaluatorSettings", "kernel_constants"]
 
 _CHUNK_GAITS = 64  # gaits per pass of the compiled loop, FFT and Eq. 5 (stays in cache)
 
@@ -180,15 +181,7 @@ class Evaluator:
         self.settings = settings
         self.cull = cull
         self._lower_deg, self._upper_deg = joint_limits_deg(robot)
-        self._constants = kernel_constants(
-            robot,
-            soils,
-            settings.joint_speed_rad_s,
-            settings.sample_rate_hz,
-            settings.bounce_model,
-            settings.energy_noncontact_j_per_rad,
-            settings.energy_contact_j_per_rad,
-        )
+        self._constants = kernel_constants(robot, soils, settings)
 
     def clip_to_limits(self, genomes: np.ndarray) -> np.ndarray:
         """Clip each absolute via angle to the joint limits and re-encode, (P, 27) int."""
@@ -312,3 +305,31 @@ class Evaluator:
         if not isinstance(gait, Gait):
             raise GaitError(f"evaluate_gait needs a Gait, got {type(gait).__name__}")
         return self.evaluate(gait.genome, keep_intermediates=True)
+
+
+def kernel_constants(
+    robot: Robot, soils: Sequence[Soil], settings: EvaluatorSettings
+) -> dict[str, object]:
+    """The constant arguments of the compiled loop (`kernel.evaluate_vias`), SI units.
+
+    The robot's arm chain (`Robot.chain_constants`), body and fingertip sizes, half its weight
+    (Eq. 2), each soil's Eq. 1 coefficients, and the settings of the trajectory, Eq. 4 and Eq. 8.
+    """
+    p = robot.params
+    scale, exponent = eq1_coefficients(tuple(soils), p.tip_width_m, p.tip_diameter_m)
+    chain = {k: v for k, v in robot.chain_constants().items() if k != "elbow_frame"}
+    return {
+        "speed": float(settings.joint_speed_rad_s),
+        "rate": float(settings.sample_rate_hz),
+        **chain,
+        "body_radius": p.body_radius_m,
+        "body_length": p.body_length_m,
+        "diameter": p.tip_diameter_m,
+        "half_weight": 0.5 * p.weight_n,
+        "soil_scale": np.array(scale, dtype=np.float64),
+        "soil_exponent": np.array(exponent, dtype=np.float64),
+        "paper_model": settings.bounce_model == "paper",
+        "e_noncontact": float(settings.energy_noncontact_j_per_rad),
+        "e_contact": float(settings.energy_contact_j_per_rad),
+        "arms": 2.0,
+    }

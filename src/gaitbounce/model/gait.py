@@ -26,8 +26,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gaitbounce import files
-from gaitbounce.errors import GaitError
-from gaitbounce.limits import MAX_GENE_ABS_DEG, read_text
+from gaitbounce.errors import ConfigError, GaitError
+from gaitbounce.limits import (
+    MAX_BATCH_SAMPLES,
+    MAX_GENE_ABS_DEG,
+    MAX_SAMPLES_PER_GAIT,
+    MAX_SOIL_BATCH_SAMPLES,
+    read_text,
+)
+from gaitbounce.model.kernel import sample_count
 
 if TYPE_CHECKING:
     from gaitbounce.model.robot import Robot
@@ -45,7 +52,9 @@ __all__ = [
     "joint_limits_deg",
     "random_genomes",
     "resolve_gait",
+    "check_trajectory_size",
     "sample_trajectory",
+    "segment_times",
     "validate_genomes",
 ]
 
@@ -595,10 +604,8 @@ def sample_trajectory(
             raise GaitError(f"{name} must be a finite number > 0 {unit}, got {value!r}")
     n_pop = vias.shape[0]
     delta = np.diff(vias, axis=1)  # (P, V-1, 3)
-    seg = np.max(np.abs(delta), axis=2, initial=0.0) / joint_speed_rad_s  # (P, V-1)
-    ends = np.cumsum(seg, axis=1)  # (P, V-1) end time of each segment
-    total = ends[:, -1] if ends.shape[1] else np.zeros(n_pop)
-    lengths = np.floor(total * sample_rate_hz + 1e-9).astype(np.int64) + 1
+    seg, ends, total = segment_times(vias, joint_speed_rad_s)
+    lengths = sample_count(total, float(sample_rate_hz)).astype(np.int64)
     n_samples = int(lengths.max()) if n_pop else 1
     time = np.arange(n_samples) / sample_rate_hz  # (S,)
     if delta.shape[1] == 0:
@@ -628,3 +635,74 @@ def sample_trajectory(
         sample_rate_hz=float(sample_rate_hz),
         joint_speed_rad_s=float(joint_speed_rad_s),
     )
+
+
+def segment_times(
+    vias_rad: np.ndarray, joint_speed_rad_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Durations and end times of the via-to-via segments at constant joint speed, s.
+
+    Segment i lasts max_j |delta_ij| / omega (the fastest joint runs at omega).
+
+    Args:
+        vias_rad: (P, V, 3) absolute via joint angles, rad.
+        joint_speed_rad_s: omega, rad/s.
+
+    Returns:
+        (durations (P, V-1), end times (P, V-1), cycle durations (P,)).
+
+    """
+    seg = np.max(np.abs(np.diff(vias_rad, axis=1)), axis=2, initial=0.0) / joint_speed_rad_s
+    ends = np.cumsum(seg, axis=1)
+    total = ends[:, -1] if ends.shape[1] else np.zeros(len(vias_rad))
+    return seg, ends, total
+
+
+def check_trajectory_size(
+    vias_rad: np.ndarray, joint_speed_rad_s: float, sample_rate_hz: float, n_soils: int
+) -> None:
+    """Check the samples a population of gaits would need before any array is allocated.
+
+    Uses the sample count of `sample_trajectory` (`gaitbounce.model.kernel.sample_count`).
+
+    Args:
+        vias_rad: (P, V, 3) absolute via joint angles, rad.
+        joint_speed_rad_s: omega, rad/s, > 0.
+        sample_rate_hz: f, Hz, > 0.
+        n_soils: T, the number of soils.
+
+    Raises:
+        ConfigError: a gait's samples exceed `gaitbounce.limits.MAX_SAMPLES_PER_GAIT`, or the
+            padded batch exceeds `MAX_BATCH_SAMPLES` (P x S) or `MAX_SOIL_BATCH_SAMPLES`
+            (T x P x S).
+
+    """
+    vias = np.asarray(vias_rad, dtype=float)
+    n_pop = vias.shape[0]
+    if n_pop == 0 or vias.shape[1] < 2:
+        return
+    with np.errstate(over="ignore", invalid="ignore"):
+        totals = segment_times(vias, joint_speed_rad_s)[2]
+        periods = totals * sample_rate_hz
+    worst = int(np.argmax(np.where(np.isfinite(periods), periods, np.inf)))
+    if not (math.isfinite(periods[worst]) and periods[worst] < MAX_SAMPLES_PER_GAIT):
+        raise ConfigError(
+            f"gait {worst} needs {periods[worst] + 1:.3g} samples per cycle ({sample_rate_hz:g} "
+            f"Hz x {periods[worst] / sample_rate_hz:.3g} s at {joint_speed_rad_s:g} rad/s); the "
+            f"limit is {MAX_SAMPLES_PER_GAIT} (gaitbounce.limits.MAX_SAMPLES_PER_GAIT): raise "
+            f"the joint speed or lower the sample rate"
+        )
+    longest = int(np.max(sample_count(totals, float(sample_rate_hz))))
+    batch = n_pop * longest
+    if batch > MAX_BATCH_SAMPLES:
+        raise ConfigError(
+            f"{n_pop} gaits x {longest} samples = {batch} samples exceed the limit "
+            f"of {MAX_BATCH_SAMPLES} (gaitbounce.limits.MAX_BATCH_SAMPLES); evaluate smaller "
+            f"batches"
+        )
+    if batch * n_soils > MAX_SOIL_BATCH_SAMPLES:
+        raise ConfigError(
+            f"{n_soils} soils x {batch} samples = {batch * n_soils} exceed the limit of "
+            f"{MAX_SOIL_BATCH_SAMPLES} (gaitbounce.limits.MAX_SOIL_BATCH_SAMPLES); evaluate "
+            f"smaller batches or fewer soils"
+        )

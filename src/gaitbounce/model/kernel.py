@@ -19,26 +19,45 @@ the machine code in `__pycache__` next to this file; later processes load it.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
+from numba import njit, vectorize
 
-from gaitbounce.model.soils import Soil, eq1_coefficients
-
-if TYPE_CHECKING:
-    from gaitbounce.model.robot import Robot
-
-__all__ = ["N_RESAMPLE", "amplitudes", "evaluate_vias", "kernel_constants", "resample_cycles"]
+__all__ = [
+    "LOAD_LEVER_M",
+    "MIN_LEVER_M",
+    "N_RESAMPLE",
+    "amplitudes",
+    "arm_points",
+    "evaluate_vias",
+    "resample_cycles",
+    "sample_count",
+]
 
 N_RESAMPLE = 256
 """Points per gait cycle handed to the FFT (see `gaitbounce.model.spectrum`)."""
 
-_MIN_LEVER_M = 1e-3  # as bounce._MIN_LEVER_M
-_LOAD_LEVER_M = 1e-9  # as Robot.load_from_points
+MIN_LEVER_M = 1e-3
+"""Smallest lever l + y of the bounce angle (Eq. 3, 4), m: a tip at or behind the back contact
+point gives a finite angle (no real pose of TerminatorBot reaches that far back)."""
+
+LOAD_LEVER_M = 1e-9
+"""Levers l + y_tip at or below this carry the whole half weight in Eq. 2, m (no division by 0)."""
+
+_SAMPLE_TOLERANCE = 1e-9  # a cycle of T f = 26.9999999999 samples has 27, not 26, whole periods
 _SMALL_STEP_RAD = 0.05  # joint steps up to this use the rotation recurrence for cos / sin
 _TRIG_REFRESH = 32  # samples between direct cos / sin evaluations (bounds the drift)
+
+
+@vectorize(["int64(float64, float64)"], cache=True)
+def sample_count(duration_s, rate_hz):  # pragma: no cover - compiled
+    """Samples of a cycle lasting `duration_s` s at `rate_hz` Hz: floor(T f) + 1 (t_k = k / f).
+
+    The first sample is the start pose (t = 0); a tail shorter than one sensor period is not
+    sampled. A numpy ufunc (any shape of finite, non-negative durations), also called by the
+    compiled loop.
+    """
+    return math.floor(duration_s * rate_hz + _SAMPLE_TOLERANCE) + 1
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -249,7 +268,7 @@ def _kernel(
     longest = 1
     for p in range(n_pop):
         total = _segments(vias, p, speed, seg, ends)
-        longest = max(longest, math.floor(total * rate + 1e-9) + 1)
+        longest = max(longest, sample_count(total, rate))
     bounce = np.zeros((longest, n_soils))
     log_scale = np.empty(n_soils)  # -inf for rigid soils: exp(-inf) = 0 sinkage
     for soil in range(n_soils):
@@ -258,7 +277,7 @@ def _kernel(
     weight = np.empty(N_RESAMPLE)
     for p in range(n_pop):
         total = _segments(vias, p, speed, seg, ends)
-        length = math.floor(total * rate + 1e-9) + 1
+        length = sample_count(total, rate)
         distance_sum = 0.0
         phase_net = 0.0
         probe_sum = 0.0
@@ -313,12 +332,12 @@ def _kernel(
                 com_y = com_offset_y + com_arm_gain_y * com_y
                 lever_tip = tip_y + body_length
                 load = half_weight
-                if lever_tip > _LOAD_LEVER_M:
+                if lever_tip > LOAD_LEVER_M:
                     load = half_weight * (com_y + body_length) / lever_tip
                 load = min(max(load, 0.0), half_weight)
                 log_load = math.log(load)
                 depth = -body_radius - tip_z
-                lever = max(body_length + tip_y, _MIN_LEVER_M)
+                lever = max(body_length + tip_y, MIN_LEVER_M)
                 for soil in range(n_soils):
                     sink = math.exp(soil_exponent[soil] * (log_load + log_scale[soil]))
                     if paper_model:
@@ -356,36 +375,6 @@ def _kernel(
             _interpolate(bounce[:, soil], length, lower, weight, cycles[soil, p])
 
 
-def kernel_constants(
-    robot: Robot,
-    soils: Sequence[Soil],
-    joint_speed_rad_s: float,
-    sample_rate_hz: float,
-    bounce_model: str,
-    energy_noncontact_j_per_rad: float,
-    energy_contact_j_per_rad: float,
-) -> dict[str, object]:
-    """The constant arguments of the compiled loop for a robot, soils and evaluator settings."""
-    p = robot.params
-    scale, exponent = eq1_coefficients(tuple(soils), p.tip_width_m, p.tip_diameter_m)
-    chain = {k: v for k, v in robot.chain_constants().items() if k != "elbow_frame"}
-    return {
-        "speed": float(joint_speed_rad_s),
-        "rate": float(sample_rate_hz),
-        **chain,
-        "body_radius": p.body_radius_m,
-        "body_length": p.body_length_m,
-        "diameter": p.tip_diameter_m,
-        "half_weight": 0.5 * p.weight_n,
-        "soil_scale": np.array(scale, dtype=np.float64),
-        "soil_exponent": np.array(exponent, dtype=np.float64),
-        "paper_model": bounce_model == "paper",
-        "e_noncontact": float(energy_noncontact_j_per_rad),
-        "e_contact": float(energy_contact_j_per_rad),
-        "arms": 2.0,
-    }
-
-
 def evaluate_vias(
     vias_rad: np.ndarray,
     constants: dict[str, object],
@@ -394,7 +383,7 @@ def evaluate_vias(
 
     Args:
         vias_rad: (P, V, 3) float, finite, validated by the caller.
-        constants: from `kernel_constants`.
+        constants: from `gaitbounce.model.evaluator.kernel_constants`.
 
     Returns:
         (cycles (T, P, 256) rad: each soil's bounce resampled over one cycle, objectives (P, 3):

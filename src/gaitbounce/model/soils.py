@@ -61,11 +61,15 @@ from dataclasses import dataclass
 from decimal import Decimal
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gaitbounce.errors import GaitbounceError, SoilError
 from gaitbounce.limits import check_soil_count, read_text
+
+if TYPE_CHECKING:
+    from gaitbounce.model.robot import Robot
 
 __all__ = [
     "DEFAULT_SOIL_KEYS",
@@ -78,6 +82,8 @@ __all__ = [
     "load_soils",
     "resolve_soils",
     "sinkage_table",
+    "soil_names",
+    "soils_for",
 ]
 
 MAX_SINKAGE_FRACTION = 0.5
@@ -374,6 +380,49 @@ def get_soil(name_or_key: str, library: Mapping[str, Soil] | None = None) -> Soi
     raise SoilError(f"unknown soil {name_or_key!r}; valid keys: {', '.join(library)}")
 
 
+def soil_names(names: Sequence[str] | str) -> tuple[str, ...]:
+    """Soil keys or names as a tuple: a string is split at commas (blanks dropped), a list kept.
+
+    Raises:
+        SoilError: a list item that is not a string.
+
+    """
+    if isinstance(names, str):
+        return tuple(item.strip() for item in names.split(",") if item.strip())
+    items = tuple(names)
+    if not all(isinstance(item, str) for item in items):
+        raise SoilError(f"soils must be a list of soil keys or names, got {names!r}")
+    return items
+
+
+def soils_for(
+    robot: Robot,
+    names: Sequence[str] | str | None = None,
+    soil_file: str | Path | None = None,
+) -> list[Soil]:
+    """The soils an evaluation of `robot` compares, in Eq. 5 order: the one rule every caller uses.
+
+    Args:
+        robot: the robot whose fingertip (b, D) and weight order the default soils.
+        names: soil keys or names in the order wanted (a list, or a comma-separated string);
+            None gives the six default soils ordered by sinkage under this robot's static
+            fingertip load, a quarter of its weight (see `default_soils`).
+        soil_file: optional TOML or CSV soil file whose soils join the shipped library.
+
+    Returns:
+        The soils.
+
+    Raises:
+        SoilError: an unreadable soil file, an unknown or repeated name.
+
+    """
+    library = load_soils(soil_file)
+    if names is None:
+        p = robot.params
+        return default_soils(p.weight_n / 4, p.tip_width_m, p.tip_diameter_m)
+    return resolve_soils(names, library)
+
+
 def resolve_soils(
     names: Sequence[str] | str, library: Mapping[str, Soil] | None = None
 ) -> list[Soil]:
@@ -394,10 +443,7 @@ def resolve_soils(
 
     """
     library = load_soils() if library is None else library
-    if isinstance(names, str):
-        items = [item.strip() for item in names.split(",") if item.strip()]
-    else:
-        items = list(names)
+    items = soil_names(names)
     if not items:
         raise SoilError(f"no soils given; valid keys: {', '.join(library)}")
     soils = [get_soil(item, library) for item in items]
@@ -421,9 +467,10 @@ def default_soils(
     how well a gait separates the most similar pairs.
 
     Args:
-        load_n: fingertip load used for the ordering, N, > 0. Default: a quarter of the robot's
-            weight, `Robot.default().params.total_mass_kg * 9.81 / 4`, the typical load on each
-            tip while the two tips hold up the front of the body.
+        load_n: fingertip load used for the ordering, N, > 0. Default: a quarter of the shipped
+            robot's weight, `Robot.default().params.weight_n / 4`, the typical load on each
+            tip while the two tips hold up the front of the body. For another robot use
+            `soils_for(robot)`, which passes that robot's load, width and diameter.
         width_m: fingertip width b, m; default `Robot.default().params.tip_width_m`.
         diameter_m: fingertip diameter D, m; default `Robot.default().params.tip_diameter_m`.
 
@@ -438,7 +485,7 @@ def default_soils(
         from gaitbounce.model.robot import Robot
 
         params = Robot.default().params
-        load_n = params.total_mass_kg * 9.81 / 4 if load_n is None else load_n
+        load_n = params.weight_n / 4 if load_n is None else load_n
         width_m = params.tip_width_m if width_m is None else width_m
         diameter_m = params.tip_diameter_m if diameter_m is None else diameter_m
     load = _positive_scalar(load_n, "load_n", "N")
