@@ -27,7 +27,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
-from gaitbounce import collision  # noqa: E402
+from gaitbounce.collision import agents, cull, exact  # noqa: E402
 from gaitbounce.model.gait import random_genomes  # noqa: E402
 from gaitbounce.model.robot import Robot  # noqa: E402
 from gaitbounce.model.soils import default_soils  # noqa: E402
@@ -45,21 +45,21 @@ def main() -> int:
     robot = Robot.default()
     rng = np.random.default_rng(args.seed)
     genomes = random_genomes(robot, args.n, rng)
-    collision.cull_genomes(robot, genomes[:8])  # build the checker outside the timing
+    cull.cull_genomes(robot, genomes[:8])  # build the checker outside the timing
 
-    checker = collision.exact_checker(robot)
+    checker = exact.exact_checker(robot)
     best = np.inf
     for _ in range(args.repeat):
-        checker.stats = collision.ExactStats()
+        checker.stats = exact.ExactStats()
         start = time.process_time()
-        result = collision.cull_genomes(robot, genomes, swept=True)
+        result = cull.cull_genomes(robot, genomes, swept=True)
         best = min(best, time.process_time() - start)
     stats = dataclasses.replace(checker.stats)  # a snapshot: later calls keep counting
 
     ref = genomes[: args.reference]
-    step = collision.DEFAULT_STEP_DEG
-    fast = collision.cull_genomes(robot, ref, swept=True)
-    fast_s = min(_timed(lambda: collision.cull_genomes(robot, ref, swept=True)) for _ in range(3))
+    step = exact.DEFAULT_STEP_DEG
+    fast = cull.cull_genomes(robot, ref, swept=True)
+    fast_s = min(_timed(lambda: cull.cull_genomes(robot, ref, swept=True)) for _ in range(3))
     reference = NaiveEvaluator(robot, default_soils(), step_deg=step)
     start = time.process_time()
     naive = np.array([reference.cull_genome(g) for g in ref])
@@ -70,8 +70,8 @@ def main() -> int:
     report = {
         "gaits": args.n,
         "seed": args.seed,
-        "step_deg": collision.DEFAULT_STEP_DEG,
-        "agents": list(collision.DEFAULT_AGENTS),
+        "step_deg": exact.DEFAULT_STEP_DEG,
+        "agents": list(agents.DEFAULT_AGENTS),
         "cull_seconds": round(best, 4),
         "us_per_gait": round(1e6 * best / args.n, 1),
         "target_seconds": 1.0,
@@ -103,11 +103,11 @@ def _agent_timings(
     """The exact agent alone on the via poses and swept samples of the gaits as encoded, us/pose:
     numpy bound + Pinocchio pool (the default), the pool without the bound, direct per-pair Coal
     calls after the bound, and a per-pose `computeCollisions` loop (on the first 10,000)."""
-    poses, _ = collision.via_poses(genomes)
+    poses, _ = cull.via_poses(genomes)
     start, end = poses[:, :-1].reshape(-1, 3), poses[:, 1:].reshape(-1, 3)
-    samples, _ = collision.swept_poses(start.astype(float), end.astype(float), step)
+    samples, _ = cull.swept_poses(start.astype(float), end.astype(float), step)
     q = np.radians(np.concatenate([poses.reshape(-1, 3), samples]).astype(float))
-    checker = collision.exact_checker(robot)
+    checker = exact.exact_checker(robot)
     head = checker.full_configurations(q[:10_000])
     model, data = robot.model, reference.data
     geom, gdata = reference.geometry, reference.geometry_data  # contacts enabled

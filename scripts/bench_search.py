@@ -23,7 +23,8 @@ import time
 
 import numpy as np
 
-from gaitbounce.collision.exact import collides_exact, make_culler
+from gaitbounce.collision.cull import make_culler
+from gaitbounce.collision.exact import collides_exact
 from gaitbounce.evolution.ga import (
     GASettings,
     GeneticAlgorithm,

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaitbounce.collision.exact import make_culler
+from gaitbounce.collision.cull import make_culler
 from gaitbounce.evolution.ga import _nsga_positions, mutate_deltas
 from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import random_genomes

@@ -1,4 +1,4 @@
-"""Collision culling (gaitbounce.collision.exact): corpus, independent oracle, Coal trap, culling."""
+"""Collision culling (gaitbounce.collision): corpus, independent oracle, Coal trap, culling."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitbounce.collision import exact as col
+from gaitbounce.collision import agents, bound, cull, exact
 from gaitbounce.errors import ConfigError, GaitError
 from gaitbounce.model.gait import N_VIAS, joint_limits_deg, random_genomes
 
@@ -24,7 +24,7 @@ BAND_M = 1e-6
 def test_corpus_pose_gets_the_expected_verdict_from_every_agent(robot, name):
     case = POSE_CASES[name]
     q = np.radians(np.array([case["q_deg"]], dtype=float))
-    got = {agent: bool(col.AGENT_FUNCTIONS[agent](robot, q)[0]) for agent in case["expect"]}
+    got = {agent: bool(agents.AGENT_FUNCTIONS[agent](robot, q)[0]) for agent in case["expect"]}
     assert got == case["expect"]
 
 
@@ -39,7 +39,7 @@ def test_corpus_positions_derived_by_hand_match_the_model(robot, name):
 @pytest.mark.parametrize("name", sorted(GENOME_CASES))
 def test_corpus_genome_is_culled_as_expected(robot, name):
     case = GENOME_CASES[name]
-    res = col.cull_genomes(robot, np.array(case["genome"]), case["agents"], swept=case["swept"])
+    res = cull.cull_genomes(robot, np.array(case["genome"]), case["agents"], swept=case["swept"])
     assert res.culled[0].tolist() == case["expect_culled"]
     assert res.genomes[0].tolist() == case["expect_genome"]
     assert res.culled_by[0].tolist() == case["expect_culled_by"]
@@ -61,8 +61,8 @@ def test_near_miss_pair_straddles_the_surface_by_one_millimetre(robot):
 def test_points_pass_but_exact_agent_catches_forearm_and_tip_cases(robot):
     for name in ("points_pass_tip_grazes", "near_miss_minus_1mm"):
         q = np.radians(np.array([POSE_CASES[name]["q_deg"]], dtype=float))
-        assert not any(col.AGENT_FUNCTIONS[a](robot, q)[0] for a in col.PAPER_AGENTS)
-        assert col.collides_exact(robot, q)[0]
+        assert not any(agents.AGENT_FUNCTIONS[a](robot, q)[0] for a in agents.PAPER_AGENTS)
+        assert exact.collides_exact(robot, q)[0]
 
 
 # ------------------------------------------------------------------------ independent oracle
@@ -266,12 +266,12 @@ def test_exact_agent_agrees_with_an_independent_oracle_on_100k_random_poses(robo
     lower, upper = np.array(robot.params.joint_lower_rad), np.array(robot.params.joint_upper_rad)
     q = rng.uniform(lower, upper, size=(100_000, 3))
     oracle = _oracle(robot, q)
-    exact = col.collides_exact(robot, q)
+    verdict = exact.collides_exact(robot, q)
     decided = oracle >= 0
     assert decided.sum() >= 99_900  # the band holds a few dozen poses
-    disagree = np.flatnonzero(decided & (exact != (oracle == 1)))
+    disagree = np.flatnonzero(decided & (verdict != (oracle == 1)))
     assert len(disagree) == 0, np.degrees(q[disagree[:5]])
-    assert 0.3 < exact.mean() < 0.7  # both verdicts are well represented
+    assert 0.3 < verdict.mean() < 0.7  # both verdicts are well represented
 
 
 def test_oracle_itself_reproduces_the_corpus(robot):
@@ -282,9 +282,9 @@ def test_oracle_itself_reproduces_the_corpus(robot):
 
 # ------------------------------------------------------------------------ the Coal trap
 def test_every_collision_request_has_contacts_enabled(robot):
-    checker = col.exact_checker(robot)
+    checker = exact.exact_checker(robot)
     assert checker.request.enable_contact
-    for data in checker._pool.getGeometryDatas():
+    for data in checker.pool.getGeometryDatas():
         assert all(req.enable_contact for req in data.collisionRequests)
 
 
@@ -292,14 +292,14 @@ def test_default_requests_miss_collisions_in_a_batch_that_contacts_catch(robot):
     # Why enable_contact = True: with default requests, Coal (warm-started by the previous pose
     # of the batch) reports some colliding poses free, among them deep forearm-body ones. The
     # oracle confirms every pose that only the contact-enabled path reports.
-    checker = col.exact_checker(robot)
+    checker = exact.exact_checker(robot)
     rng = np.random.default_rng(1)
     lower, upper = np.array(robot.params.joint_lower_rad), np.array(robot.params.joint_upper_rad)
     q = rng.uniform(lower, upper, size=(20_000, 3))
     full = checker.full_configurations(q)
     default_pool = pin.GeometryPool(robot.model, checker.geometry_model, 1)
     default = np.asarray(pin.computeCollisionsInParallel(1, default_pool, full, True), dtype=bool)
-    ours = np.asarray(pin.computeCollisionsInParallel(1, checker._pool, full, True), dtype=bool)
+    ours = np.asarray(pin.computeCollisionsInParallel(1, checker.pool, full, True), dtype=bool)
     missed = np.flatnonzero(ours & ~default)
     assert len(missed) > 10
     assert not np.any(default & ~ours)
@@ -309,7 +309,7 @@ def test_default_requests_miss_collisions_in_a_batch_that_contacts_catch(robot):
 
 
 def test_forearm_capsule_spans_the_whole_forearm(robot):
-    geom = col.capsule_geometry_model(robot)
+    geom = exact.capsule_geometry_model(robot)
     capsule = geom.geometryObjects[geom.getGeometryId("left_forearm_0")].geometry
     assert type(capsule).__name__ == "Capsule"
     assert 2 * capsule.halfLength == pytest.approx(robot.params.forearm_length_m, abs=1e-12)
@@ -318,7 +318,7 @@ def test_forearm_capsule_spans_the_whole_forearm(robot):
 
 # ------------------------------------------------------------------------ fast paths
 def test_numpy_shape_poses_match_pinocchio_geometry_placements(robot):
-    checker = col.exact_checker(robot)
+    checker = exact.exact_checker(robot)
     q = np.random.default_rng(5).uniform(-3.0, 3.0, size=(40, 3))
     rot, pos = checker.shape_poses(q)
     geom = checker.geometry_model
@@ -337,7 +337,7 @@ def test_numpy_bound_never_clears_a_colliding_pose(robot):
     rng = np.random.default_rng(7)
     lower, upper = np.array(robot.params.joint_lower_rad), np.array(robot.params.joint_upper_rad)
     q = rng.uniform(lower, upper, size=(20_000, 3))
-    checker = col.exact_checker(robot)
+    checker = exact.exact_checker(robot)
     with_bound = checker.collides(q)
     np.testing.assert_array_equal(with_bound, checker.collides(q, use_bound=False))
     np.testing.assert_array_equal(with_bound[:3000], checker.collides_direct(q[:3000]))
@@ -345,19 +345,19 @@ def test_numpy_bound_never_clears_a_colliding_pose(robot):
 
 def test_agents_keep_the_batch_shape_and_reject_bad_angles(robot):
     q = np.zeros((2, 4, 3))
-    for fn in col.AGENT_FUNCTIONS.values():
+    for fn in agents.AGENT_FUNCTIONS.values():
         assert fn(robot, q).shape == (2, 4)
     with pytest.raises(GaitError, match="finite"):
-        col.collides_exact(robot, np.array([0.0, np.nan, 0.0]))
+        exact.collides_exact(robot, np.array([0.0, np.nan, 0.0]))
     with pytest.raises(GaitError, match="shape"):
-        col.arm_arm(robot, np.zeros(4))
+        agents.arm_arm(robot, np.zeros(4))
 
 
 # ------------------------------------------------------------------------ culling
 def test_swept_poses_step_no_joint_more_than_the_step(robot):
     start = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]])
     end = np.array([[5.0, -3.0, 1.0], [10.0, 0.0, 0.5]])
-    poses, owner = col.swept_poses(start, end, step_deg=2.0)
+    poses, owner = cull.swept_poses(start, end, step_deg=2.0)
     # motion 0: 5 deg -> 3 segments, 2 interior poses; motion 1: 0.5 deg -> no interior pose
     np.testing.assert_allclose(poses, [[5 / 3, -1.0, 1 / 3], [10 / 3, -2.0, 2 / 3]])
     assert owner.tolist() == [0, 0]
@@ -366,19 +366,19 @@ def test_swept_poses_step_no_joint_more_than_the_step(robot):
 def test_culled_genome_is_what_make_culler_returns_and_lamarckian_is_a_choice(robot):
     case = GENOME_CASES["culled_via_keeps_relative_encoding"]
     genome = np.array([case["genome"]])
-    res = col.cull_genomes(robot, genome)
-    np.testing.assert_array_equal(col.make_culler(robot)(genome), res.genomes)
+    res = cull.cull_genomes(robot, genome)
+    np.testing.assert_array_equal(cull.make_culler(robot)(genome), res.genomes)
     np.testing.assert_array_equal(res.population(lamarckian=True), res.genomes)
     np.testing.assert_array_equal(res.population(lamarckian=False), genome)
 
 
 def test_culling_a_paper_population_is_deterministic_and_leaves_no_colliding_via(robot):
     genomes = random_genomes(robot, 64, np.random.default_rng(3))
-    first = col.cull_genomes(robot, genomes)
-    np.testing.assert_array_equal(first.genomes, col.cull_genomes(robot, genomes).genomes)
-    poses, defined = col.via_poses(first.genomes)
+    first = cull.cull_genomes(robot, genomes)
+    np.testing.assert_array_equal(first.genomes, cull.cull_genomes(robot, genomes).genomes)
+    poses, defined = cull.via_poses(first.genomes)
     kept = poses[:, 1:][defined]
-    assert not col.collides_exact(robot, np.radians(kept)).any()
+    assert not exact.collides_exact(robot, np.radians(kept)).any()
     # every culled via's delta is zero, every kept one is untouched
     deltas = first.genomes[:, 3:].reshape(-1, N_VIAS, 3)
     assert not deltas[first.culled].any()
@@ -390,7 +390,7 @@ def test_cull_statistics_count_what_the_point_agents_miss(robot):
     # One gait: the swept_through_body motion. The paper agents keep via 1 (its pose is free);
     # the exact agent finds its pose free and its motion colliding.
     genome = np.array([GENOME_CASES["swept_through_body"]["genome"]])
-    stats = col.cull_statistics(robot, genome)
+    stats = cull.cull_statistics(robot, genome)
     assert stats["defined_vias"] == 1
     assert stats["paper_kept_vias"] == 1
     assert stats["paper_free_exact_collides"] == 0
@@ -401,11 +401,11 @@ def test_cull_statistics_count_what_the_point_agents_miss(robot):
 def test_bad_settings_are_rejected_with_the_allowed_values(robot):
     genome = np.zeros(27, dtype=int)
     with pytest.raises(ConfigError, match="unknown culling agent 'nope'"):
-        col.cull_genomes(robot, genome, "nope")
+        cull.cull_genomes(robot, genome, "nope")
     with pytest.raises(ConfigError, match="step_deg"):
-        col.make_culler(robot, step_deg=0.0)
+        cull.make_culler(robot, step_deg=0.0)
     with pytest.raises(GaitError):
-        col.cull_genomes(robot, np.zeros(5, dtype=int))
+        cull.cull_genomes(robot, np.zeros(5, dtype=int))
 
 
 # ------------------------------------------------------------------------ CLI
@@ -439,7 +439,7 @@ def test_cull_stats_command_reports_the_shares(capsys):
 # ------------------------------------------------------------------------ clearance and swept bound
 def _pair_rows(geom):
     """Clearance row of each collision pair of the capsule geometry model (mirror symmetry)."""
-    shape = {"upper_arm_0": col._UPPER, "forearm_0": col._FORE, "fingertip_link_0": col._TIP}
+    shape = {"upper_arm_0": bound.UPPER, "forearm_0": bound.FORE, "fingertip_link_0": bound.TIP}
 
     def parse(name):
         if name == "body_0":
@@ -448,23 +448,23 @@ def _pair_rows(geom):
         return side, shape[rest]
 
     rows = []
-    n_body, n_cross = len(col._BODY_PAIRS), len(col._CROSS_PAIRS)
+    n_body, n_cross = len(bound.BODY_PAIRS), len(bound.CROSS_PAIRS)
     for pair in geom.collisionPairs:
         (sa, ia), (sb, ib) = (
             parse(geom.geometryObjects[k].name) for k in (pair.first, pair.second)
         )
         if sa == "body":
-            rows.append(col._BODY_PAIRS.index(ib))
+            rows.append(bound.BODY_PAIRS.index(ib))
         elif sa == sb:
-            rows.append(n_body + n_cross + col._SELF_PAIRS.index(tuple(sorted((ia, ib)))))
+            rows.append(n_body + n_cross + bound.SELF_PAIRS.index(tuple(sorted((ia, ib)))))
         else:
-            rows.append(n_body + col._CROSS_PAIRS.index(tuple(sorted((ia, ib)))))
+            rows.append(n_body + bound.CROSS_PAIRS.index(tuple(sorted((ia, ib)))))
     return rows
 
 
 def _true_distances(robot, q):
     """(n_pairs, N) Coal's distance (clamped at 0) of each clearance row's pair, per pose."""
-    checker = col.exact_checker(robot)
+    checker = exact.exact_checker(robot)
     geom = checker.geometry_model
     gdata, data = geom.createData(), robot.model.createData()
     rows = _pair_rows(geom)
@@ -478,8 +478,8 @@ def _true_distances(robot, q):
 
 
 def test_every_clearance_row_has_a_collision_pair_of_the_model(robot):
-    rows = _pair_rows(col.exact_checker(robot).geometry_model)
-    assert sorted(set(rows)) == list(range(col.exact_checker(robot).n_pairs))
+    rows = _pair_rows(exact.exact_checker(robot).geometry_model)
+    assert sorted(set(rows)) == list(range(exact.exact_checker(robot).n_pairs))
 
 
 def test_clearance_is_never_larger_than_the_true_distance(robot):
@@ -489,10 +489,10 @@ def test_clearance_is_never_larger_than_the_true_distance(robot):
     rng = np.random.default_rng(31)
     lower, upper = np.array(robot.params.joint_lower_rad), np.array(robot.params.joint_upper_rad)
     q = rng.uniform(lower, upper, size=(2000, 3))
-    clear = col.exact_checker(robot).clearance(q)
+    clear = exact.exact_checker(robot).clearance(q)
     truth = _true_distances(robot, q)
     assert np.all(clear <= truth + 1e-9), np.max(clear - truth, axis=1)
-    mirror_rows = [len(col._BODY_PAIRS) + n for n, (i, j) in enumerate(col._CROSS_PAIRS) if i == j]
+    mirror_rows = [len(bound.BODY_PAIRS) + n for n, (i, j) in enumerate(bound.CROSS_PAIRS) if i == j]
     apart = truth[mirror_rows] > 1e-3
     np.testing.assert_allclose(clear[mirror_rows][apart], truth[mirror_rows][apart], atol=5e-6)
 
@@ -500,7 +500,7 @@ def test_clearance_is_never_larger_than_the_true_distance(robot):
 def test_reach_bounds_the_change_of_every_pair_distance_along_a_motion(robot):
     # Straight joint-space motions of up to +-40 deg per joint, 16 steps each: between any two
     # samples, no pair's true distance changes by more than `reach` (from the states there).
-    checker = col.exact_checker(robot)
+    checker = exact.exact_checker(robot)
     rng = np.random.default_rng(32)
     lower, upper = np.array(robot.params.joint_lower_rad), np.array(robot.params.joint_upper_rad)
     start = rng.uniform(lower, upper, size=(150, 3))
@@ -521,7 +521,7 @@ def test_reach_bounds_the_change_of_every_pair_distance_along_a_motion(robot):
     spread = truth.max(axis=2) - truth.min(axis=2)
     assert np.all(spread <= whole + 1e-9)
     # the measured axis distances only ever tighten the static bound (link lengths)
-    static = checker._reach @ np.abs(dq.T)
+    static = checker.clearance_bound.static_reach @ np.abs(dq.T)
     assert np.all(whole <= static * (1.0 + 1e-9))
     assert np.mean(whole) < 0.95 * np.mean(static)
 
@@ -529,17 +529,17 @@ def test_reach_bounds_the_change_of_every_pair_distance_along_a_motion(robot):
 def test_swept_bound_never_clears_a_motion_whose_samples_collide(robot):
     # Random motions (starts anywhere, colliding ones included, deltas up to 60 deg): the
     # bisection gives the verdict of checking every sample, and skips most samples.
-    checker = col.exact_checker(robot)
+    checker = exact.exact_checker(robot)
     rng = np.random.default_rng(33)
     lower, upper = joint_limits_deg(robot)
     start = rng.integers(lower, upper + 1, size=(3000, 3)).astype(float)
     end = np.clip(start + rng.integers(-60, 61, size=(3000, 3)), lower, upper)
-    samples, owner = col.swept_poses(start, end)
+    samples, owner = cull.swept_poses(start, end)
     brute = np.zeros(len(start), dtype=bool)
-    brute[owner[col.collides_exact(robot, np.radians(samples))]] = True
+    brute[owner[exact.collides_exact(robot, np.radians(samples))]] = True
     _, s0 = checker.verdicts(np.radians(start))
     _, s1 = checker.verdicts(np.radians(end))
-    checker.stats = col.ExactStats()
+    checker.stats = exact.ExactStats()
     fast = checker.swept_collides(start, end, s0, s1)
     np.testing.assert_array_equal(fast, brute)
     assert 0.2 < brute.mean() < 0.9
@@ -548,7 +548,7 @@ def test_swept_bound_never_clears_a_motion_whose_samples_collide(robot):
     np.testing.assert_array_equal(checker.swept_collides(start, end, unknown, s1), brute)
 
 
-def _walk(robot, genomes, agents):
+def _walk(robot, genomes, names):
     """Reference culling: one genome and one via at a time, every swept sample checked."""
     lower, upper = joint_limits_deg(robot)
     out = genomes.copy()
@@ -557,8 +557,8 @@ def _walk(robot, genomes, agents):
 
     def first_agent(q_deg):
         q = np.radians(np.atleast_2d(q_deg).astype(float))
-        for name in agents:
-            if col.AGENT_FUNCTIONS[name](robot, q).any():
+        for name in names:
+            if agents.AGENT_FUNCTIONS[name](robot, q).any():
                 return name
         return ""
 
@@ -572,13 +572,13 @@ def _walk(robot, genomes, agents):
                 continue
             cand = last + delta
             if not np.all((cand >= lower) & (cand <= upper)):
-                reason = col.LIMITS
+                reason = cull.LIMITS
             else:
                 reason = first_agent(cand)
                 if not reason:
-                    samples, _ = col.swept_poses(last[None].astype(float), cand[None].astype(float))
+                    samples, _ = cull.swept_poses(last[None].astype(float), cand[None].astype(float))
                     hit = first_agent(samples) if len(samples) else ""
-                    reason = hit + col.SWEPT_SUFFIX if hit else ""
+                    reason = hit + cull.SWEPT_SUFFIX if hit else ""
             if reason:
                 genome[3 + 3 * k : 6 + 3 * k] = 0
                 culled_by[g, k] = reason
@@ -587,12 +587,12 @@ def _walk(robot, genomes, agents):
     return out, culled_by, start_bad
 
 
-@pytest.mark.parametrize("agents", [("exact",), ("arm_arm", "exact"), col.AGENTS])
-def test_optimistic_passes_match_a_walk_via_by_via(robot, agents):
+@pytest.mark.parametrize("names", [("exact",), ("arm_arm", "exact"), agents.AGENTS])
+def test_optimistic_passes_match_a_walk_via_by_via(robot, names):
     genomes = random_genomes(robot, 120, np.random.default_rng(34))
     genomes[:8, 3:] = np.random.default_rng(35).integers(-40, 41, size=(8, 24))  # big moves
-    res = col.cull_genomes(robot, genomes, agents)
-    out, culled_by, start_bad = _walk(robot, genomes, agents)
+    res = cull.cull_genomes(robot, genomes, names)
+    out, culled_by, start_bad = _walk(robot, genomes, names)
     np.testing.assert_array_equal(res.genomes, out)
     np.testing.assert_array_equal(res.culled_by, culled_by)
     np.testing.assert_array_equal(res.start_collides, start_bad)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gaitbounce.collision.exact import make_culler
+from gaitbounce.collision.cull import make_culler
 from gaitbounce.errors import ConfigError
 from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import Gait, random_genomes

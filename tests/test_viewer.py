@@ -18,7 +18,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitbounce.collision.exact import collides_exact, cull_genomes
+from gaitbounce.collision.cull import cull_genomes
+from gaitbounce.collision.exact import collides_exact
 from gaitbounce.model.gait import Gait
 from gaitbounce.model.soils import get_soil, load_soils
 from gaitbounce.viewer.scene import (

@@ -7,7 +7,8 @@ The model (robot, soils, gaits, evaluator, culling) is imported eagerly; the hea
 import importlib
 
 from gaitbounce._version import __version__
-from gaitbounce.collision.exact import collides_exact, cull_genomes, make_culler
+from gaitbounce.collision.cull import cull_genomes, make_culler
+from gaitbounce.collision.exact import collides_exact
 from gaitbounce.errors import (
     ConfigError,
     GaitbounceError,

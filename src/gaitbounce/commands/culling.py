@@ -22,28 +22,28 @@ def _add_check(parser: argparse.ArgumentParser) -> None:
 def _run_check(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from gaitbounce.collision import exact as col
+    from gaitbounce.collision import agents, cull, exact
     from gaitbounce.model.gait import N_VIAS, resolve_gait
 
     robot = load_robot(args)
     gait = resolve_gait(args.gait, robot)
-    step = col.DEFAULT_STEP_DEG if args.step_deg is None else args.step_deg
+    step = exact.DEFAULT_STEP_DEG if args.step_deg is None else args.step_deg
     genome = gait.genome[None, :]
     vias = np.cumsum(genome.reshape(1, N_VIAS + 1, 3), axis=1)[0]
     q = np.radians(vias.astype(float))
-    verdicts = {name: col.AGENT_FUNCTIONS[name](robot, q) for name in col.AGENTS}
+    verdicts = {name: agents.AGENT_FUNCTIONS[name](robot, q) for name in agents.AGENTS}
     motion = _motion_verdicts(robot, vias, step)
     print(f"gait: {gait.name}  (poses as encoded, before culling; 'x' = the agent flags it)")
     header = f"{'via':>3}  {'roll':>5} {'pitch':>5} {'elbow':>5}  " + "  ".join(
-        f"{name:>14}" for name in col.AGENTS
+        f"{name:>14}" for name in agents.AGENTS
     )
     print(header + f"  {'exact swept':>11}")
     for k in range(N_VIAS + 1):
-        cells = "  ".join(f"{'x' if verdicts[n][k] else '.':>14}" for n in col.AGENTS)
+        cells = "  ".join(f"{'x' if verdicts[n][k] else '.':>14}" for n in agents.AGENTS)
         moving = "" if k == 0 else ("x" if motion[k - 1] else ".")
         print(f"{k:>3}  {vias[k, 0]:>5} {vias[k, 1]:>5} {vias[k, 2]:>5}  {cells}  {moving:>11}")
-    for label, agents in (("exact", col.DEFAULT_AGENTS), ("paper", col.PAPER_AGENTS)):
-        res = col.cull_genomes(robot, genome, agents, swept=label == "exact", step_deg=step)
+    for label, names in (("exact", agents.DEFAULT_AGENTS), ("paper", agents.PAPER_AGENTS)):
+        res = cull.cull_genomes(robot, genome, names, swept=label == "exact", step_deg=step)
         kept = N_VIAS - int(res.culled.sum())
         defined = int(genome[0, 3:].reshape(N_VIAS, 3).any(axis=1).sum())
         print(
@@ -63,12 +63,12 @@ def _motion_verdicts(robot, vias, step: float):
     """Exact verdict on the motion via k-1 -> via k (interior samples), as encoded (no culling)."""
     import numpy as np
 
-    from gaitbounce.collision import exact as col
+    from gaitbounce.collision import cull, exact
 
-    poses, owner = col.swept_poses(vias[:-1].astype(float), vias[1:].astype(float), step)
+    poses, owner = cull.swept_poses(vias[:-1].astype(float), vias[1:].astype(float), step)
     hit = np.zeros(len(vias) - 1, dtype=bool)
     if len(poses):
-        hit[np.unique(owner[col.collides_exact(robot, np.radians(poses))])] = True
+        hit[np.unique(owner[exact.collides_exact(robot, np.radians(poses))])] = True
     return hit
 
 
@@ -86,7 +86,7 @@ def _run_stats(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from gaitbounce.collision import exact as col
+    from gaitbounce.collision import agents, cull
     from gaitbounce.errors import ConfigError
     from gaitbounce.model.gait import random_genomes
 
@@ -94,7 +94,7 @@ def _run_stats(args: argparse.Namespace) -> int:
         raise ConfigError(f"--n must be >= 1, got {args.n}")
     robot = load_robot(args)
     genomes = random_genomes(robot, args.n, np.random.default_rng(args.seed))
-    stats = col.cull_statistics(robot, genomes)
+    stats = cull.cull_statistics(robot, genomes)
     if args.plot:
         _plot_stats(stats, args.plot)
     if args.json:
@@ -105,7 +105,7 @@ def _run_stats(args: argparse.Namespace) -> int:
         f"{stats['defined_vias']} defined vias, {stats['start_collides_exact']} colliding starts"
     )
     print("share of defined vias flagged by each agent, on its own (poses as encoded):")
-    for name in col.AGENTS:
+    for name in agents.AGENTS:
         print(f"  {name:<15} {100 * stats[f'pose_flagged_share[{name}]']:6.2f} %")
     print(f"  {'paper (any)':<15} {100 * stats['pose_flagged_share[paper]']:6.2f} %")
     print(
@@ -145,7 +145,7 @@ def _plot_stats(stats: dict, path: str) -> None:
     import matplotlib.pyplot as plt
 
     from gaitbounce import files
-    from gaitbounce.collision.exact import AGENTS
+    from gaitbounce.collision.agents import AGENTS
     from gaitbounce.errors import GaitbounceError
 
     labels = [

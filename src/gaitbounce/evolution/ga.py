@@ -830,7 +830,7 @@ class GeneticAlgorithm:
         initialize: `(count, rng) -> (count, 27)` initial genomes (e.g. `random_genomes`).
         mutate_start: optional `(starts (N, 3) deg, rng) -> (N, 3)` (e.g. `StartMutation`).
         cull: optional `genomes -> genomes` applied to every batch `ask` returns, so culling
-            runs before fitness (e.g. `gaitbounce.collision.exact.make_culler`).
+            runs before fitness (e.g. `gaitbounce.collision.cull.make_culler`).
         n_objectives: 1 for a scalar fitness, >= 2 for NSGA-II.
 
     Raises:

@@ -444,7 +444,8 @@ class _Setup:
 
 
 def _setup(config: RunConfig) -> _Setup:
-    from gaitbounce.collision.exact import collides_exact, make_culler
+    from gaitbounce.collision.cull import make_culler
+    from gaitbounce.collision.exact import collides_exact
     from gaitbounce.model.robot import Robot, default_urdf_path
     from gaitbounce.model.soils import soils_for
 

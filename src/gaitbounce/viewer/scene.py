@@ -53,7 +53,7 @@ from gaitbounce.errors import GaitbounceError
 if TYPE_CHECKING:
     import meshcat
 
-    from gaitbounce.collision.exact import CullResult
+    from gaitbounce.collision.cull import CullResult
     from gaitbounce.model.evaluator import EvaluatorSettings
     from gaitbounce.model.gait import Gait
     from gaitbounce.model.robot import Robot
@@ -262,7 +262,7 @@ def gait_motion(
         soil: the soil the bounce (Eq. 4) is computed on.
         settings: evaluator settings (joint speed, sample rate, bounce model); default settings.
         offset_m: (3,) world offset, m.
-        cull_agents: culling agents (`gaitbounce.collision.exact.AGENTS`, "paper", "all") to cull the
+        cull_agents: culling agents (`gaitbounce.collision.agents.AGENTS`, "paper", "all") to cull the
             gait with before it is shown; None shows the gait as given (clipped to the limits).
 
     Returns:
@@ -276,7 +276,7 @@ def gait_motion(
 
     cull = culler = None
     if cull_agents is not None:
-        from gaitbounce.collision.exact import cull_genomes, make_culler
+        from gaitbounce.collision.cull import cull_genomes, make_culler
 
         cull = cull_genomes(robot, gait.genome, cull_agents)  # what to draw
         culler = make_culler(robot, cull_agents)  # the same culling, inside the Evaluator
@@ -587,7 +587,7 @@ def culled_poses(robot: Robot, cull: CullResult) -> list[tuple[int, np.ndarray, 
 
     Args:
         robot: the robot.
-        cull: the result of `gaitbounce.collision.exact.cull_genomes` for one genome.
+        cull: the result of `gaitbounce.collision.cull.cull_genomes` for one genome.
 
     Returns:
         List of (via index 1..8, pose (3,) deg, set of link names).
@@ -595,7 +595,8 @@ def culled_poses(robot: Robot, cull: CullResult) -> list[tuple[int, np.ndarray, 
     """
     import pinocchio as pin
 
-    from gaitbounce.collision.exact import SWEPT_SUFFIX, capsule_geometry_model
+    from gaitbounce.collision.cull import SWEPT_SUFFIX
+    from gaitbounce.collision.exact import capsule_geometry_model
 
     original = cull.original[0]
     kept = cull.genomes[0]
