@@ -28,7 +28,8 @@ import numpy as np  # noqa: E402
 import gaitbounce as gb  # noqa: E402
 from gaitbounce.collision.cull import make_culler  # noqa: E402
 from gaitbounce.collision.exact import collides_exact  # noqa: E402
-from gaitbounce.evolution.ga import GASettings, GeneticAlgorithm, StartMutation  # noqa: E402
+from gaitbounce.evolution.ga import GASettings, GeneticAlgorithm  # noqa: E402
+from gaitbounce.evolution.operators import StartMutation  # noqa: E402
 from gaitbounce.model.evaluator import EvaluatorSettings  # noqa: E402
 from gaitbounce.model.parallel import ParallelEvaluator  # noqa: E402
 from gaitbounce.reference import NaiveEvaluator  # noqa: E402

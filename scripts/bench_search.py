@@ -25,13 +25,8 @@ import numpy as np
 
 from gaitbounce.collision.cull import make_culler
 from gaitbounce.collision.exact import collides_exact
-from gaitbounce.evolution.ga import (
-    GASettings,
-    GeneticAlgorithm,
-    StartMutation,
-    Termination,
-    minimize,
-)
+from gaitbounce.evolution.ga import GASettings, GeneticAlgorithm, Termination, minimize
+from gaitbounce.evolution.operators import StartMutation
 from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import GENOME_LENGTH, joint_limits_deg, random_genomes
 from gaitbounce.model.objectives import OBJECTIVE_SCALES

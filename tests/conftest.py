@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from gaitbounce.collision.cull import make_culler
-from gaitbounce.evolution.ga import _nsga_positions, mutate_deltas
+from gaitbounce.evolution.nsga2 import nsga_positions
+from gaitbounce.evolution.operators import mutate_deltas
 from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import random_genomes
 from gaitbounce.model.robot import Robot
@@ -37,7 +38,7 @@ def _compiled_once() -> None:
     Evaluator(robot, default_soils(), cull=make_culler(robot)).evaluate(genomes)
     for columns in (3, 4):
         values = np.random.default_rng(1).random((10, columns))
-        _nsga_positions(values)  # non-dominated sort, crowding, merit order
+        nsga_positions(values)  # non-dominated sort, crowding, merit order
     mutate_deltas(genomes, np.random.default_rng(2), 0.5, 3, 0.5)
 
 

@@ -25,8 +25,9 @@ from hypothesis import strategies as st
 
 from gaitbounce import cli
 from gaitbounce.errors import GaitbounceError
+from gaitbounce.evolution.config import resolve_config
 from gaitbounce.evolution.ga import GASettings
-from gaitbounce.evolution.runner import EVOLVE_OBJECTIVES, resolve_config
+from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES
 from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
 from gaitbounce.model.gait import GENOME_LENGTH, Gait, resolve_gait
 from gaitbounce.model.objectives import OBJECTIVE_KEYS

@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 from gaitbounce.cli import main
-from gaitbounce.evolution.ga import non_dominated_sort
+from gaitbounce.evolution.config import RunConfig, with_overrides
+from gaitbounce.evolution.nsga2 import non_dominated_sort
 from gaitbounce.evolution.reproduce import reproduce
-from gaitbounce.evolution.runner import RunConfig, with_overrides
 from gaitbounce.model.gait import Gait
 
 SMALL = ["--population", "12", "--generations", "6", "--no-progress"]
@@ -118,25 +118,20 @@ def _wait_for_generation(out: Path, proc: subprocess.Popen, generation: int) -> 
     raise AssertionError("timed out waiting for a checkpoint")
 
 
-def test_sigkill_twice_then_resume_matches_the_uninterrupted_run(tmp_path, reference):
+def test_sigkill_twice_then_resume_matches_the_uninterrupted_run(tmp_path):
+    # A 2 kHz sensor makes each generation ~40x slower than at 50 Hz, so the polling below
+    # (every 20 ms) sees the run mid-way on any machine; the reference uses the same settings.
+    config = tmp_path / "slow.toml"
+    config.write_text("[evaluator]\nsample_rate_hz = 2000.0\n", encoding="utf-8")
+    budget = ["--seed", "3", "--checkpoint-every", "1", "--population", "12"]
+    budget += ["--generations", "10", "--config", str(config), "--no-progress", "--no-figures"]
+    reference = tmp_path / "uninterrupted"
+    assert main(["evolve", "--out", str(reference), *budget]) == 0
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "gaitbounce", "evolve"]
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     first = subprocess.Popen(
-        [
-            *cmd,
-            "--out",
-            str(out),
-            "--seed",
-            "3",
-            "--checkpoint-every",
-            "1",
-            "--population",
-            "12",
-            "--generations",
-            "10",
-            "--no-progress",
-        ],
+        [*cmd, "--out", str(out), *budget],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         env=env,
@@ -147,7 +142,7 @@ def test_sigkill_twice_then_resume_matches_the_uninterrupted_run(tmp_path, refer
         first.send_signal(signal.SIGKILL)
         first.wait(10)
         second = subprocess.Popen(
-            [*cmd, "--resume", str(out), "--no-progress"],
+            [*cmd, "--resume", str(out), "--no-progress", "--no-figures"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
             env=env,
@@ -162,7 +157,7 @@ def test_sigkill_twice_then_resume_matches_the_uninterrupted_run(tmp_path, refer
     assert first.returncode == -signal.SIGKILL and second.returncode == -signal.SIGKILL
     assert reached[0] < 10 and reached[1] < 10, "the kills must land mid-run"
     done = subprocess.run(
-        [*cmd, "--resume", str(out), "--no-progress"],
+        [*cmd, "--resume", str(out), "--no-progress", "--no-figures"],
         capture_output=True,
         text=True,
         env=env,
@@ -170,7 +165,7 @@ def test_sigkill_twice_then_resume_matches_the_uninterrupted_run(tmp_path, refer
     )
     assert done.returncode == 0, done.stderr
     assert "resuming" in done.stdout
-    _compare_runs(reference, out)
+    _compare_runs(reference, out, ("config.json", "history.csv", "best_gait.json"))
 
 
 def test_resuming_a_finished_run_changes_nothing(tmp_path, reference):

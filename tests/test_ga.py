@@ -10,17 +10,21 @@ import pytest
 
 from gaitbounce.errors import ConfigError, GaitbounceError
 from gaitbounce.evolution.ga import (
-    BLOCKS,
     GASettings,
     GeneticAlgorithm,
-    StartMutation,
     Termination,
-    _nsga_positions,
-    crossover,
-    crowding_distance,
     minimize,
-    mutate_deltas,
+)
+from gaitbounce.evolution.nsga2 import (
+    crowding_distance,
     non_dominated_sort,
+    nsga_positions,
+)
+from gaitbounce.evolution.operators import (
+    BLOCKS,
+    StartMutation,
+    crossover,
+    mutate_deltas,
     one_point_crossover,
     proportional_select,
     rank_positions,
@@ -268,8 +272,8 @@ def test_nsga2_breeding_reuses_the_survivors_ranks_without_changing_them(ties):
             fit = np.round(fit)
             fit[::7, 1] = np.nan
         ga.tell(fit)
-        full = _nsga_positions(ga.fitness)[0]
-        np.testing.assert_array_equal(ga._survivor_positions(), full)
+        full = nsga_positions(ga.fitness)[0]
+        np.testing.assert_array_equal(ga.survivor_positions(), full)
 
 
 def test_crowding_distance_of_a_hand_made_front():

@@ -451,7 +451,7 @@ def test_a_crawling_joint_speed_is_a_limit_error_not_a_memory_error(robot, soils
     ],
 )
 def test_evolve_config_values_of_the_wrong_type_raise_config_errors(tmp_path, text, message):
-    from gaitbounce.evolution.runner import resolve_config
+    from gaitbounce.evolution.config import resolve_config
 
     path = tmp_path / "config.toml"
     path.write_text(text)

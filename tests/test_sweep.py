@@ -11,7 +11,8 @@ import pytest
 
 from gaitbounce.cli import main
 from gaitbounce.errors import ConfigError
-from gaitbounce.evolution.runner import resolve_config, run_evolution
+from gaitbounce.evolution.config import resolve_config
+from gaitbounce.evolution.runner import run_evolution
 from gaitbounce.evolution.sweep import (
     MAX_RUNS,
     execute_run,
@@ -220,7 +221,7 @@ seed = [0, 1, 2]
 
         import gaitbounce.evolution.runner as runner
 
-        write = runner._write_checkpoint
+        write = runner.write_checkpoint
 
         def write_then_die(out_dir, ga, history, timings):
             write(out_dir, ga, history, timings)
@@ -231,7 +232,7 @@ seed = [0, 1, 2]
                     return
                 os._exit(1)
 
-        runner._write_checkpoint = write_then_die
+        runner.write_checkpoint = write_then_die
 
     settings = {
         "distributed.scheduler.allowed-failures": 0,  # a lost worker fails its task at once

@@ -1,4 +1,6 @@
-"""Atomic file writes: every output file is complete or absent, never half-written.
+"""Writing files: atomic writes, the text of JSON and CSV outputs, and file hashes.
+
+Atomic writes: every output file is complete or absent, never half-written.
 
 Each writer creates a temporary file in the destination's folder, writes and fsyncs it, gives it
 the usual permissions (0666 minus the umask; `tempfile.mkstemp` would leave 0600), and renames it
@@ -8,13 +10,27 @@ at any moment leaves either the old file or the new one, plus at worst a stray `
 
 from __future__ import annotations
 
+import csv
+import hashlib
+import io
+import json
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import BinaryIO
 
-__all__ = ["write_bytes", "write_text", "write_with"]
+from gaitbounce.errors import GaitbounceError
+
+__all__ = [
+    "csv_text",
+    "file_sha256",
+    "json_text",
+    "write_bytes",
+    "write_or_raise",
+    "write_text",
+    "write_with",
+]
 
 
 def _umask() -> int:
@@ -54,3 +70,44 @@ def write_bytes(path: str | Path, data: bytes) -> Path:
 def write_text(path: str | Path, text: str) -> Path:
     """Atomically write `text` to `path` as UTF-8 (newlines kept as given)."""
     return write_bytes(path, text.encode("utf-8"))
+
+
+def write_or_raise(
+    path: str | Path,
+    data: str | bytes | Callable[[BinaryIO], object],
+    error: type[GaitbounceError] = GaitbounceError,
+) -> Path:
+    """Atomically write text (UTF-8), bytes or `write(handle)` output to `path`.
+
+    Raises:
+        GaitbounceError: (`error`) the folder cannot be created or the file written; the
+            message names the path and the reason (the destination is left untouched).
+
+    """
+    try:
+        if isinstance(data, str):
+            return write_text(path, data)
+        if isinstance(data, bytes):
+            return write_bytes(path, data)
+        return write_with(path, data)
+    except OSError as err:
+        raise error(f"cannot write {path}: {err}") from err
+
+
+def json_text(data: object) -> str:
+    """Indented JSON text with a final newline; NaN and infinity are refused (not JSON)."""
+    return json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n"
+
+
+def csv_text(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
+    """CSV text: the header row, then the rows (Unix line ends)."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 hex digest of a file."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

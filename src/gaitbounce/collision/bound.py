@@ -333,7 +333,7 @@ class ClearanceBound:
     def clearance(self, q: np.ndarray) -> np.ndarray:
         """Lower bounds on the distance between the shapes of each pair, (n_pairs, N) m.
 
-        Rows in the order `BODY_PAIRS`, `CROSS_PAIRS`, `SELF_PAIRS`). Each shape
+        Rows in the order `BODY_PAIRS`, `CROSS_PAIRS`, `SELF_PAIRS`. Each shape
         is enclosed in the capsule on its axis segment, and a row is the distance between the
         two capsules (segment distance minus radii: negative where they overlap), except:
         against the body (a capsule of radius r on its axis), the larger of that and the gap to

@@ -61,7 +61,7 @@ def _overrides(args: argparse.Namespace) -> dict:
 
 # ------------------------------------------------------------------------------- evolve
 def _add_evolve(parser: argparse.ArgumentParser) -> None:
-    from gaitbounce.evolution.runner import EVOLVE_OBJECTIVES
+    from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES
 
     parser.add_argument(
         "--objective",
@@ -81,7 +81,8 @@ def _run_evolve(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from gaitbounce.errors import ConfigError
-    from gaitbounce.evolution.runner import resolve_config, run_evolution
+    from gaitbounce.evolution.config import resolve_config
+    from gaitbounce.evolution.runner import run_evolution
 
     if args.resume:
         if args.out and Path(args.out).resolve() != Path(args.resume).resolve():
@@ -139,8 +140,8 @@ def _add_reproduce(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_reproduce(args: argparse.Namespace) -> int:
+    from gaitbounce.evolution.config import resolve_config
     from gaitbounce.evolution.reproduce import reproduce
-    from gaitbounce.evolution.runner import resolve_config
 
     overrides = _overrides(args)
     if args.quick:

@@ -1,16 +1,9 @@
-"""A numpy genetic algorithm on the integer gait genome (the paper's section IV), ask/tell style.
+"""The GA on the integer gait genome (the paper's section IV), ask/tell style, and its loop.
 
-The pieces are separate, as in pymoo and DEAP, but vectorised and free of global state:
-
-- **operators** (pure functions of arrays and one `numpy.random.Generator`): tournament and
-  fitness-proportional parent selection, crossover that cuts only at via boundaries (one-point,
-  two-point, uniform over the 9 blocks start + 8 deltas), integer mutation of the deltas (small
-  steps, and a via switched on or off: "effectively increasing or decreasing the number of
-  vias"), and `StartMutation`, which moves the start fingertip inside the contact region;
-- **NSGA-II** survival (`non_dominated_sort`, `crowding_distance`) for the Pareto mode;
 - **`GeneticAlgorithm`**: `ask()` returns genomes to evaluate (already culled, so culling runs
   before fitness), `tell(fitness)` takes their values to MINIMISE; elitism in the scalar mode,
-  (mu + lambda) survival by rank and crowding in the Pareto mode;
+  (mu + lambda) survival by rank and crowding in the Pareto mode (`gaitbounce.evolution.nsga2`).
+  Its operators are those of `gaitbounce.evolution.operators`;
 - **`Termination`** (generations, evaluations, stall) and **`minimize`**, the loop with a
   per-generation callback hook.
 
@@ -24,55 +17,34 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
-from numba import njit
 
 from gaitbounce.errors import ConfigError, GaitbounceError
-from gaitbounce.model.gait import (
-    DELTA_RANGE_DEG,
-    GENOME_LENGTH,
-    N_VIAS,
-    START_REGION_M,
-    joint_limits_deg,
-    validate_genomes,
+from gaitbounce.evolution.nsga2 import non_dominated_sort, nsga_positions
+from gaitbounce.evolution.operators import (
+    CROSSOVERS,
+    SELECTIONS,
+    clean_fitness,
+    crossover,
+    mutate_deltas_in_place,
+    proportional_select,
+    rank_positions,
+    tournament_select,
 )
+from gaitbounce.model.gait import DELTA_RANGE_DEG, GENOME_LENGTH, validate_genomes
 from gaitbounce.settings import from_mapping as table_to_settings
 
-if TYPE_CHECKING:
-    from gaitbounce.model.robot import Robot
-
 __all__ = [
-    "BLOCKS",
-    "CROSSOVERS",
-    "SELECTIONS",
     "GASettings",
     "GeneticAlgorithm",
     "Result",
-    "StartMutation",
     "Termination",
-    "crossover",
-    "crowding_distance",
     "minimize",
-    "mutate_deltas",
-    "non_dominated_sort",
-    "one_point_crossover",
-    "proportional_select",
-    "rank_positions",
-    "tournament_select",
-    "two_point_crossover",
-    "uniform_crossover",
 ]
 
-BLOCKS = N_VIAS + 1
-"""Blocks of 3 genes: the start, then the 8 deltas. Crossover cuts only between blocks."""
 
-SELECTIONS = ("tournament", "proportional")
-CROSSOVERS = ("one_point", "two_point", "uniform")
-
-
-# ------------------------------------------------------------------------------ settings
 @dataclass(frozen=True)
 class GASettings:
     """Settings of the genetic algorithm.
@@ -163,657 +135,6 @@ class GASettings:
         return asdict(self)
 
 
-# ------------------------------------------------------------------------------ selection
-def _clean(fitness: np.ndarray) -> np.ndarray:
-    """Fitness as float with NaN (and -inf from a broken model) treated as the worst value."""
-    f = np.asarray(fitness, dtype=float)
-    return np.where(np.isnan(f), np.inf, f)
-
-
-def rank_positions(fitness: np.ndarray) -> np.ndarray:
-    """Position of each individual when sorted by fitness (0 = best = lowest); ties by index."""
-    order = np.argsort(_clean(fitness), kind="stable")
-    pos = np.empty(len(order), dtype=np.int64)
-    pos[order] = np.arange(len(order))
-    return pos
-
-
-def tournament_select(
-    positions: np.ndarray, count: int, size: int, rng: np.random.Generator
-) -> np.ndarray:
-    """Tournament selection: each winner is the best of `size` contestants drawn with replacement.
-
-    Args:
-        positions: (P,) int merit positions, lower is better (e.g. `rank_positions(fitness)`,
-            or NSGA-II's order by rank then crowding).
-        count: number of parents to pick.
-        size: contestants per tournament, >= 1.
-        rng: the run's generator.
-
-    Returns:
-        (count,) indices into the population.
-
-    """
-    pos = np.asarray(positions)
-    contestants = rng.integers(0, len(pos), size=(count, size))
-    best = np.argmin(pos[contestants], axis=1)
-    return contestants[np.arange(count), best]
-
-
-def proportional_select(fitness: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
-    """Fitness-proportional (roulette-wheel) selection for a fitness to MINIMISE.
-
-    Each individual's wheel share is w_i = f_max - f_i (the worst gets none); when all
-    fitnesses are equal (or none is finite) the wheel is uniform.
-
-    Args:
-        fitness: (P,) values to minimise; NaN and +inf count as the worst.
-        count: number of parents to pick.
-        rng: the run's generator.
-
-    Returns:
-        (count,) indices into the population.
-
-    """
-    f = _clean(fitness)
-    finite = np.isfinite(f)
-    weights = np.zeros(len(f))
-    if finite.any():
-        weights[finite] = f[finite].max() - f[finite]
-    total = weights.sum()
-    p = weights / total if total > 0 else np.full(len(f), 1.0 / len(f))
-    return rng.choice(len(f), size=count, p=p)
-
-
-def _any_joint(values: np.ndarray) -> np.ndarray:
-    """(..., 3) -> (...) bool: some of the three joint values is non-zero.
-
-    Column by column: numpy reduces a short last axis several times slower.
-    """
-    return (values[..., 0] != 0) | (values[..., 1] != 0) | (values[..., 2] != 0)
-
-
-def _all_joints(mask: np.ndarray) -> np.ndarray:
-    """(..., 3) bool -> (...) bool: all three are True (column by column, as `_any_joint`)."""
-    return mask[..., 0] & mask[..., 1] & mask[..., 2]
-
-
-# ------------------------------------------------------------------------------ crossover
-def _swap(a: np.ndarray, b: np.ndarray, take_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Children of parents a, b (N, 27): child 1 takes b's blocks where take_b (N, 9), else a's."""
-    a = np.ascontiguousarray(a, dtype=np.int64)
-    b = np.ascontiguousarray(b, dtype=np.int64)
-    c1, c2 = np.empty_like(a), np.empty_like(b)
-    _swap_blocks(a, b, np.ascontiguousarray(take_b, dtype=np.bool_), c1, c2)
-    return c1, c2
-
-
-@njit(cache=True, nogil=True)
-def _swap_blocks(a, b, take_b, c1, c2):  # pragma: no cover - compiled
-    for i in range(a.shape[0]):
-        for block in range(take_b.shape[1]):
-            swap = take_b[i, block]
-            for k in range(3 * block, 3 * block + 3):
-                c1[i, k] = b[i, k] if swap else a[i, k]
-                c2[i, k] = a[i, k] if swap else b[i, k]
-
-
-def one_point_crossover(
-    a: np.ndarray, b: np.ndarray, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray]:
-    """One cut at a via boundary: child 1 = a's blocks [0, k) + b's blocks [k, 9), k in 1..8.
-
-    Args:
-        a: (N, 27) first parents' genomes.
-        b: (N, 27) second parents' genomes.
-        rng: the run's generator.
-
-    Returns:
-        Two (N, 27) children (the second is the complement).
-
-    """
-    cut = rng.integers(1, BLOCKS, size=len(a))
-    return _swap(a, b, np.arange(BLOCKS)[None, :] >= cut[:, None])
-
-
-def two_point_crossover(
-    a: np.ndarray, b: np.ndarray, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray]:
-    """Two distinct cuts k1 < k2 at via boundaries (1..8); the blocks [k1, k2) are exchanged.
-
-    Args:
-        a: (N, 27) first parents' genomes.
-        b: (N, 27) second parents' genomes.
-        rng: the run's generator.
-
-    Returns:
-        Two (N, 27) children.
-
-    """
-    n = len(a)
-    first = rng.integers(1, BLOCKS, size=n)
-    # A second, different cut: offset by 1..7 modulo the 8 interior boundaries.
-    second = (first - 1 + rng.integers(1, BLOCKS - 1, size=n)) % (BLOCKS - 1) + 1
-    lo, hi = np.minimum(first, second), np.maximum(first, second)
-    k = np.arange(BLOCKS)[None, :]
-    return _swap(a, b, (k >= lo[:, None]) & (k < hi[:, None]))
-
-
-def uniform_crossover(
-    a: np.ndarray, b: np.ndarray, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray]:
-    """Each of the 9 blocks (start, 8 deltas) comes from either parent with probability 1/2.
-
-    Args:
-        a: (N, 27) first parents' genomes.
-        b: (N, 27) second parents' genomes.
-        rng: the run's generator.
-
-    Returns:
-        Two (N, 27) complementary children.
-
-    """
-    return _swap(a, b, rng.random((len(a), BLOCKS)) < 0.5)
-
-
-_CROSSOVER_FUNCTIONS = {
-    "one_point": one_point_crossover,
-    "two_point": two_point_crossover,
-    "uniform": uniform_crossover,
-}
-
-
-def crossover(
-    a: np.ndarray, b: np.ndarray, kind: str, rate: float, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray]:
-    """Recombine each pair (a_i, b_i) with probability `rate`; other pairs are copied.
-
-    Raises:
-        ConfigError: unknown kind.
-
-    """
-    if kind not in _CROSSOVER_FUNCTIONS:
-        raise ConfigError(f"unknown crossover {kind!r}; valid: {list(_CROSSOVER_FUNCTIONS)}")
-    c1, c2 = _CROSSOVER_FUNCTIONS[kind](a, b, rng)
-    keep = (rng.random(len(a)) >= rate)[:, None]
-    return np.where(keep, a, c1), np.where(keep, b, c2)
-
-
-# ------------------------------------------------------------------------------ mutation
-def mutate_deltas(
-    genomes: np.ndarray,
-    rng: np.random.Generator,
-    gene_rate: float,
-    step_deg: int,
-    toggle_rate: float,
-    max_delta_deg: int = 30,
-    new_range_deg: int = DELTA_RANGE_DEG,
-) -> np.ndarray:
-    """Integer mutation of the 8 deltas: small steps on defined vias, vias switched on or off.
-
-    1. Each delta gene of a defined (non-zero) via moves, with probability `gene_rate`, by an
-       integer step uniform in +-[1, step_deg] deg; the result is clipped to +-max_delta_deg.
-    2. Each via is toggled with probability `toggle_rate`: a defined via becomes (0, 0, 0) (one
-       via fewer), an undefined one gets a fresh delta uniform in [-new_range_deg, new_range_deg]
-       per joint, redrawn until non-zero (one via more), as at initialisation.
-
-    The start (genes 0..2) is left alone (see `StartMutation`).
-
-    Args:
-        genomes: (N, 27) int genomes, deg.
-        rng: the run's generator.
-        gene_rate: per-gene step probability, [0, 1].
-        step_deg: largest step, deg, >= 1.
-        toggle_rate: per-via toggle probability, [0, 1].
-        max_delta_deg: bound of a stepped delta, deg.
-        new_range_deg: range of a newly defined via's deltas, deg.
-
-    Returns:
-        (N, 27) int64 mutated copy.
-
-    """
-    g = validate_genomes(genomes).copy()
-    _mutate_in_place(g, rng, gene_rate, step_deg, toggle_rate, max_delta_deg, new_range_deg)
-    return g
-
-
-def _mutate_in_place(
-    g: np.ndarray,
-    rng: np.random.Generator,
-    gene_rate: float,
-    step_deg: int,
-    toggle_rate: float,
-    max_delta_deg: int,
-    new_range_deg: int,
-) -> None:
-    """`mutate_deltas` on a valid, C-contiguous (N, 27) int64 array that it may overwrite."""
-    n = len(g)
-    shape = (n, N_VIAS, 3)
-    defined = _defined_vias(g)
-    magnitude = rng.integers(1, step_deg + 1, size=shape)
-    sign = rng.integers(0, 2, size=shape)
-    u_gene = rng.random(shape)
-    toggle = rng.random((n, N_VIAS)) < toggle_rate
-    fresh = rng.integers(-new_range_deg, new_range_deg + 1, size=shape)
-    switch_on = toggle & ~defined
-    still_zero = switch_on & ~_any_joint(fresh)
-    while still_zero.any():
-        fresh[still_zero] = rng.integers(
-            -new_range_deg, new_range_deg + 1, size=(int(still_zero.sum()), 3)
-        )
-        still_zero = switch_on & ~_any_joint(fresh)
-    _apply_mutation(g, defined, magnitude, sign, u_gene, gene_rate, toggle, fresh, max_delta_deg)
-
-
-@njit(cache=True, nogil=True)
-def _defined_vias(g):  # pragma: no cover - compiled
-    """(N, 8) bool: via k's delta (genes 3 + 3k .. 5 + 3k) is not (0, 0, 0)."""
-    n = g.shape[0]
-    out = np.empty((n, N_VIAS), dtype=np.bool_)
-    for i in range(n):
-        for v in range(N_VIAS):
-            k = 3 + 3 * v
-            out[i, v] = g[i, k] != 0 or g[i, k + 1] != 0 or g[i, k + 2] != 0
-    return out
-
-
-@njit(cache=True, nogil=True)
-def _apply_mutation(
-    g, defined, magnitude, sign, u_gene, gene_rate, toggle, fresh, max_delta
-):  # pragma: no cover - compiled
-    """`mutate_deltas` in place on the deltas of g (N, 27) from its random draws (N, 8, 3)."""
-    for i in range(g.shape[0]):
-        for v in range(N_VIAS):
-            for j in range(3):
-                value = g[i, 3 + 3 * v + j]
-                if defined[i, v] and u_gene[i, v, j] < gene_rate:
-                    value += magnitude[i, v, j] * (2 * sign[i, v, j] - 1)
-                value = min(max(value, -max_delta), max_delta)
-                if toggle[i, v]:
-                    value = fresh[i, v, j] if not defined[i, v] else 0
-                g[i, 3 + 3 * v + j] = value
-
-
-class StartMutation:
-    """Move the start pose by small joint steps, keeping the fingertip in the contact region.
-
-    Each start gets `tries` candidates: every joint moves by an integer step uniform in
-    +-[0, step_deg] deg (not all zero). A candidate is valid under the checks `random_genomes`
-    applies to a start: joint angles within the limits, fingertip on the ground (z < -r) and
-    inside the start box `gaitbounce.model.gait.START_REGION_M` (widened by `margin_m` for the whole-
-    degree rounding, which moves the tip by up to ~2 mm), and `pose_is_free`. The first valid
-    candidate replaces the start; with none valid the start is unchanged. Forward kinematics
-    only (no IK), so the move is cheap and exactly reproducible.
-
-    Args:
-        robot: the robot (kinematics, ground height, joint limits).
-        step_deg: largest joint step, deg, >= 1.
-        pose_is_free: optional `q (N, 3) rad -> (N,) bool`, True where collision-free.
-        region_m: the start box ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)), m.
-        margin_m: widening of the box, m.
-        tries: candidates per start.
-
-    """
-
-    def __init__(
-        self,
-        robot: Robot,
-        step_deg: int = 3,
-        pose_is_free: Callable[[np.ndarray], np.ndarray] | None = None,
-        region_m: tuple[tuple[float, float], ...] = START_REGION_M,
-        margin_m: float = 0.0025,
-        tries: int = 4,
-    ) -> None:
-        self.robot = robot
-        self.step_deg = int(step_deg)
-        self.pose_is_free = pose_is_free
-        box = np.asarray(region_m, dtype=float)
-        self.box_lo, self.box_hi = box[:, 0] - margin_m, box[:, 1] + margin_m
-        self.tries = int(tries)
-        self.lower, self.upper = joint_limits_deg(robot)
-
-    def valid(self, starts_deg: np.ndarray) -> np.ndarray:
-        """(N,) bool: the start poses (N, 3) int deg pass the contact-region checks."""
-        q = np.asarray(starts_deg, dtype=np.int64).reshape(-1, 3)
-        ok = _all_joints((q >= self.lower) & (q <= self.upper))
-        q_rad = np.radians(q.astype(float))
-        tip = self.robot.fingertip_position(q_rad)
-        ok &= self.robot.in_contact(tip)
-        ok &= _all_joints((tip >= self.box_lo) & (tip <= self.box_hi))
-        if self.pose_is_free is not None and ok.any():
-            idx = np.flatnonzero(ok)
-            ok[idx[~np.asarray(self.pose_is_free(q_rad[idx]), dtype=bool)]] = False
-        return ok
-
-    def __call__(self, starts_deg: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Return moved starts, (N, 3) int deg (unchanged rows where no candidate was valid)."""
-        old = np.asarray(starts_deg, dtype=np.int64).reshape(-1, 3)
-        n = len(old)
-        step = rng.integers(-self.step_deg, self.step_deg + 1, size=(self.tries, n, 3))
-        zero = ~_any_joint(step)
-        step[zero, rng.integers(0, 3, size=int(zero.sum()))] = 1
-        cand = old[None] + step
-        # The first candidates of all starts, then the others of the starts still open (few:
-        # most first candidates are valid), each batch checked at once.
-        out = old.copy()
-        first = self.valid(cand[0])
-        out[first] = cand[0, first]
-        rest = np.flatnonzero(~first)
-        if self.tries > 1 and len(rest):
-            later = cand[1:, rest]  # (tries - 1, R, 3)
-            ok = self.valid(later.reshape(-1, 3)).reshape(len(later), len(rest))
-            found = ok.any(axis=0)
-            pick = np.argmax(ok, axis=0)
-            out[rest[found]] = later[pick[found], np.flatnonzero(found)]
-        return out
-
-
-# ------------------------------------------------------------------------------ NSGA-II
-def non_dominated_sort(objectives: np.ndarray) -> np.ndarray:
-    """Pareto rank of each point (0 = non-dominated front), all objectives MINIMISED (NSGA-II).
-
-    a dominates b when a <= b in every objective and a < b in at least one. NaN counts as +inf.
-    Efficient non-dominated sort (ENS; Zhang et al., IEEE TEVC 2015): in lexicographic order a
-    point can only be dominated by points before it, so each point joins the first front that
-    holds none of its dominators. Up to three objectives each front is a staircase searched in
-    O(log N) (`_staircase_ranks`); more objectives search the fronts in turn (`_ens_ranks`).
-    The ranks are those of the textbook O(M N^2) sort (tests/test_ga.py compares the two).
-
-    Args:
-        objectives: (N, M) values to minimise.
-
-    Returns:
-        (N,) int front index.
-
-    """
-    f = _clean(objectives)
-    if f.ndim != 2:
-        raise GaitbounceError(f"objectives must be (N, M), got shape {f.shape}")
-    if len(f) == 0:
-        return np.zeros(0, dtype=np.int64)
-    order = np.argsort(f[:, 0]).astype(np.int64)
-    _sort_ties(np.ascontiguousarray(f), order)  # now lexicographic: ties by the next objectives
-    if f.shape[1] <= 3:
-        padded = np.zeros((len(f), 3))
-        padded[:, : f.shape[1]] = f
-        return _staircase_ranks(padded, order)
-    return _ens_ranks(np.ascontiguousarray(f), order)
-
-
-@njit(cache=True, nogil=True)
-def _sort_ties(f, order):  # pragma: no cover - compiled
-    """Make `order` (rows of f (N, M) sorted by column 0) lexicographic, in place.
-
-    Insertion sort of each run of equal first values by the next columns: with `np.argsort`
-    on the first column, `np.lexsort(f.T[::-1])` at the cost of one sort instead of M.
-    """
-    n, m = f.shape
-    start = 0
-    while start < n:
-        stop = start + 1
-        while stop < n and f[order[stop], 0] == f[order[start], 0]:
-            stop += 1
-        for i in range(start + 1, stop):
-            moving = order[i]
-            j = i
-            while j > start:
-                other = order[j - 1]
-                later = False
-                for col in range(1, m):
-                    if f[other, col] != f[moving, col]:
-                        later = f[other, col] > f[moving, col]
-                        break
-                if not later:
-                    break
-                order[j] = other
-                j -= 1
-            order[j] = moving
-        start = stop
-
-
-@njit(cache=True, nogil=True)
-def _staircase_ranks(f, order):  # pragma: no cover - compiled
-    """ENS-BS for M <= 3 objectives (f (N, 3), unused columns zero) in O(N log^2 N).
-
-    A point p = (a, b, c) visited in lexicographic order is dominated by a front member q
-    (q before p, so q_1 <= a) exactly when q_2 <= b, q_3 <= c and q != p. Each front therefore
-    keeps only its staircase: the members minimal in (f_2, f_3), sorted by f_2 (f_3 strictly
-    falling), each with the smallest f_1 among the members with its (f_2, f_3). The last step
-    with f_2 <= b has the smallest f_3 of all members with f_2 <= b, which decides.
-    """
-    n = f.shape[0]
-    rank = np.empty(n, dtype=np.int64)
-    start = np.zeros(n, dtype=np.int64)  # front k's steps: pool[start[k] : start[k] + size[k]]
-    size = np.zeros(n, dtype=np.int64)
-    capacity = np.zeros(n, dtype=np.int64)
-    pool = np.empty((3, max(4 * n, 64)))  # rows f_2, f_3, smallest f_1 of each step
-    used = 0
-    n_fronts = 0
-    for i in range(n):
-        p = order[i]
-        a, b, c = f[p, 0], f[p, 1], f[p, 2]
-        low, high = 0, n_fronts  # "dominated by front k" holds exactly for k < rank (see ENS-BS)
-        while low < high:
-            k = (low + high) // 2
-            step = _last_step_at_or_below(pool[0], start[k], size[k], b)
-            dominated = False
-            if step >= 0:
-                s2, s3 = pool[0, step], pool[1, step]
-                dominated = s3 < c or (s3 == c and (s2 < b or pool[2, step] < a))
-            if dominated:
-                low = k + 1
-            else:
-                high = k
-        k = low
-        rank[p] = k
-        if k == n_fronts:
-            n_fronts += 1
-        if size[k] == capacity[k]:  # move the front to a new block twice as large
-            grown = max(8, 2 * capacity[k])
-            if used + grown > pool.shape[1]:
-                bigger = np.empty((3, max(2 * pool.shape[1], used + grown)))
-                _move(pool, 0, bigger, 0, used)
-                pool = bigger
-            _move(pool, start[k], pool, used, size[k])
-            start[k], capacity[k] = used, grown
-            used += grown
-        size[k] = _add_step(pool, start[k], size[k], a, b, c)
-    return rank
-
-
-@njit(cache=True, nogil=True)
-def _move(source, first, target, at, count):  # pragma: no cover - compiled
-    """target[:, at : at + count] = source[:, first : first + count] (overlap-safe), 3 rows."""
-    for row in range(3):
-        src, dst = source[row], target[row]
-        if at <= first:
-            for i in range(count):
-                dst[at + i] = src[first + i]
-        else:
-            for i in range(count - 1, -1, -1):
-                dst[at + i] = src[first + i]
-
-
-@njit(cache=True, nogil=True)
-def _last_step_at_or_below(f2, first, count, b):  # pragma: no cover - compiled
-    """Index of the last step with f_2 <= b among f2[first : first + count], else -1."""
-    low, high = first, first + count
-    while low < high:
-        mid = (low + high) // 2
-        if f2[mid] <= b:
-            low = mid + 1
-        else:
-            high = mid
-    return low - 1 if low > first else -1
-
-
-@njit(cache=True, nogil=True)
-def _add_step(pool, first, count, a, b, c):  # pragma: no cover - compiled
-    """Put (a, b, c), not dominated by the front, into its staircase; returns its new size.
-
-    The new step goes where f_2 = b belongs; the steps from there on with f_3 >= c (a step with
-    the same f_2 and a larger f_3 included) are dominated in (f_2, f_3) and dropped.
-    """
-    end = first + count
-    step = _last_step_at_or_below(pool[0], first, count, b)
-    if step >= 0 and pool[0, step] == b:
-        if pool[1, step] == c:
-            return count  # same (f_2, f_3) as a step with f_1 <= a: nothing changes
-        at = step
-    else:
-        at = step + 1 if step >= 0 else first
-    dropped = at
-    while dropped < end and pool[1, dropped] >= c:
-        dropped += 1
-    _move(pool, dropped, pool, at + 1, end - dropped)  # the steps kept after the new one
-    pool[0, at], pool[1, at], pool[2, at] = b, c, a
-    return count + 1 - (dropped - at)
-
-
-@njit(cache=True, nogil=True)
-def _ens_ranks(f, order):  # pragma: no cover - compiled
-    """Front of every point of f (N, M), visited in lexicographic `order` (ENS-SS)."""
-    n, m = f.shape
-    rank = np.empty(n, dtype=np.int64)
-    last = np.full(n, -1, dtype=np.int64)  # last point added to front k
-    before = np.full(n, -1, dtype=np.int64)  # the point added to the same front before it
-    n_fronts = 0
-    for i in range(n):
-        p = order[i]
-        k = 0
-        while k < n_fronts:
-            dominated = False
-            q = last[k]
-            while q >= 0 and not dominated:  # newest members first: the likeliest dominators
-                no_worse = True
-                better = False
-                for j in range(m):
-                    if f[q, j] > f[p, j]:
-                        no_worse = False
-                        break
-                    if f[q, j] < f[p, j]:
-                        better = True
-                dominated = no_worse and better
-                q = before[q]
-            if not dominated:
-                break
-            k += 1
-        if k == n_fronts:
-            n_fronts += 1
-        rank[p] = k
-        before[p] = last[k]
-        last[k] = p
-    return rank
-
-
-def crowding_distance(objectives: np.ndarray, rank: np.ndarray) -> np.ndarray:
-    """NSGA-II crowding distance within each front (boundary points get +inf).
-
-    For each objective, a point's distance grows by (f_next - f_prev) / (f_max - f_min) of its
-    neighbours in the front sorted by that objective. Fronts of <= 2 points are all boundary.
-
-    Args:
-        objectives: (N, M) values to minimise.
-        rank: (N,) front index from `non_dominated_sort`.
-
-    Returns:
-        (N,) float, larger is less crowded.
-
-    """
-    f = _clean(objectives)
-    f = np.where(np.isfinite(f), f, np.nanmax(np.where(np.isfinite(f), f, np.nan)) + 1.0)
-    rank = np.asarray(rank, dtype=np.int64)
-    if len(rank) and rank.min() < 0:  # any integer labels: renumber them 0, 1, ...
-        rank = np.unique(rank, return_inverse=True)[1].astype(np.int64)
-    by_value = np.empty((f.shape[1], len(f)), dtype=np.int64)
-    for j, column in enumerate(f.T):
-        by_value[j] = _stable_argsort(column)
-    return _crowding(np.ascontiguousarray(f), rank, by_value)
-
-
-def _stable_argsort(values: np.ndarray) -> np.ndarray:
-    """`np.argsort(values, kind="stable")` for NaN-free values: quicksort, then ties by index."""
-    order = np.argsort(values).astype(np.int64)
-    keyed = np.empty((len(values), 2))
-    keyed[:, 0] = values
-    keyed[:, 1] = np.arange(len(values))
-    _sort_ties(keyed, order)
-    return order
-
-
-@njit(cache=True, nogil=True)
-def _crowding(f, rank, by_value):  # pragma: no cover - compiled
-    """`crowding_distance` of the finite f (N, M); by_value[j] sorts f[:, j] stably.
-
-    Taking the points of each front in the order of by_value[j] sorts the front by objective j,
-    ties by index, without a sort per front.
-    """
-    n, m = f.shape
-    dist = np.zeros(n)
-    grouped, bounds = _fronts(rank)
-    for front in range(len(bounds) - 1):
-        if bounds[front + 1] - bounds[front] <= 2:
-            for i in range(bounds[front], bounds[front + 1]):
-                dist[grouped[i]] = np.inf
-    for j in range(m):
-        order = _bucket_by_front(by_value[j], rank, bounds)
-        for front in range(len(bounds) - 1):
-            first, last = bounds[front], bounds[front + 1] - 1
-            if last - first < 2:
-                continue
-            span = f[order[last], j] - f[order[first], j]
-            dist[order[first]] = np.inf
-            dist[order[last]] = np.inf
-            if span > 0:
-                for i in range(first + 1, last):
-                    dist[order[i]] += (f[order[i + 1], j] - f[order[i - 1], j]) / span
-    return dist
-
-
-@njit(cache=True, nogil=True)
-def _bucket_by_front(order, rank, bounds):  # pragma: no cover - compiled
-    """The points of `order` grouped by front (front k at [bounds[k], bounds[k+1])), in order."""
-    fill = bounds[:-1].copy()
-    out = np.empty(len(order), dtype=np.int64)
-    for i in order:
-        out[fill[rank[i]]] = i
-        fill[rank[i]] += 1
-    return out
-
-
-@njit(cache=True, nogil=True)
-def _fronts(rank):  # pragma: no cover - compiled
-    """(indices grouped by front, each front in index order; front k = [bounds[k], bounds[k+1]))."""
-    n_fronts = rank.max() + 1 if len(rank) else 0
-    bounds = np.zeros(n_fronts + 1, dtype=np.int64)
-    for r in rank:
-        bounds[r + 1] += 1
-    for k in range(n_fronts):
-        bounds[k + 1] += bounds[k]
-    return _bucket_by_front(np.arange(len(rank)), rank, bounds), bounds
-
-
-@njit(cache=True, nogil=True)
-def _merit_positions(rank, by_crowding):  # pragma: no cover - compiled
-    """Position of each point ordered by rank, then crowding (by_crowding: larger first)."""
-    _, bounds = _fronts(rank)
-    order = _bucket_by_front(by_crowding, rank, bounds)
-    positions = np.empty(len(rank), dtype=np.int64)
-    for i in range(len(order)):
-        positions[order[i]] = i
-    return positions
-
-
-def _nsga_positions(
-    objectives: np.ndarray, rank: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(merit positions by rank then -crowding, rank, crowding); `rank` when already known."""
-    rank = non_dominated_sort(objectives) if rank is None else rank
-    crowd = crowding_distance(objectives, rank)
-    by_crowding = _stable_argsort(-crowd)  # ties by index
-    return _merit_positions(np.asarray(rank, dtype=np.int64), by_crowding), rank, crowd
-
-
 # ------------------------------------------------------------------------------ algorithm
 class GeneticAlgorithm:
     """The ask/tell GA: scalar (elitist generational) or Pareto (NSGA-II) on (P, 27) genomes.
@@ -897,7 +218,7 @@ class GeneticAlgorithm:
         assert pop is not None and fit is not None
         n_pairs = (count + 1) // 2
         if self.pareto:
-            positions = self._survivor_positions()
+            positions = self.survivor_positions()
             idx = tournament_select(positions, 2 * n_pairs, s.tournament_size, rng)
         elif s.selection == "tournament":
             idx = tournament_select(rank_positions(fit[:, 0]), 2 * n_pairs, s.tournament_size, rng)
@@ -906,7 +227,7 @@ class GeneticAlgorithm:
         a, b = pop[idx[:n_pairs]], pop[idx[n_pairs:]]
         c1, c2 = crossover(a, b, s.crossover, s.crossover_rate, rng)
         children = np.concatenate([c1, c2])[:count]
-        _mutate_in_place(  # children: a fresh array of valid genomes
+        mutate_deltas_in_place(  # children: a fresh array of valid genomes
             children,
             rng,
             s.gene_mutation_rate,
@@ -921,7 +242,7 @@ class GeneticAlgorithm:
                 children[moving, :3] = self.mutate_start(children[moving, :3], rng)
         return children
 
-    def _survivor_positions(self) -> np.ndarray:
+    def survivor_positions(self) -> np.ndarray:
         """NSGA-II merit positions of the population, with the ranks `tell` found.
 
         The survivors are whole fronts plus part of the last one, so every dominator of a
@@ -930,7 +251,7 @@ class GeneticAlgorithm:
         values (which one is a boundary) follows the survivors' new order.
         """
         assert self.fitness is not None
-        return _nsga_positions(self.fitness, self._rank)[0]  # no rank after `from_state`
+        return nsga_positions(self.fitness, self._rank)[0]  # no rank after `from_state`
 
     def ask(self) -> np.ndarray:
         """Genomes to evaluate next, (N, 27) int: the initial population, then the children.
@@ -1010,12 +331,13 @@ class GeneticAlgorithm:
                 fit = np.concatenate([self.fitness, f])
                 kept = {k: np.concatenate([self.info[k], extra[k]]) for k in extra}
             else:
-                elite = np.argsort(_clean(self.fitness[:, 0]), kind="stable")[: self.settings.elite]
+                order = np.argsort(clean_fitness(self.fitness[:, 0]), kind="stable")
+                elite = order[: self.settings.elite]
                 pop = np.concatenate([self.population[elite], batch])
                 fit = np.concatenate([self.fitness[elite], f])
                 kept = {k: np.concatenate([self.info[k][elite], extra[k]]) for k in extra}
         if self.pareto:
-            positions, rank, _ = _nsga_positions(fit)
+            positions, rank, _ = nsga_positions(fit)
             by_merit = np.empty_like(positions)  # positions are a permutation: invert it
             by_merit[positions] = np.arange(len(positions))
             keep = by_merit[: self.settings.population]
@@ -1030,7 +352,7 @@ class GeneticAlgorithm:
 
     def _update_stall(self) -> None:
         assert self.fitness is not None
-        key = np.min(_clean(self.fitness), axis=0)
+        key = np.min(clean_fitness(self.fitness), axis=0)
         if self._best_key is None or np.any(key < self._best_key):
             self.stall = 0
             self._best_key = key if self._best_key is None else np.minimum(key, self._best_key)
@@ -1046,7 +368,7 @@ class GeneticAlgorithm:
         """
         if self.fitness is None:
             raise GaitbounceError("no population yet: ask() and tell() first")
-        f = _clean(self.fitness)
+        f = clean_fitness(self.fitness)
         if not self.pareto:
             return int(np.argmin(f[:, 0]))
         front = np.flatnonzero(non_dominated_sort(f) == 0)

@@ -30,15 +30,9 @@ import numpy as np
 
 from gaitbounce import files
 from gaitbounce.errors import ConfigError
-from gaitbounce.evolution.runner import (
-    RunConfig,
-    _setup,
-    csv_text,
-    load_run_config,
-    prepare_out_dir,
-    run_evolution,
-    with_overrides,
-)
+from gaitbounce.evolution.config import RunConfig, load_run_config, with_overrides
+from gaitbounce.evolution.runner import prepare_out_dir, run_evolution, setup_run
+from gaitbounce.files import csv_text
 from gaitbounce.model.gait import Gait
 
 __all__ = ["GAIT_KINDS", "ReproduceResult", "pairwise_spectral_distances", "reproduce"]
@@ -162,7 +156,7 @@ def reproduce(
 
 
 def _compare(out: Path, base: RunConfig, gaits: dict[str, Gait], figures: bool) -> ReproduceResult:
-    setup = _setup(with_overrides(base, objective="discriminability"))
+    setup = setup_run(with_overrides(base, objective="discriminability"))
     soils = setup.soils
     names = tuple(s.name for s in soils)
     genomes = np.stack([gaits[label].genome for label, _, _ in GAIT_KINDS])

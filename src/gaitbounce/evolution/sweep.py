@@ -62,14 +62,10 @@ import numpy as np
 
 from gaitbounce import files
 from gaitbounce.errors import ConfigError, GaitbounceError
-from gaitbounce.evolution.runner import (
-    OBJECTIVE_SENSES,
-    RunConfig,
-    csv_text,
-    json_text,
-    load_run_config,
-    run_evolution,
-)
+from gaitbounce.evolution.config import RunConfig, load_run_config
+from gaitbounce.evolution.registry import OBJECTIVE_SENSES
+from gaitbounce.evolution.runner import run_evolution
+from gaitbounce.files import csv_text, json_text
 from gaitbounce.model import objectives as obj
 
 __all__ = [

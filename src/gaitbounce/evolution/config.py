@@ -1,0 +1,240 @@
+"""The settings of an evolution run (`RunConfig`) and how they are resolved.
+
+Configuration is resolved as defaults < `--config FILE.toml` < command-line flags. TOML keys
+(all optional): objective, soils (list of keys or names, or a comma-separated string),
+population, generations, seed, max_evaluations, stall_generations, checkpoint_every, cull
+("exact", "paper" or "none"), cull_swept, urdf, allow_outside_meshes, and the tables
+[weights] (objective key -> weight of the chosen scalar set), [ga] (`GASettings` except
+population) and [evaluator] (`EvaluatorSettings`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gaitbounce.errors import ConfigError, SoilError
+from gaitbounce.evolution.ga import GASettings
+from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES
+from gaitbounce.limits import read_text
+from gaitbounce.model.evaluator import EvaluatorSettings
+from gaitbounce.model.soils import soil_names
+
+__all__ = [
+    "CULL_CHOICES",
+    "RunConfig",
+    "load_run_config",
+    "resolve_config",
+    "with_overrides",
+]
+
+CULL_CHOICES = ("exact", "paper", "none")
+
+
+
+# ------------------------------------------------------------------------------ config
+@dataclass(frozen=True)
+class RunConfig:
+    """Every setting of an evolution run (see the module docstring for the TOML form).
+
+    Attributes:
+        objective: a key of `EVOLVE_OBJECTIVES`.
+        soils: soil keys or names in Eq. 5 order; None = the six default soils.
+        generations: generations bred after the initial population, >= 0.
+        seed: seed of the run's one `numpy.random.Generator`, >= 0.
+        max_evaluations: optional cap on fitness evaluations.
+        stall_generations: optional stop after this many generations without improvement.
+        checkpoint_every: a checkpoint every K generations (and always at the end), >= 1.
+        cull: "exact" (Coal forearm agent), "paper" (the three point agents) or "none".
+        cull_swept: also cull vias whose motion (not only pose) collides.
+        urdf: robot URDF path; None = the shipped robot.
+        allow_outside_meshes: let the URDF's mesh files lie outside its folder.
+        weights: objective key -> weight of the chosen scalar set.
+        ga: `GASettings` (its `population` is the run's population).
+        evaluator: `EvaluatorSettings`.
+
+    """
+
+    objective: str = "disc+distance"
+    soils: tuple[str, ...] | None = None
+    generations: int = 60
+    seed: int = 0
+    max_evaluations: int | None = None
+    stall_generations: int | None = None
+    checkpoint_every: int = 5
+    cull: str = "exact"
+    cull_swept: bool = True
+    urdf: str | None = None
+    allow_outside_meshes: bool = False
+    weights: Mapping[str, float] = field(default_factory=dict)
+    ga: GASettings = field(default_factory=lambda: GASettings(population=48))
+    evaluator: EvaluatorSettings = field(default_factory=EvaluatorSettings)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.objective, str) or self.objective not in EVOLVE_OBJECTIVES:
+            raise ConfigError(
+                f"objective must be one of {', '.join(EVOLVE_OBJECTIVES)}, got {self.objective!r}"
+            )
+        for name, low in (("generations", 0), ("seed", 0), ("checkpoint_every", 1)):
+            _check_int(name, getattr(self, name), low)
+        for name in ("max_evaluations", "stall_generations"):
+            if getattr(self, name) is not None:
+                _check_int(name, getattr(self, name), 1)
+        if self.cull not in CULL_CHOICES:
+            raise ConfigError(f"cull must be one of {list(CULL_CHOICES)}, got {self.cull!r}")
+        if not isinstance(self.cull_swept, bool):
+            raise ConfigError(f"cull_swept must be true or false, got {self.cull_swept!r}")
+        if self.soils is not None:
+            if not isinstance(self.soils, str | list | tuple):
+                raise ConfigError(f"soils must be a list of soil keys or names, got {self.soils!r}")
+            try:
+                object.__setattr__(self, "soils", soil_names(self.soils))
+            except SoilError as err:
+                raise ConfigError(str(err)) from err
+        if self.urdf is not None and not isinstance(self.urdf, str):
+            raise ConfigError(f"urdf must be a path string, got {self.urdf!r}")
+        if not isinstance(self.allow_outside_meshes, bool):
+            raise ConfigError(
+                f"allow_outside_meshes must be true or false, got {self.allow_outside_meshes!r}"
+            )
+        entry = EVOLVE_OBJECTIVES[self.objective]
+        if not isinstance(self.weights, Mapping):
+            raise ConfigError(f"weights must be a table, got {self.weights!r}")
+        bad = sorted(set(self.weights) - set(entry.weight_keys))
+        if bad:
+            raise ConfigError(
+                f"weights for objective {self.objective!r} may only name "
+                f"{list(entry.weight_keys)}, got {bad}"
+            )
+        for key, w in self.weights.items():
+            if isinstance(w, bool) or not isinstance(w, int | float) or not math.isfinite(w):
+                raise ConfigError(f"weights.{key} must be a finite number >= 0, got {w!r}")
+            if w < 0:
+                raise ConfigError(f"weights.{key} must be a finite number >= 0, got {w!r}")
+        object.__setattr__(self, "weights", {k: float(v) for k, v in sorted(self.weights.items())})
+        if not isinstance(self.ga, GASettings) or not isinstance(self.evaluator, EvaluatorSettings):
+            raise ConfigError("ga and evaluator must be GASettings and EvaluatorSettings")
+        if entry.pareto and self.ga.selection != "tournament":
+            raise ConfigError("objective 'pareto' (NSGA-II) needs ga.selection = 'tournament'")
+
+    @property
+    def population(self) -> int:
+        """Individuals per generation."""
+        return self.ga.population
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict of every setting (the `settings` part of config.json)."""
+        return {
+            "objective": self.objective,
+            "soils": None if self.soils is None else list(self.soils),
+            "population": self.population,
+            "generations": self.generations,
+            "seed": self.seed,
+            "max_evaluations": self.max_evaluations,
+            "stall_generations": self.stall_generations,
+            "checkpoint_every": self.checkpoint_every,
+            "cull": self.cull,
+            "cull_swept": self.cull_swept,
+            "urdf": self.urdf,
+            "allow_outside_meshes": self.allow_outside_meshes,
+            "weights": dict(self.weights),
+            "ga": {k: v for k, v in self.ga.to_dict().items() if k != "population"},
+            "evaluator": {
+                f.name: getattr(self.evaluator, f.name) for f in fields(EvaluatorSettings)
+            },
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], where: str = "config") -> RunConfig:
+        """Build a config from a mapping (TOML table or config.json's settings).
+
+        Raises:
+            ConfigError: an unknown key (the valid ones are listed) or a bad value.
+
+        """
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{where}: expected a table, got {type(data).__name__}")
+        known = (
+            "objective soils population generations seed max_evaluations stall_generations "
+            "checkpoint_every cull cull_swept urdf allow_outside_meshes weights ga evaluator"
+        ).split()
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ConfigError(f"{where}: unknown key(s) {unknown}; valid: {known}")
+        values = {k: v for k, v in data.items() if k not in ("population", "ga", "evaluator")}
+        for table in ("ga", "evaluator", "weights"):
+            if table in data and not isinstance(data[table], Mapping):
+                raise ConfigError(f"{where}: [{table}] must be a table, got {data[table]!r}")
+        ga_table = dict(data.get("ga") or {})
+        if "population" in ga_table:
+            raise ConfigError(f"{where}: set population at the top level, not in [ga]")
+        if "population" in data:
+            ga_table["population"] = data["population"]
+        else:
+            ga_table.setdefault("population", cls().population)
+        values["ga"] = GASettings.from_mapping(ga_table)
+        values["evaluator"] = EvaluatorSettings.from_mapping(dict(data.get("evaluator") or {}))
+        if values.get("soils") is not None and isinstance(values["soils"], list):
+            values["soils"] = tuple(values["soils"])
+        return cls(**values)
+
+
+def _check_int(name: str, value: object, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+def resolve_config(
+    config_file: str | Path | None = None, overrides: Mapping[str, Any] | None = None
+) -> RunConfig:
+    """Defaults < the TOML file < `overrides` (command-line flags; None values are ignored).
+
+    Raises:
+        ConfigError: unreadable or malformed TOML, unknown keys, or bad values.
+
+    """
+    data: dict[str, Any] = {}
+    if config_file is not None:
+        path = Path(config_file)
+        text = read_text(path, "config file", ConfigError)
+        try:
+            data = tomllib.loads(text)
+        except (tomllib.TOMLDecodeError, ValueError, RecursionError) as err:
+            raise ConfigError(f"{path}: malformed TOML: {err}") from err
+    for key, value in (overrides or {}).items():
+        if value is not None:
+            data[key] = value
+    return RunConfig.from_dict(data, where=str(config_file) if config_file else "config")
+
+
+def load_run_config(out: Path) -> RunConfig:
+    """The `RunConfig` saved in out/config.json (for `--resume`).
+
+    Raises:
+        ConfigError: no or malformed config.json.
+
+    """
+    path = out / "config.json"
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        settings = dict(doc["settings"])
+    except FileNotFoundError as err:
+        raise ConfigError(f"nothing to resume in {out}: no config.json") from err
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ConfigError(f"{path}: malformed run config: {err}") from err
+    settings = {k: v for k, v in settings.items() if v is not None}
+    return RunConfig.from_dict(settings, where=str(path))
+
+
+def with_overrides(config: RunConfig, **changes: Any) -> RunConfig:
+    """A copy of `config` with top-level fields changed (`population` goes into `ga`)."""
+    if "population" in changes:
+        changes["ga"] = replace(changes.pop("ga", config.ga), population=changes.pop("population"))
+    return replace(config, **changes)

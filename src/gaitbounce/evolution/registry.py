@@ -1,0 +1,147 @@
+"""The `--objective` registry: how an evolution scores an `Evaluation` for the GA.
+
+Each `EvolveObjective` names the fitness columns (all MINIMISED; one column = the scalar GA, two
+or more = NSGA-II) and the score function. Built in: the paper's scalarisations (Eq. 5-8,
+`gaitbounce.model.objectives.OBJECTIVE_SETS`), "robust" (the Fisher ratio of noisy trials,
+`gaitbounce.sensing.classify.robust_fitness`) and "pareto". `register_objective` adds one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from gaitbounce.errors import ConfigError
+from gaitbounce.model import objectives as obj
+from gaitbounce.model.evaluator import Evaluation, Evaluator
+
+__all__ = [
+    "EVOLVE_OBJECTIVES",
+    "OBJECTIVE_SENSES",
+    "EvolveObjective",
+    "register_objective",
+]
+
+OBJECTIVE_SENSES = {"discriminability": "max", "distance": "max", "probe": "min", "energy": "min"}
+"""Whether each raw objective of `Evaluation.objectives` is better large or small."""
+
+
+# ------------------------------------------------------------------------------ registry
+@dataclass(frozen=True)
+class EvolveObjective:
+    """One entry of the `--objective` registry: how to score an `Evaluation` for the GA.
+
+    Attributes:
+        name: the `--objective` value.
+        help: one line for `--help` and the docs.
+        columns: names of the fitness columns, all MINIMISED; one column = scalar GA, two or
+            more = NSGA-II (Pareto mode).
+        score: `(evaluation, weights, evaluator) -> (P,)` or `(P, M)` values to minimise.
+        keep_intermediates: the score needs spectra / bounce arrays (slower evaluation).
+        weight_keys: objective keys the `[weights]` table may name for this entry.
+
+    """
+
+    name: str
+    help: str
+    columns: tuple[str, ...]
+    score: Callable[[Evaluation, Mapping[str, float], Evaluator], np.ndarray]
+    keep_intermediates: bool = False
+    weight_keys: tuple[str, ...] = ()
+
+    @property
+    def pareto(self) -> bool:
+        """True when the entry has several fitness columns (NSGA-II)."""
+        return len(self.columns) > 1
+
+
+EVOLVE_OBJECTIVES: dict[str, EvolveObjective] = {}
+"""name -> `EvolveObjective`; `gaitbounce evolve --objective` offers every entry."""
+
+
+def register_objective(entry: EvolveObjective) -> EvolveObjective:
+    """Add an entry to `EVOLVE_OBJECTIVES` (a new `--objective` choice).
+
+    Raises:
+        ConfigError: the name is taken or the entry has no fitness column.
+
+    """
+    if entry.name in EVOLVE_OBJECTIVES:
+        raise ConfigError(f"objective {entry.name!r} is already registered")
+    if not entry.columns:
+        raise ConfigError(f"objective {entry.name!r} needs at least one fitness column")
+    EVOLVE_OBJECTIVES[entry.name] = entry
+    return entry
+
+
+def _scalar_entry(name: str, text: str) -> EvolveObjective:
+    def score(
+        evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator
+    ) -> np.ndarray:
+        return obj.scalar_fitness(evaluation.objectives, name, weights)
+
+    return EvolveObjective(
+        name=name,
+        help=text,
+        columns=("fitness",),
+        score=score,
+        weight_keys=tuple(obj.OBJECTIVE_SETS[name]),
+    )
+
+
+def _pareto_score(
+    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator
+) -> np.ndarray:
+    o = evaluation.objectives
+    s = obj.OBJECTIVE_SCALES
+    return np.stack(
+        [
+            -np.asarray(o["discriminability"]) / s["discriminability"],
+            -np.asarray(o["distance"]) / s["distance"],
+            np.asarray(o["energy"]) / s["energy"],
+        ],
+        axis=1,
+    )
+
+
+for _name, _text in (
+    ("discriminability", "maximise Eq. 5 only (the paper's stars)"),
+    ("distance", "maximise forward progress per cycle (Eq. 6)"),
+    ("probe", "minimise the squared contact travel (Eq. 7): a probing gait"),
+    ("energy", "minimise the energy per cycle (Eq. 8)"),
+    ("efficiency", "maximise distance and minimise energy (Eq. 6, 8; the paper's circles)"),
+    ("disc+distance", "maximise Eq. 5 and distance (the paper's triangles)"),
+):
+    register_objective(_scalar_entry(_name, _text))
+
+
+def _robust_score(
+    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator
+) -> np.ndarray:
+    from gaitbounce.sensing.classify import robust_fitness
+
+    return robust_fitness(evaluator, evaluation)
+
+
+register_objective(
+    EvolveObjective(
+        name="robust",
+        help=(
+            "maximise the Fisher ratio of noisy trial spectra (noise-model defaults, 4 trials "
+            "per soil, common random numbers)"
+        ),
+        columns=("-fisher/100",),
+        score=_robust_score,
+        keep_intermediates=True,
+    )
+)
+register_objective(
+    EvolveObjective(
+        name="pareto",
+        help="NSGA-II front of discriminability vs distance vs energy",
+        columns=("-discriminability/scale", "-distance/scale", "energy/scale"),
+        score=_pareto_score,
+    )
+)
