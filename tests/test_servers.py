@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pytest
 
-from gaitbounce.viewer.scene import serve_loopback
+from gaitbounce.viewer.server import serve_loopback
 from tests.procfs import listening_sockets
 
 pytestmark = pytest.mark.skipif(

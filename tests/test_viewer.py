@@ -20,18 +20,12 @@ import pytest
 
 from gaitbounce.collision.cull import cull_genomes
 from gaitbounce.collision.exact import collides_exact
+from gaitbounce.errors import ViewerError
 from gaitbounce.model.gait import Gait
 from gaitbounce.model.soils import get_soil, load_soils
-from gaitbounce.viewer.scene import (
-    COMPARE_SPACING_M,
-    ViewerError,
-    base_poses,
-    culled_poses,
-    export_html,
-    gait_motion,
-    pitch_transform,
-    soil_color,
-)
+from gaitbounce.viewer.html import export_html
+from gaitbounce.viewer.motion import base_poses, gait_motion, pitch_transform
+from gaitbounce.viewer.scene import COMPARE_SPACING_M, culled_poses, soil_color
 from tests.procfs import listening_sockets
 
 pytestmark = pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated")

@@ -42,8 +42,8 @@ _LAZY = {
     "TerrainClassifier": "gaitbounce.sensing.classify",
     "classify_gait": "gaitbounce.sensing.classify",
     "robust_discriminability": "gaitbounce.sensing.classify",
-    "export_html": "gaitbounce.viewer.scene",
-    "gait_motion": "gaitbounce.viewer.scene",
+    "export_html": "gaitbounce.viewer.html",
+    "gait_motion": "gaitbounce.viewer.motion",
 }
 
 

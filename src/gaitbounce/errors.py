@@ -36,3 +36,7 @@ class GaitError(GaitbounceError):
 
 class ConfigError(GaitbounceError):
     """A setting or configuration file has an unknown key or a value outside its allowed range."""
+
+
+class ViewerError(GaitbounceError):
+    """The viewer cannot start its server, or cannot write the HTML file."""

@@ -7,19 +7,20 @@ writes a PNG atomically (temporary file + `os.replace`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gaitbounce import files
 from gaitbounce.errors import GaitbounceError
+from gaitbounce.files import write_or_raise
 
 if TYPE_CHECKING:
     from gaitbounce.model.evaluator import Evaluation
     from gaitbounce.model.robot import Robot
     from gaitbounce.model.soils import Soil
+    from gaitbounce.sensing.classify import ClassificationResult
 
 __all__ = ["plot_bounce", "plot_spectra", "plot_tip_path"]
 
@@ -61,14 +62,10 @@ def save_figure(fig, path: str | Path) -> Path:
         GaitbounceError: the file cannot be written.
 
     """
-    path = Path(path)
     try:
-        files.write_with(path, lambda handle: fig.savefig(handle, format="png", dpi=120))
-    except OSError as err:
-        raise GaitbounceError(f"cannot write figure {path}: {err}") from err
+        return write_or_raise(path, lambda handle: fig.savefig(handle, format="png", dpi=120))
     finally:
         pyplot().close(fig)
-    return path
 
 
 def _labels(evaluation: Evaluation, soils: Sequence[Soil] | None) -> list[str]:
@@ -200,3 +197,61 @@ def plot_gait(
         plot_spectra(evaluation, soils, 0, out / f"{stem}_spectra.png"),
         plot_tip_path(evaluation, robot, 0, out / f"{stem}_tip_path.png"),
     ]
+
+
+def plot_confusion(result: ClassificationResult, title: str, path: str | Path) -> Path:
+    """Confusion matrix (counts; row = true soil, column = predicted soil) as a PNG."""
+    plt = pyplot()
+    n = len(result.soil_names)
+    fig, ax = plt.subplots(figsize=(1.3 * n + 3.0, 1.1 * n + 2.2), layout="constrained")
+    image = ax.imshow(result.confusion, cmap="Blues", vmin=0, vmax=result.trials)
+    for i in range(n):
+        for j in range(n):
+            value = int(result.confusion[i, j])
+            colour = "white" if value > 0.6 * result.trials else "black"
+            ax.text(j, i, str(value), ha="center", va="center", color=colour, fontsize=9)
+    ax.set_xticks(range(n), result.soil_names, rotation=35, ha="right", fontsize=8)
+    ax.set_yticks(range(n), result.soil_names, fontsize=8)
+    ax.set_xlabel("predicted soil")
+    ax.set_ylabel("true soil")
+    ax.set_title(f"{title}\naccuracy {result.accuracy:.3f} (chance {1 / n:.3f})", fontsize=10)
+    fig.colorbar(image, ax=ax, label="test trials")
+    return save_figure(fig, path)
+
+
+def plot_cull_statistics(
+    stats: Mapping[str, float | int], agents: Sequence[str], path: str | Path
+) -> Path:
+    """Bar chart: each agent's share of flagged via poses, and what the point agents miss.
+
+    Args:
+        stats: `gaitbounce.collision.cull.cull_statistics` output.
+        agents: the agent names, in display order (`gaitbounce.collision.agents.AGENTS`).
+        path: the PNG to write.
+
+    """
+    plt = pyplot()
+    labels = [
+        *agents,
+        "paper (any)",
+        "kept by paper,\nexact: pose",
+        "kept by paper,\nexact: motion",
+    ]
+    values = [100 * stats[f"pose_flagged_share[{name}]"] for name in (*agents, "paper")]
+    values += [
+        100 * stats["paper_free_exact_collides"] / max(stats["defined_vias"], 1),
+        100 * stats["paper_free_exact_collides_swept"] / max(stats["defined_vias"], 1),
+    ]
+    colours = ["#4c72b0"] * 3 + ["#dd8452", "#4c72b0", "#c44e52", "#c44e52"]
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    bars = ax.barh(labels[::-1], values[::-1], color=colours[::-1])
+    ax.bar_label(bars, fmt="%.2f %%", padding=3)
+    ax.set_xlabel("share of defined vias, %")
+    ax.set_title(
+        f"Culling agents on {stats['gaits']} random paper-initialised gaits "
+        f"({stats['defined_vias']} vias)",
+        fontsize=10,
+    )
+    ax.set_xlim(0, max(values) * 1.25 + 0.5)
+    fig.tight_layout()
+    return save_figure(fig, path)

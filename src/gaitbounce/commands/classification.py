@@ -8,12 +8,9 @@ against sensor noise for several gaits (the swimming and probe presets plus gait
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 from pathlib import Path
 
-from gaitbounce import files
 from gaitbounce.commands import (
     Command,
     add_soils_option,
@@ -21,8 +18,8 @@ from gaitbounce.commands import (
     load_robot,
     load_soils_arg,
 )
-from gaitbounce.errors import ConfigError, GaitbounceError
-from gaitbounce.plots import pyplot, save_figure
+from gaitbounce.errors import ConfigError
+from gaitbounce.files import write_or_raise
 from gaitbounce.sensing.noise import (
     DEFAULT_SENSOR_NOISE_DEG,
     DEFAULT_SOIL_VARIABILITY,
@@ -82,34 +79,6 @@ def _check_trials(value: int) -> None:
         raise ConfigError(f"--trials must be >= 2 (trials per soil), got {value}")
 
 
-def _write_text(path: Path, text: str) -> Path:
-    """Write a report file atomically (`gaitbounce.files`)."""
-    try:
-        return files.write_text(path, text)
-    except OSError as err:
-        raise GaitbounceError(f"cannot write {path}: {err}") from err
-
-
-def plot_confusion(result, title: str, path: Path) -> Path:
-    """Confusion matrix (counts; row = true soil, column = predicted soil) as a PNG."""
-    plt = pyplot()
-    n = len(result.soil_names)
-    fig, ax = plt.subplots(figsize=(1.3 * n + 3.0, 1.1 * n + 2.2), layout="constrained")
-    image = ax.imshow(result.confusion, cmap="Blues", vmin=0, vmax=result.trials)
-    for i in range(n):
-        for j in range(n):
-            value = int(result.confusion[i, j])
-            colour = "white" if value > 0.6 * result.trials else "black"
-            ax.text(j, i, str(value), ha="center", va="center", color=colour, fontsize=9)
-    ax.set_xticks(range(n), result.soil_names, rotation=35, ha="right", fontsize=8)
-    ax.set_yticks(range(n), result.soil_names, fontsize=8)
-    ax.set_xlabel("predicted soil")
-    ax.set_ylabel("true soil")
-    ax.set_title(f"{title}\naccuracy {result.accuracy:.3f} (chance {1 / n:.3f})", fontsize=10)
-    fig.colorbar(image, ax=ax, label="test trials")
-    return save_figure(fig, path)
-
-
 # ------------------------------------------------------------------------------- classify
 def _add_classify(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("gait", metavar="GAIT", help="gait JSON file or preset (swimming, probe)")
@@ -125,6 +94,7 @@ def _add_classify(parser: argparse.ArgumentParser) -> None:
 def _run_classify(args: argparse.Namespace) -> int:
     from gaitbounce.model.evaluator import Evaluator
     from gaitbounce.model.gait import resolve_gait
+    from gaitbounce.plots import plot_confusion
     from gaitbounce.sensing.classify import classify_gait
 
     _check_trials(args.trials)
@@ -163,7 +133,7 @@ def _run_classify(args: argparse.Namespace) -> int:
                 f"{gait.name}, sensor noise {noise.sensor_noise_deg:g} deg",
                 out / "confusion.png",
             ),
-            _write_text(out / "report.json", json.dumps(report, indent=2) + "\n"),
+            write_or_raise(out / "report.json", json.dumps(report, indent=2) + "\n"),
         ]
         for path in written:
             print(f"wrote {path}")
@@ -230,11 +200,8 @@ def _study_gaits(args: argparse.Namespace, robot) -> list[tuple[str, object]]:
 
 
 def _run_study(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from gaitbounce.model.evaluator import Evaluator
-    from gaitbounce.sensing.classify import ROBUST_TRIALS, classify_gait, robust_discriminability
-    from gaitbounce.sensing.noise import NoiseSettings
+    from gaitbounce.sensing.study import run_study, write_study
 
     _check_trials(args.trials)
     levels = _parse_levels(args.noise_levels)
@@ -242,163 +209,24 @@ def _run_study(args: argparse.Namespace) -> int:
         raise ConfigError(
             f"--default-noise-deg {args.default_noise_deg:g} must be one of --noise-levels {levels}"
         )
-    noises = [_noise(args, level) for level in levels]  # validates every level
+    for level in levels:  # every level is a valid noise setting
+        _noise(args, level)
     robot = load_robot(args)
-    soils = load_soils_arg(args, robot)
-    evaluator = Evaluator(robot, soils)
-    gaits = _study_gaits(args, robot)
-    genomes = np.stack([gait.genome for _, gait in gaits])
-    evaluation = evaluator.evaluate(genomes, keep_intermediates=True)
-    default_noise = _noise(args, args.default_noise_deg)
-    fisher = robust_discriminability(
-        evaluator, genomes, default_noise, ROBUST_TRIALS, args.seed, evaluation
+    evaluator = Evaluator(robot, load_soils_arg(args, robot))
+    summary = run_study(
+        evaluator,
+        _study_gaits(args, robot),
+        levels,
+        args.default_noise_deg,
+        args.soil_var,
+        args.jitter_ms / 1000.0,
+        args.trials,
+        args.seed,
+        log=print,
     )
-    sensor_only = [
-        NoiseSettings(sensor_noise_deg=level, soil_variability=0.0, timing_jitter_s=0.0)
-        for level in levels
-    ]
-    rows = []
-    for index, (label, gait) in enumerate(gaits):
-        accuracy = {
-            name: [
-                classify_gait(evaluator, gait.genome, noise, args.trials, args.seed).accuracy
-                for noise in condition
-            ]
-            for name, condition in (("accuracy", noises), ("accuracy_sensor_only", sensor_only))
-        }
-        rows.append(
-            {
-                "gait": label,
-                "eq5_discriminability_rad2": float(
-                    evaluation.objectives["discriminability"][index]
-                ),
-                "distance_m": float(evaluation.objectives["distance"][index]),
-                "fisher_ratio": float(fisher[index]),
-                **accuracy,
-            }
-        )
-        print(f"{label}: " + "  ".join(f"{a:.3f}" for a in accuracy["accuracy"]))
-    at = levels.index(args.default_noise_deg)
-    reference = next((row for row in rows if row["gait"] == "swimming"), rows[0])
-    for row in rows:
-        error, ref_error = 1 - row["accuracy"][at], 1 - reference["accuracy"][at]
-        row["error_at_default"] = error
-        row["error_change_vs_reference"] = (error - ref_error) / ref_error if ref_error else None
-    summary = {
-        "noise_levels_deg": levels,
-        "default_noise_deg": args.default_noise_deg,
-        "soil_variability": args.soil_var,
-        "timing_jitter_s": args.jitter_ms / 1000.0,
-        "trials": args.trials,
-        "seed": args.seed,
-        "soils": [soil.name for soil in soils],
-        "chance": 1.0 / len(soils),
-        "reference": reference["gait"],
-        "robust_trials": ROBUST_TRIALS,
-        "gaits": rows,
-    }
-    out = Path(args.out)
-    written = [
-        _plot_study(summary, out / "classify_study.png"),
-        _write_text(out / "classify_study.csv", _study_csv(summary)),
-        _write_text(out / "classify_study.md", _study_markdown(summary)),
-        _write_text(out / "classify_study.json", json.dumps(summary, indent=2) + "\n"),
-    ]
-    for path in written:
+    for path in write_study(summary, args.out):
         print(f"wrote {path}")
     return 0
-
-
-def _study_csv(summary: dict) -> str:
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    levels = summary["noise_levels_deg"]
-    writer.writerow(
-        ["gait", "eq5_discriminability_rad2", "distance_m", "fisher_ratio"]
-        + [f"accuracy_{level:g}deg" for level in levels]
-        + [f"sensor_only_accuracy_{level:g}deg" for level in levels]
-    )
-    for row in summary["gaits"]:
-        writer.writerow(
-            [
-                row["gait"],
-                f"{row['eq5_discriminability_rad2']:.4e}",
-                f"{row['distance_m']:.4f}",
-                f"{row['fisher_ratio']:.2f}",
-            ]
-            + [f"{a:.3f}" for a in row["accuracy"]]
-            + [f"{a:.3f}" for a in row["accuracy_sensor_only"]]
-        )
-    return buffer.getvalue()
-
-
-def _study_markdown(summary: dict) -> str:
-    levels = summary["noise_levels_deg"]
-    d = summary["default_noise_deg"]
-    head = ["gait", "Eq. 5 (rad^2)", "Fisher J", *[f"{level:g} deg" for level in levels]]
-    lines = []
-    for key, title in (
-        (
-            "accuracy",
-            f"Accuracy against sensor noise, soil variability +-{summary['soil_variability']:.0%}"
-            f" and timing jitter {summary['timing_jitter_s'] * 1000:g} ms:",
-        ),
-        (
-            "accuracy_sensor_only",
-            "Accuracy against sensor noise alone (no soil variability, no jitter):",
-        ),
-    ):
-        lines += [title, "", "| " + " | ".join(head) + " |"]
-        lines.append("|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|")
-        for row in summary["gaits"]:
-            cells = [
-                row["gait"],
-                f"{row['eq5_discriminability_rad2']:.2e}",
-                f"{row['fisher_ratio']:.0f}",
-                *[f"{a:.3f}" for a in row[key]],
-            ]
-            lines.append("| " + " | ".join(cells) + " |")
-        lines.append("")
-    lines.append(
-        f"{summary['trials']} training and {summary['trials']} fresh test trials per soil "
-        f"(chance {summary['chance']:.3f}), seed {summary['seed']}; Fisher J (the robust "
-        f"objective) at {d:g} deg with the default soil variability and jitter, "
-        f"{summary['robust_trials']} trials per soil."
-    )
-    lines.append("")
-    lines.append(f"Classification error at {d:g} deg (first table) against {summary['reference']}:")
-    lines.append("")
-    for row in summary["gaits"]:
-        change = row["error_change_vs_reference"]
-        text = "n/a" if change is None else f"{change:+.0%}"
-        lines.append(f"- {row['gait']}: error {row['error_at_default']:.3f} ({text})")
-    return "\n".join(lines) + "\n"
-
-
-def _plot_study(summary: dict, path: Path) -> Path:
-    plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.5), sharey=True, layout="constrained")
-    levels = summary["noise_levels_deg"]
-    titles = (
-        f"soil variability \u00b1{summary['soil_variability']:.0%}, timing jitter "
-        f"{summary['timing_jitter_s'] * 1000:g} ms",
-        "sensor noise only",
-    )
-    for ax, key, title in zip(axes, ("accuracy", "accuracy_sensor_only"), titles, strict=True):
-        for row in summary["gaits"]:
-            ax.plot(levels, row[key], marker="o", label=row["gait"])
-        ax.axhline(summary["chance"], color="grey", linestyle="--", label="chance")
-        ax.axvline(summary["default_noise_deg"], color="grey", linestyle=":", linewidth=1)
-        ax.set_xscale("symlog", linthresh=0.25)
-        ax.set_xticks(levels, [f"{v:g}" for v in levels])
-        ax.set_xlim(min(levels), max(levels) * 1.15)
-        ax.set_ylim(0.0, 1.02)
-        ax.set_xlabel("sensor noise sigma on the pitch (deg)")
-        ax.set_title(title, fontsize=10)
-        ax.grid(True, alpha=0.3)
-    axes[0].set_ylabel(f"test accuracy ({len(summary['soils'])} soils)")
-    axes[1].legend(fontsize=8, loc="lower left")
-    return save_figure(fig, path)
 
 
 COMMANDS: list[Command] = [

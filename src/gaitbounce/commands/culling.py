@@ -89,6 +89,7 @@ def _run_stats(args: argparse.Namespace) -> int:
     from gaitbounce.collision import agents, cull
     from gaitbounce.errors import ConfigError
     from gaitbounce.model.gait import random_genomes
+    from gaitbounce.plots import plot_cull_statistics
 
     if args.n < 1:
         raise ConfigError(f"--n must be >= 1, got {args.n}")
@@ -96,7 +97,7 @@ def _run_stats(args: argparse.Namespace) -> int:
     genomes = random_genomes(robot, args.n, np.random.default_rng(args.seed))
     stats = cull.cull_statistics(robot, genomes)
     if args.plot:
-        _plot_stats(stats, args.plot)
+        plot_cull_statistics(stats, agents.AGENTS, args.plot)
     if args.json:
         print(json.dumps(stats, indent=2))
         return 0
@@ -135,48 +136,6 @@ def _run_stats(args: argparse.Namespace) -> int:
     if args.plot:
         print(f"wrote {args.plot}")
     return 0
-
-
-def _plot_stats(stats: dict, path: str) -> None:
-    """Bar chart: each agent's share of flagged via poses, and what the point agents miss."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from gaitbounce import files
-    from gaitbounce.collision.agents import AGENTS
-    from gaitbounce.errors import GaitbounceError
-
-    labels = [
-        *AGENTS,
-        "paper (any)",
-        "kept by paper,\nexact: pose",
-        "kept by paper,\nexact: motion",
-    ]
-    values = [100 * stats[f"pose_flagged_share[{name}]"] for name in (*AGENTS, "paper")]
-    values += [
-        100 * stats["paper_free_exact_collides"] / max(stats["defined_vias"], 1),
-        100 * stats["paper_free_exact_collides_swept"] / max(stats["defined_vias"], 1),
-    ]
-    colours = ["#4c72b0"] * 3 + ["#dd8452", "#4c72b0", "#c44e52", "#c44e52"]
-    fig, ax = plt.subplots(figsize=(7.5, 3.8))
-    bars = ax.barh(labels[::-1], values[::-1], color=colours[::-1])
-    ax.bar_label(bars, fmt="%.2f %%", padding=3)
-    ax.set_xlabel("share of defined vias, %")
-    ax.set_title(
-        f"Culling agents on {stats['gaits']} random paper-initialised gaits "
-        f"({stats['defined_vias']} vias)",
-        fontsize=10,
-    )
-    ax.set_xlim(0, max(values) * 1.25 + 0.5)
-    fig.tight_layout()
-    try:
-        files.write_with(path, lambda handle: fig.savefig(handle, format="png", dpi=120))
-    except OSError as err:
-        raise GaitbounceError(f"cannot write figure {path}: {err}") from err
-    finally:
-        plt.close(fig)
 
 
 COMMANDS: list[Command] = [

@@ -58,16 +58,12 @@ def _add_view(parser: argparse.ArgumentParser) -> None:
 def _run_view(args: argparse.Namespace) -> int:
     from gaitbounce.model.gait import resolve_gait
     from gaitbounce.model.soils import get_soil
-    from gaitbounce.viewer.scene import (
-        COMPARE_SPACING_M,
-        GaitScene,
-        _check_speed,
-        export_html,
-        gait_motion,
-        serve_loopback,
-    )
+    from gaitbounce.viewer.html import export_html
+    from gaitbounce.viewer.motion import gait_motion
+    from gaitbounce.viewer.scene import COMPARE_SPACING_M, GaitScene, check_speed
+    from gaitbounce.viewer.server import serve_loopback
 
-    _check_speed(args.speed)
+    check_speed(args.speed)
     robot = load_robot(args)
     soil = get_soil(args.soil)
     agents = None

@@ -25,8 +25,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gaitbounce import files
 from gaitbounce.errors import ConfigError, GaitError
+from gaitbounce.files import write_or_raise
 from gaitbounce.limits import (
     MAX_BATCH_SAMPLES,
     MAX_GENE_ABS_DEG,
@@ -344,7 +344,7 @@ class Gait:
             text = json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
         except (TypeError, ValueError, RecursionError) as err:
             raise GaitError(f"gait metadata is not JSON-serialisable: {err}") from err
-        _atomic_write_text(path, text)
+        write_or_raise(path, text, GaitError)
 
     @classmethod
     def from_dict(cls, data: object, robot: Robot | None = None, where: str = "gait") -> Gait:
@@ -531,13 +531,6 @@ def _check_vias_within_limits(vias_deg: np.ndarray, robot: Robot, where: str) ->
             f"{where}: via {via} {names[joint]} = {int(vias_deg[via, joint])} deg is beyond the "
             f"joint limits [{lower[joint]}, {upper[joint]}] deg"
         )
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    try:
-        files.write_text(path, text)
-    except OSError as err:
-        raise GaitError(f"cannot write {path}: {err}") from err
 
 
 # ------------------------------------------------------------------------------ trajectory

@@ -1,0 +1,235 @@
+"""What the viewer shows of a gait, as plain arrays (pure numpy: testable without meshcat).
+
+A gait is shown as the robot would crawl it on one soil: both arms follow the sampled joint
+trajectory (constant joint speed, sensor rate; see `gaitbounce.model.gait.sample_trajectory`)
+and the whole body pitches by the gait bounce B of Eq. 3/4 computed on that soil by the
+`Evaluator`. The pitch is a rotation about the x axis through the back contact point (0, -l, -r),
+the pivot of Eq. 3, so B > 0 lifts the front: a point at height z_rel and lever y_rel = y + l
+about the pivot goes to z_rel' = y_rel sin B + z_rel cos B. With B = atan((d - s) / (l + y))
+(the "geometric" reading of Eq. 4, d = -r - z the fingertip's depth below the resting ground and
+s its Bekker sinkage, Eq. 1) the pitched fingertip ends exactly s cos B below the ground plane
+z = -r: it rests sunk into the soil, which is what the viewer shows.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from gaitbounce.model.robot import ARM_JOINTS, SIDES
+
+if TYPE_CHECKING:
+    from gaitbounce.collision.cull import CullResult
+    from gaitbounce.model.evaluator import EvaluatorSettings
+    from gaitbounce.model.gait import Gait
+    from gaitbounce.model.robot import Robot
+    from gaitbounce.model.soils import Soil
+
+__all__ = ["GaitMotion", "apply_transform", "base_poses", "gait_motion", "pitch_transform"]
+
+
+def pitch_transform(
+    bounce_rad: np.ndarray, body_radius_m: float, body_length_m: float
+) -> np.ndarray:
+    """Transforms (..., 4, 4) of the pitched body: rotation B about x through (0, -l, -r).
+
+    T = Trans(p) Rx(B) Trans(-p), p = (0, -l, -r), the back contact point of Eq. 3. B > 0 lifts
+    the front (the fingertip's side, y > -l).
+
+    Args:
+        bounce_rad: (...) gait bounce B, rad.
+        body_radius_m: r, m.
+        body_length_m: l, m.
+
+    Returns:
+        (..., 4, 4) transforms from the body frame to the world frame.
+
+    """
+    b = np.asarray(bounce_rad, dtype=float)
+    c, s = np.cos(b), np.sin(b)
+    out = np.zeros((*b.shape, 4, 4))
+    out[..., 0, 0] = 1.0
+    out[..., 1, 1] = c
+    out[..., 1, 2] = -s
+    out[..., 2, 1] = s
+    out[..., 2, 2] = c
+    out[..., 3, 3] = 1.0
+    pivot = np.array([0.0, -body_length_m, -body_radius_m])
+    # translation = p - R p
+    out[..., :3, 3] = pivot - np.einsum("...ij,j->...i", out[..., :3, :3], pivot)
+    return out
+
+
+def base_poses(
+    bounce_rad: np.ndarray,
+    body_radius_m: float,
+    body_length_m: float,
+    offset_m: Sequence[float] = (0.0, 0.0, 0.0),
+) -> np.ndarray:
+    """Free-flyer poses [x, y, z, qx, qy, qz, qw] of the pitched body, (..., 7).
+
+    Args:
+        bounce_rad: (...) gait bounce B, rad.
+        body_radius_m: r, m.
+        body_length_m: l, m.
+        offset_m: (3,) world offset of the whole robot, m (gaits side by side).
+
+    Returns:
+        (..., 7) Pinocchio free-flyer configurations (position m, unit quaternion).
+
+    """
+    b = np.asarray(bounce_rad, dtype=float)
+    transform = pitch_transform(b, body_radius_m, body_length_m)
+    pose = np.zeros((*b.shape, 7))
+    pose[..., :3] = transform[..., :3, 3] + np.asarray(offset_m, dtype=float)
+    pose[..., 3] = np.sin(0.5 * b)
+    pose[..., 6] = np.cos(0.5 * b)
+    return pose
+
+
+def apply_transform(transform: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply (..., 4, 4) transforms to (..., 3) points."""
+    return np.einsum("...ij,...j->...i", transform[..., :3, :3], points) + transform[..., :3, 3]
+
+
+# ------------------------------------------------------------------------- one gait's motion
+@dataclass(frozen=True)
+class GaitMotion:
+    """One gait ready to show: samples, bounce on one soil, world fingertip paths.
+
+    Attributes:
+        gait: the gait as given.
+        soil: the soil the bounce is computed on.
+        time_s: (N,) sample times, s (N valid samples of one cycle).
+        q: (N, 3) left-arm joint angles, rad (as evaluated: after culling and clipping).
+        bounce_rad: (N,) gait bounce B on the soil, rad (Eq. 3, 4).
+        sinkage_m: (N,) fingertip sinkage on the soil, m (Eq. 1).
+        contact: (N,) bool, fingertip in ground contact (alpha).
+        tip_body_m: (N, 3) left fingertip in the body frame, m.
+        tip_world_m: (N, 3) left fingertip in the world frame after the pitch and offset, m.
+        configurations: (N, nq) Pinocchio configurations (free-flyer base pitched by B).
+        offset_m: (3,) world offset of this robot, m.
+        sample_rate_hz: sensor rate of the samples, Hz.
+        cull: the `CullResult` when the gait was culled for display, else None.
+
+    """
+
+    gait: Gait
+    soil: Soil
+    time_s: np.ndarray
+    q: np.ndarray
+    bounce_rad: np.ndarray
+    sinkage_m: np.ndarray
+    contact: np.ndarray
+    tip_body_m: np.ndarray
+    tip_world_m: np.ndarray
+    configurations: np.ndarray
+    offset_m: np.ndarray
+    sample_rate_hz: float
+    cull: CullResult | None = None
+
+    @property
+    def duration_s(self) -> float:
+        """Time of the last sample, s (the animation's length)."""
+        return float(self.time_s[-1])
+
+    @property
+    def tip_world_right_m(self) -> np.ndarray:
+        """(N, 3) right fingertip in the world frame, m: the left one mirrored in x = offset_x."""
+        right = self.tip_world_m.copy()
+        right[:, 0] = 2.0 * self.offset_m[0] - right[:, 0]
+        return right
+
+    def frame_at(self, t_s: float) -> int:
+        """Index of the sample shown at time `t_s` (s), the cycle repeating."""
+        n = len(self.time_s)
+        period = n / self.sample_rate_hz
+        return min(math.floor((t_s % period) * self.sample_rate_hz + 1e-9), n - 1)
+
+
+def gait_motion(
+    robot: Robot,
+    gait: Gait,
+    soil: Soil,
+    *,
+    settings: EvaluatorSettings | None = None,
+    offset_m: Sequence[float] = (0.0, 0.0, 0.0),
+    cull_agents: str | Sequence[str] | None = None,
+) -> GaitMotion:
+    """Evaluate `gait` on `soil` and turn it into what the viewer draws.
+
+    Args:
+        robot: the robot.
+        gait: the gait.
+        soil: the soil the bounce (Eq. 4) is computed on.
+        settings: evaluator settings (joint speed, sample rate, bounce model); default settings.
+        offset_m: (3,) world offset, m.
+        cull_agents: culling agents (`gaitbounce.collision.agents.AGENTS`, "paper", "all")
+            to cull the gait with before it is shown; None shows the gait as given (clipped to
+            the limits).
+
+    Returns:
+        The `GaitMotion`.
+
+    Raises:
+        GaitbounceError: a bad gait, soil, setting or agent name.
+
+    """
+    from gaitbounce.model.evaluator import Evaluator
+
+    cull = culler = None
+    if cull_agents is not None:
+        from gaitbounce.collision.cull import cull_genomes, make_culler
+
+        cull = cull_genomes(robot, gait.genome, cull_agents)  # what to draw
+        culler = make_culler(robot, cull_agents)  # the same culling, inside the Evaluator
+
+    # The Evaluator needs two soils (Eq. 5 compares pairs); one soil twice gives its bounce.
+    evaluation = Evaluator(robot, [soil, soil], settings, cull=culler).evaluate_gait(gait)
+    traj = evaluation.trajectory
+    n = int(traj.lengths[0])
+    p = robot.params
+    bounce_rad = evaluation.bounce[0, 0, :n]
+    offset = np.asarray(offset_m, dtype=float)
+    transform = pitch_transform(bounce_rad, p.body_radius_m, p.body_length_m)
+    tip_body = evaluation.fingertip[0, :n]
+    tip_world = apply_transform(transform, tip_body) + offset
+    base = base_poses(bounce_rad, p.body_radius_m, p.body_length_m, offset)
+    q = traj.q[0, :n]
+    configurations = _configurations(robot, q, base)
+    return GaitMotion(
+        gait=gait,
+        soil=soil,
+        time_s=traj.time_s[:n].copy(),
+        q=q.copy(),
+        bounce_rad=bounce_rad.copy(),
+        sinkage_m=evaluation.sinkage[0, 0, :n].copy(),
+        contact=evaluation.contact[0, :n].copy(),
+        tip_body_m=tip_body.copy(),
+        tip_world_m=tip_world,
+        configurations=configurations,
+        offset_m=offset,
+        sample_rate_hz=float(traj.sample_rate_hz),
+        cull=cull,
+    )
+
+
+def _configurations(robot: Robot, q: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """Pinocchio configurations (N, nq) from left-arm angles (N, 3) rad and base poses (N, 7).
+
+    The batched form of `Robot.full_configuration`: both arms get the same angles (the URDF's
+    mirrored axes make the right arm the mirror image).
+    """
+    import pinocchio as pin
+
+    model = robot.model
+    out = np.tile(pin.neutral(model), (len(q), 1))
+    out[:, :7] = base
+    for side in SIDES:
+        for k, name in enumerate(ARM_JOINTS):
+            out[:, model.joints[model.getJointId(f"{side}_{name}")].idx_q] = q[:, k]
+    return out
