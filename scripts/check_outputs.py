@@ -63,7 +63,7 @@ def run_jobs(out: Path, pythonpath: Path | None = None) -> None:
 
 
 def export_revision(revision: str, folder: Path) -> Path:
-    """`src/` and `urdf/` of a git revision, extracted into `folder`; returns the path to put on PYTHONPATH."""
+    """`src/` and `urdf/` of a git revision, extracted into `folder`; returns its `src` folder."""
     archive = subprocess.run(
         ["git", "-C", str(ROOT), "archive", "--format=tar", revision, "src", "urdf"],
         capture_output=True,

@@ -492,7 +492,9 @@ def test_clearance_is_never_larger_than_the_true_distance(robot):
     clear = exact.exact_checker(robot).clearance(q)
     truth = _true_distances(robot, q)
     assert np.all(clear <= truth + 1e-9), np.max(clear - truth, axis=1)
-    mirror_rows = [len(bound.BODY_PAIRS) + n for n, (i, j) in enumerate(bound.CROSS_PAIRS) if i == j]
+    mirror_rows = [
+        len(bound.BODY_PAIRS) + n for n, (i, j) in enumerate(bound.CROSS_PAIRS) if i == j
+    ]
     apart = truth[mirror_rows] > 1e-3
     np.testing.assert_allclose(clear[mirror_rows][apart], truth[mirror_rows][apart], atol=5e-6)
 
@@ -576,7 +578,9 @@ def _walk(robot, genomes, names):
             else:
                 reason = first_agent(cand)
                 if not reason:
-                    samples, _ = cull.swept_poses(last[None].astype(float), cand[None].astype(float))
+                    samples, _ = cull.swept_poses(
+                        last[None].astype(float), cand[None].astype(float)
+                    )
                     hit = first_agent(samples) if len(samples) else ""
                     reason = hit + cull.SWEPT_SUFFIX if hit else ""
             if reason:

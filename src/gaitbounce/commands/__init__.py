@@ -8,6 +8,7 @@ code. `gaitbounce.cli` collects them in `MODULES` order.
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -15,6 +16,32 @@ if TYPE_CHECKING:
     from gaitbounce.model.robot import Robot
 
 Command = tuple[str, str, Callable[[argparse.ArgumentParser], None], Callable[..., int]]
+
+
+def int_at_least(low: int | None) -> Callable[[str], int]:
+    """An argparse `type` for an integer >= `low` (any integer when `low` is None)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if low is not None and value < low:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+def finite_number(text: str) -> float:
+    """An argparse `type` for a finite decimal number (no nan, no inf)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
 
 
 def add_soils_option(parser: argparse.ArgumentParser) -> None:

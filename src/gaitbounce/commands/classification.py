@@ -15,6 +15,8 @@ from gaitbounce.commands import (
     Command,
     add_soils_option,
     add_urdf_option,
+    finite_number,
+    int_at_least,
     load_robot,
     load_soils_arg,
 )
@@ -36,30 +38,32 @@ def _add_noise_options(parser: argparse.ArgumentParser, sensor: bool = True) -> 
     if sensor:
         parser.add_argument(
             "--noise-deg",
-            type=float,
+            type=finite_number,
             default=DEFAULT_SENSOR_NOISE_DEG,
             help=f"sensor noise sigma on the pitch, deg (default {DEFAULT_SENSOR_NOISE_DEG})",
         )
     parser.add_argument(
         "--soil-var",
-        type=float,
+        type=finite_number,
         default=DEFAULT_SOIL_VARIABILITY,
         help="per-trial soil variability: n, k_c, k_phi scaled by U(1-v, 1+v) "
         f"(default {DEFAULT_SOIL_VARIABILITY})",
     )
     parser.add_argument(
         "--jitter-ms",
-        type=float,
+        type=finite_number,
         default=DEFAULT_TIMING_JITTER_S * 1000,
         help=f"sample-time jitter sigma, ms (default {DEFAULT_TIMING_JITTER_S * 1000:g})",
     )
     parser.add_argument(
         "--trials",
-        type=int,
+        type=int_at_least(None),
         default=DEFAULT_TRIALS,
         help=f"training and test trials per soil, each (default {DEFAULT_TRIALS})",
     )
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument(
+        "--seed", type=int_at_least(None), default=0, help="random seed (default 0)"
+    )
     add_soils_option(parser)
     add_urdf_option(parser)
 
@@ -162,7 +166,7 @@ def _add_study(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--default-noise-deg",
-        type=float,
+        type=finite_number,
         default=DEFAULT_SENSOR_NOISE_DEG,
         help="noise level (one of --noise-levels) at which errors are compared "
         f"(default {DEFAULT_SENSOR_NOISE_DEG})",

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import argparse
 
-from gaitbounce.commands import Command, add_urdf_option, load_robot
+from gaitbounce.commands import (
+    Command,
+    add_urdf_option,
+    finite_number,
+    int_at_least,
+    load_robot,
+)
 
 
 # ------------------------------------------------------------------------------- check
@@ -12,7 +18,7 @@ def _add_check(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("gait", metavar="GAIT", help="gait JSON file or preset (swimming, probe)")
     parser.add_argument(
         "--step-deg",
-        type=float,
+        type=finite_number,
         default=None,
         help="swept-check sampling step, deg (default: 1)",
     )
@@ -74,8 +80,10 @@ def _motion_verdicts(robot, vias, step: float):
 
 # ------------------------------------------------------------------------------- cull-stats
 def _add_stats(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--n", type=int, default=1024, help="random paper-initialised gaits")
-    parser.add_argument("--seed", type=int, default=0, help="random seed")
+    parser.add_argument(
+        "--n", type=int_at_least(None), default=1024, help="random paper-initialised gaits"
+    )
+    parser.add_argument("--seed", type=int_at_least(None), default=0, help="random seed")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--plot", metavar="PNG", default=None, help="also write a bar chart here")
     add_urdf_option(parser)

@@ -4,35 +4,25 @@ from __future__ import annotations
 
 import argparse
 
-from gaitbounce.commands import Command, add_soils_option, add_urdf_option
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
-    return value
+from gaitbounce.commands import Command, add_soils_option, add_urdf_option, int_at_least
 
 
 def _add_budget(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--population", type=_positive_int, default=None, help="individuals per generation (48)"
+        "--population", type=int_at_least(0), default=None, help="individuals per generation (48)"
     )
     parser.add_argument(
-        "--generations", type=_positive_int, default=None, help="generations after the first (60)"
+        "--generations", type=int_at_least(0), default=None, help="generations after the first (60)"
     )
-    parser.add_argument("--seed", type=_positive_int, default=None, help="random seed (0)")
+    parser.add_argument("--seed", type=int_at_least(0), default=None, help="random seed (0)")
     parser.add_argument(
-        "--max-evaluations", type=_positive_int, default=None, help="stop after N evaluations"
-    )
-    parser.add_argument(
-        "--stall", type=_positive_int, default=None, help="stop after N generations without gain"
+        "--max-evaluations", type=int_at_least(0), default=None, help="stop after N evaluations"
     )
     parser.add_argument(
-        "--checkpoint-every", type=_positive_int, default=None, help="checkpoint every K gens (5)"
+        "--stall", type=int_at_least(0), default=None, help="stop after N generations without gain"
+    )
+    parser.add_argument(
+        "--checkpoint-every", type=int_at_least(0), default=None, help="checkpoint every K gens (5)"
     )
     parser.add_argument(
         "--config", metavar="FILE.toml", default=None, help="settings file (see docs/evolution)"

@@ -1,20 +1,10 @@
-"""`gaitbounce sweep`: a grid of evolution runs on Dask distributed (see `gaitbounce.evolution.sweep`)."""
+"""`gaitbounce sweep`: a grid of evolution runs on Dask (see `gaitbounce.evolution.sweep`)."""
 
 from __future__ import annotations
 
 import argparse
 
-from gaitbounce.commands import Command
-
-
-def _workers(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
-    return value
+from gaitbounce.commands import Command, int_at_least
 
 
 def _add_sweep(parser: argparse.ArgumentParser) -> None:
@@ -30,7 +20,7 @@ def _add_sweep(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--workers",
-        type=_workers,
+        type=int_at_least(1),
         metavar="N",
         default=None,
         help="worker processes of the local cluster (default: min(CPUs, runs to do))",

@@ -11,6 +11,7 @@ from gaitbounce.commands import (
     add_soils_option,
     add_urdf_option,
     evaluate_gait_args,
+    finite_number,
     load_robot,
 )
 
@@ -28,7 +29,7 @@ def _add_view(parser: argparse.ArgumentParser) -> None:
     )
     add_urdf_option(parser)
     parser.add_argument(
-        "--speed", type=float, default=1.0, help="playback speed, 1 = real time (default 1)"
+        "--speed", type=finite_number, default=1.0, help="playback speed, 1 = real time (default 1)"
     )
     parser.add_argument("--once", action="store_true", help="play one cycle, then exit")
     parser.add_argument(

@@ -36,7 +36,6 @@ STATE_FILE = "state.json"
 NPZ_PATTERN = re.compile(r"state-\d{6}\.npz")
 
 
-
 def write_checkpoint(
     out: Path, ga: GeneticAlgorithm, history: list[list[str]], timings: list[list[str]]
 ) -> None:

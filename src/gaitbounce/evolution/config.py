@@ -38,7 +38,6 @@ __all__ = [
 CULL_CHOICES = ("exact", "paper", "none")
 
 
-
 # ------------------------------------------------------------------------------ config
 @dataclass(frozen=True)
 class RunConfig:

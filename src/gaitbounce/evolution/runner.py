@@ -81,9 +81,12 @@ OUTPUT_FILES = (
     "best_spectra.png",
     "pareto.png",
 )
+
+
 def _num(value: float) -> str:
     """Shortest round-trip text of a float (deterministic), 'nan' / 'inf' spelled out."""
     return repr(float(value))
+
 
 def package_versions() -> dict[str, str]:
     """Versions of gaitbounce and the packages that shape its numbers."""
@@ -296,8 +299,6 @@ def stale_temp_files(out: Path) -> list[Path]:
             ):
                 found.append(path)
     return sorted(found)
-
-
 
 
 def run_evolution(
@@ -580,4 +581,3 @@ def plot_convergence(history: list[list[str]], header: list[str], path: str | Pa
     fig.suptitle("Population best and mean (band: +-1 std) of each objective per generation")
     fig.tight_layout()
     return save_figure(fig, path)
-

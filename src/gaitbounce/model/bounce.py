@@ -43,6 +43,7 @@ __all__ = [
 BOUNCE_MODELS = ("geometric", "paper")
 """Valid readings of Eq. 4 (see the module docstring)."""
 
+
 def contact(tip_m: np.ndarray, body_radius_m: float) -> np.ndarray:
     """Ground contact alpha: True where the fingertip is below the resting ground z = -r.
 

@@ -1,7 +1,7 @@
 """The model layer: genomes -> objective values (and the intermediate arrays behind them).
 
-One call runs the whole pipeline of docs/design.md on a population at once: decode -> cull (or clip to
-the joint limits) -> constant-speed trajectory at the sensor rate -> kinematics -> contact and
+One call runs the whole pipeline of docs/design.md on a population at once: decode -> cull (or clip
+to the joint limits) -> constant-speed trajectory at the sensor rate -> kinematics -> contact and
 load (Eq. 2) -> Bekker sinkage per soil (Eq. 1) -> bounce (Eq. 3, 4) -> 128-bin spectra ->
 objectives (Eq. 5-8). The per-sample stages run in one compiled loop per gait
 (`gaitbounce.model.kernel`), the spectra as one batched FFT per chunk of gaits; with

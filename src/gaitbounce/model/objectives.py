@@ -1,11 +1,11 @@
 """Objective functions of the paper (Eq. 5-8) and the scalar fitnesses the GA minimises.
 
 All functions are batched over the population (P) and read padded sample arrays with a validity
-mask, as produced by `gaitbounce.model.gait.sample_trajectory`. The paper writes Eq. 6-8 as sums over
-consecutive *via points*; here they are evaluated over consecutive *trajectory samples* at the
+mask, as produced by `gaitbounce.model.gait.sample_trajectory`. The paper writes Eq. 6-8 as sums
+over consecutive *via points*; here they are evaluated over consecutive *trajectory samples* at the
 sensor rate, which follows the actual motion (a via-to-via segment can enter or leave contact
-half-way) and converges as the rate grows. A step k-1 -> k counts as "in contact" when both
-samples are (alpha_k alpha_{k-1} = 1), exactly the paper's product.
+half-way) and converges as the rate grows. A step k-1 -> k counts as "in contact" when both samples
+are (alpha_k alpha_{k-1} = 1), exactly the paper's product.
 
 Objective values (`OBJECTIVE_KEYS`):
 
