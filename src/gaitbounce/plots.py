@@ -93,12 +93,13 @@ def plot_bounce(
 
     """
     i = _needs(evaluation, index, "bounce", "trajectory")
-    traj = evaluation.trajectory
+    traj, bounce = evaluation.trajectory, evaluation.bounce
+    assert traj is not None and bounce is not None  # checked by _needs
     n = int(traj.lengths[i])
     t = traj.time_s[:n]
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
-    for label, b in zip(_labels(evaluation, soils), evaluation.bounce[:, i, :n], strict=True):
+    for label, b in zip(_labels(evaluation, soils), bounce[:, i, :n], strict=True):
         ax.plot(t, np.degrees(b), label=label)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("gait bounce B (deg)")
@@ -130,6 +131,7 @@ def plot_spectra(
 
     """
     i = _needs(evaluation, index, "spectra")
+    assert evaluation.spectra is not None  # checked by _needs
     spectra = evaluation.spectra[:, i, :]
     bins = int(np.clip(bins, 1, spectra.shape[-1]))
     plt = pyplot()
@@ -160,9 +162,11 @@ def plot_tip_path(evaluation: Evaluation, robot: Robot, index: int, path: str | 
 
     """
     i = _needs(evaluation, index, "fingertip", "contact", "trajectory")
-    n = int(evaluation.trajectory.lengths[i])
-    tip = evaluation.fingertip[i, :n] * 1000.0
-    alpha = evaluation.contact[i, :n]
+    traj, fingertip, contact = evaluation.trajectory, evaluation.fingertip, evaluation.contact
+    assert traj is not None and fingertip is not None and contact is not None  # checked by _needs
+    n = int(traj.lengths[i])
+    tip = fingertip[i, :n] * 1000.0
+    alpha = contact[i, :n]
     r = robot.params.body_radius_m * 1000.0
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))

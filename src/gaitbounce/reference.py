@@ -131,7 +131,7 @@ class NaiveEvaluator:
         model, data = self.robot.model, self.data
         qs = self.samples(g)
         tips, alpha = [], []
-        bounce = [[] for _ in self.soils]
+        bounce: list[list[float]] = [[] for _ in self.soils]
         for q in qs:
             full = self.robot.full_configuration(q)
             pin.forwardKinematics(model, data, full)

@@ -137,21 +137,26 @@ class ClearanceBound:
         # "sphere": distance between the centres minus the radii of enclosing spheres (pairs
         # that are far apart on every gait seen: the upper arm and the mirrored or own fingertip);
         # "mirror": a shape and its own mirror image.
-        kinds = []
+        kinds: list[tuple[str, int, int | None]] = []  # (kind, i, j), one per clearance row
+        # "segment" pairs: (a1, d1, a2, d2, i, j), j None for the body; "sphere": (dc, i, j)
+        seg: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int | None]] = []
+        sph: list[tuple[np.ndarray, int, int]] = []
         for i in BODY_PAIRS:
-            kinds.append(("segment", world[i, 0], delta[i], body_a, body_d, i, None))
+            kinds.append(("segment", i, None))
+            seg.append((world[i, 0], delta[i], body_a, body_d, i, None))
         for i, j in CROSS_PAIRS:
             if i == j:
-                kinds.append(("mirror", None, None, None, None, i, j))
+                kinds.append(("mirror", i, j))
             elif {i, j} == {UPPER, TIP}:
-                kinds.append(("sphere", centre[i] - mirror @ centre[j], None, None, None, i, j))
+                kinds.append(("sphere", i, j))
+                sph.append((centre[i] - mirror @ centre[j], i, j))
             else:
                 a2, d2 = mirror @ world[j, 0], mirror @ delta[j]
-                kinds.append(("segment", world[i, 0], delta[i], a2, d2, i, j))
+                kinds.append(("segment", i, j))
+                seg.append((world[i, 0], delta[i], a2, d2, i, j))
         for i, j in SELF_PAIRS:
-            kinds.append(("sphere", centre[i] - centre[j], None, None, None, i, j))
-        seg = [k for k in kinds if k[0] == "segment"]
-        sph = [k for k in kinds if k[0] == "sphere"]
+            kinds.append(("sphere", i, j))
+            sph.append((centre[i] - centre[j], i, j))
         self.n_pairs = len(kinds)
         self._pair_rows = {
             kind: np.array([n for n, k in enumerate(kinds) if k[0] == kind], dtype=int)
@@ -160,11 +165,11 @@ class ClearanceBound:
         # Dot products over xyz: left * right, xyz-major blocks so each is a slice of the product
         left, right = [], []
         for pairs in (
-            [(d1, d2) for _, _, d1, _, d2, _, _ in seg],  # b = d1 . d2
-            [(d1, a1 - a2) for _, a1, d1, a2, _, _, _ in seg],  # c = d1 . r
-            [(d2, a1 - a2) for _, a1, _, a2, d2, _, _ in seg],  # f = d2 . r
-            [(a1 - a2, a1 - a2) for _, a1, _, a2, _, _, _ in seg],  # |r|^2
-            [(dc, dc) for _, dc, _, _, _, _, _ in sph],  # |centre difference|^2
+            [(d1, d2) for _, d1, _, d2, _, _ in seg],  # b = d1 . d2
+            [(d1, a1 - a2) for a1, d1, a2, _, _, _ in seg],  # c = d1 . r
+            [(d2, a1 - a2) for a1, _, a2, d2, _, _ in seg],  # f = d2 . r
+            [(a1 - a2, a1 - a2) for a1, _, a2, _, _, _ in seg],  # |r|^2
+            [(dc, dc) for dc, _, _ in sph],  # |centre difference|^2
         ):
             left += [u for u, _ in pairs]
             right += [v for _, v in pairs]
@@ -177,7 +182,7 @@ class ClearanceBound:
         length = np.array([2.0 * s.half_length for s in shapes])
         capsule = np.array([isinstance(s.geometry, coal.Capsule) for s in shapes])
         # Extents: the mirror pairs along x, the body pairs along y (centre and axis component)
-        ext = [(0, k[5]) for k in kinds if k[0] == "mirror"] + [(1, i) for i in BODY_PAIRS]
+        ext = [(0, k[1]) for k in kinds if k[0] == "mirror"] + [(1, i) for i in BODY_PAIRS]
         ext_c = np.array([centre[i][axis] for axis, i in ext]).reshape(-1, 27)
         ext_d = np.array([delta[i][axis] for axis, i in ext]).reshape(-1, 27)
         # Distances from joint axes (`reach`): the components of a point in joint k's frame
@@ -197,8 +202,8 @@ class ClearanceBound:
         self._linear = scipy.sparse.csr_array(linear)
         self._n_dots = n_dots
         self._n_seg = len(seg)
-        first = np.array([k[5] for k in seg], dtype=int)
-        second = [k[6] for k in seg]
+        first = np.array([k[4] for k in seg], dtype=int)
+        second = [k[5] for k in seg]
         self._seg_a = (length[first] ** 2)[:, None]
         self._seg_e = (
             np.array([self.body_length if j is None else length[j] for j in second])[:, None] ** 2
@@ -208,7 +213,7 @@ class ClearanceBound:
         )[:, None]
         # enclosing spheres about the centres: capsule h + rho, cylinder sqrt(h^2 + rho^2)
         sphere = np.where(capsule, 0.5 * length + radius, np.hypot(0.5 * length, radius))
-        self._sphere_radius = np.array([sphere[k[5]] + sphere[k[6]] for k in sph])[:, None]
+        self._sphere_radius = np.array([sphere[k[1]] + sphere[k[2]] for k in sph])[:, None]
         ext_shapes = np.array([i for _, i in ext], dtype=int)
         self._ext_length = np.where(capsule[ext_shapes], np.inf, length[ext_shapes])[:, None]
         self._ext_radius = radius[ext_shapes][:, None]
@@ -221,9 +226,9 @@ class ClearanceBound:
         placement, a = self._placements[k], self._axes[k]
         outer, rot = np.outer(a, a), placement.rotation
         out = np.zeros_like(coef)
-        src = [slice(None)] * 4
+        src: list[slice | int] = [slice(None)] * 4
         for f, w in enumerate((rot @ outer, rot @ (np.eye(3) - outer), rot @ skew(a))):
-            dst = [slice(None)] * 4
+            dst: list[slice | int] = [slice(None)] * 4
             src[1 + k] = 0
             dst[1 + k] = f
             out[tuple(dst)] += np.einsum("ij,j...->i...", w, coef[tuple(src)])

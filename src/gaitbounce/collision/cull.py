@@ -150,6 +150,7 @@ def _swept_first_flags(
         if len(todo) == 0:
             break
         if name == "exact" and checker is not None:
+            assert start_clear is not None and end_clear is not None  # given with the checker
             hit = checker.swept_collides(
                 start_deg[todo], end_deg[todo], start_clear[:, todo], end_clear[:, todo], step_deg
             )
@@ -304,6 +305,7 @@ def cull_genomes(
             start_pose[fresh] = last[owner]
             start_state = end_state = None
             if checker is not None:
+                assert state is not None and entry_state is not None  # made with the checker
                 start_state = entry_state[:, prev]
                 start_state[:, fresh] = state[:, owner]
                 end_state = entry_state[:, need]
@@ -323,6 +325,7 @@ def cull_genomes(
         keep_rows = gait_rows[has_kept]
         last[active[keep_rows]] = poses[last_kept[has_kept]]
         if state is not None:
+            assert entry_state is not None  # both exist exactly when checker does
             state[:, active[keep_rows]] = entry_state[:, last_kept[has_kept]]
         cut = stop[fail_rows]
         genomes_cut = active[fail_rows]
@@ -364,7 +367,7 @@ def via_poses(genomes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     g = validate_genomes(genomes)
     deltas = g[:, 3:].reshape(len(g), N_VIAS, 3)
     poses = np.concatenate([g[:, None, :3], g[:, None, :3] + np.cumsum(deltas, axis=1)], axis=1)
-    return poses, deltas.any(axis=-1)
+    return poses, np.asarray(deltas.any(axis=-1))
 
 
 def cull_statistics(

@@ -491,7 +491,7 @@ class ExactChecker:
             return hit
         start = time.process_time()
         checks = 0
-        pairs = [("body", i, None) for i in BODY_PAIRS]
+        pairs: list[tuple[str, int, int | None]] = [("body", i, None) for i in BODY_PAIRS]
         pairs += [("cross", i, j) for i, j in CROSS_PAIRS]
         pairs += [("self", i, j) for i, j in SELF_PAIRS]
         mirror = np.diag(MIRROR)
@@ -504,7 +504,7 @@ class ExactChecker:
                     kind, i, j = pairs[c]
                     result = coal.CollisionResult()
                     checks += 1
-                    if kind == "body":
+                    if j is None:  # kind == "body": the only pairs without a second shape
                         fn, tf1, tf2 = self._body_fn[i], tfs[i, False], self.body_transform
                     else:
                         fn, tf1, tf2 = self._pair_fn[(i, j)], tfs[i, False], tfs[j, kind == "cross"]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gaitbounce.commands import (
     Command,
@@ -27,6 +28,9 @@ from gaitbounce.sensing.noise import (
     DEFAULT_SOIL_VARIABILITY,
     DEFAULT_TIMING_JITTER_S,
 )
+
+if TYPE_CHECKING:
+    from gaitbounce.model.gait import Gait
 
 DEFAULT_TRIALS = 100
 DEFAULT_STUDY_NOISE_DEG = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
@@ -184,13 +188,13 @@ def _parse_levels(text: str) -> list[float]:
     return sorted(levels)
 
 
-def _study_gaits(args: argparse.Namespace, robot) -> list[tuple[str, object]]:
+def _study_gaits(args: argparse.Namespace, robot) -> list[tuple[str, Gait]]:
     from gaitbounce.model.gait import resolve_gait
 
     items = [p.strip() for p in args.presets.split(",") if p.strip()] + list(args.gaits)
     if not items:
         raise ConfigError("no gaits to study: give --gaits or --presets")
-    labelled: list[tuple[str, object]] = []
+    labelled: list[tuple[str, Gait]] = []
     for item in items:
         gait = resolve_gait(item, robot)
         gait.check_limits(robot)

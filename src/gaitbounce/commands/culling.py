@@ -56,8 +56,8 @@ def _run_check(args: argparse.Namespace) -> int:
             f"culling with {label} agents ({'poses + swept' if label == 'exact' else 'poses'}): "
             f"{int(res.culled.sum())} of {defined} defined vias culled"
         )
-        for k in np.flatnonzero(res.culled[0]):
-            print(f"  via {k + 1}: {res.culled_by[0, k]}")
+        for index in np.flatnonzero(res.culled[0]):
+            print(f"  via {index + 1}: {res.culled_by[0, index]}")
         if kept and res.culled.any():
             print(f"  culled genome: {res.genomes[0].tolist()}")
     if verdicts["exact"][0]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+from typing import TYPE_CHECKING
 
 from gaitbounce.commands import (
     Command,
@@ -14,6 +15,9 @@ from gaitbounce.commands import (
     finite_number,
     load_robot,
 )
+
+if TYPE_CHECKING:
+    from gaitbounce.viewer.motion import GaitMotion
 
 DEFAULT_VIEW_SOIL = "north_gower_clayey_loam"
 """Soil shown by default: the stiffest of the six defaults, so the lift (Fig. 2/3) is largest."""
@@ -126,7 +130,7 @@ def _restore(handlers: dict) -> None:
         signal.signal(sig, handler)
 
 
-def _describe(motion: object) -> None:
+def _describe(motion: GaitMotion) -> None:
     import numpy as np
 
     m = motion

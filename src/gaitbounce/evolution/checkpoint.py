@@ -45,7 +45,8 @@ def write_checkpoint(
     ck.mkdir(parents=True, exist_ok=True)
     name = f"state-{ga.generation:06d}.npz"
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    # numpy's stub lets mypy match **arrays to the allow_pickle: bool keyword; all are arrays
+    np.savez(buf, **arrays)  # type: ignore[arg-type]
     payload = buf.getvalue()
     files.write_bytes(ck / name, payload)
     doc = {

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +35,9 @@ from gaitbounce.evolution.operators import (
 )
 from gaitbounce.model.gait import DELTA_RANGE_DEG, GENOME_LENGTH, validate_genomes
 from gaitbounce.settings import from_mapping as table_to_settings
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "GASettings",
@@ -198,7 +201,7 @@ class GeneticAlgorithm:
         """True in the NSGA-II (multi-objective) mode."""
         return self.n_objectives > 1
 
-    def _fitness_2d(self, fitness: object, count: int) -> np.ndarray:
+    def _fitness_2d(self, fitness: ArrayLike, count: int) -> np.ndarray:
         f = np.asarray(fitness, dtype=float)
         if f.ndim == 1 and self.n_objectives == 1:
             f = f[:, None]
@@ -287,7 +290,7 @@ class GeneticAlgorithm:
 
     def tell(
         self,
-        fitness: object,
+        fitness: ArrayLike,
         genomes: np.ndarray | None = None,
         info: Mapping[str, np.ndarray] | None = None,
     ) -> None:

@@ -161,6 +161,7 @@ def _compare(out: Path, base: RunConfig, gaits: dict[str, Gait], figures: bool) 
     names = tuple(s.name for s in soils)
     genomes = np.stack([gaits[label].genome for label, _, _ in GAIT_KINDS])
     evaluation = setup.evaluator.evaluate(genomes, keep_intermediates=True)
+    assert evaluation.spectra is not None  # kept by keep_intermediates=True
     spectra = np.transpose(evaluation.spectra, (1, 0, 2))  # (3, T, 128)
     rows: dict[str, dict[str, Any]] = {}
     for k, (label, _, _) in enumerate(GAIT_KINDS):

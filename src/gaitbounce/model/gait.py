@@ -37,6 +37,8 @@ from gaitbounce.limits import (
 from gaitbounce.model.kernel import sample_count
 
 if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
     from gaitbounce.model.robot import Robot
 
 __all__ = [
@@ -142,7 +144,7 @@ def decode_genomes(genomes: object) -> np.ndarray:
     return np.radians(np.cumsum(g, axis=1, dtype=np.int64).astype(float))
 
 
-def encode_vias(vias_deg: object) -> np.ndarray:
+def encode_vias(vias_deg: ArrayLike) -> np.ndarray:
     """Encode absolute via angles (integer degrees) as genomes: the inverse of `decode_genomes`.
 
     Args:
@@ -465,10 +467,14 @@ def _refuse_constant(name: str) -> float:
     raise ValueError(f"{name} is not a valid JSON number")
 
 
-def _line(a: tuple[float, ...], b: tuple[float, ...], n: int) -> list[tuple[float, ...]]:
+def _line(
+    a: tuple[float, float, float], b: tuple[float, float, float], n: int
+) -> list[tuple[float, float, float]]:
     """N points from a (excluded) to b (included) on a straight line."""
+    (ax, ay, az), (bx, by, bz) = a, b
     return [
-        tuple(ai + (bi - ai) * k / n for ai, bi in zip(a, b, strict=True)) for k in range(1, n + 1)
+        (ax + (bx - ax) * k / n, ay + (by - ay) * k / n, az + (bz - az) * k / n)
+        for k in range(1, n + 1)
     ]
 
 

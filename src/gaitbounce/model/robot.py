@@ -15,6 +15,7 @@ no per-sample Python loop. The URDF's checks and Pinocchio's model building live
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import astuple, dataclass
 from functools import cache
 from importlib import resources
@@ -624,12 +625,18 @@ def _check_params_finite(params: RobotParams, source: str) -> None:
         raise RobotModelError(f"{source}: the model gives non-finite parameters: {params}")
 
 
-def _cylinder(collision: pin.GeometryModel, link: str, source: str) -> tuple[float, float, object]:
+def _cylinder(collision: pin.GeometryModel, link: str, source: str) -> tuple[float, float, pin.SE3]:
     """(radius, length, placement) of the first cylinder collision geometry of `link`."""
     for obj in collision.geometryObjects:
         if obj.name.startswith(f"{link}_") and hasattr(obj.geometry, "halfLength"):
             return obj.geometry.radius, 2.0 * obj.geometry.halfLength, obj.placement
     raise RobotModelError(f"{source}: link {link!r} has no cylinder collision geometry")
+
+
+def _xyz(values: Iterable[float]) -> tuple[float, float, float]:
+    """The three floats of a 3-vector (a position, or one value per joint of ARM_JOINTS)."""
+    x, y, z = (float(v) for v in values)
+    return x, y, z
 
 
 def _derive_params(model: pin.Model, collision: pin.GeometryModel, source: str) -> RobotParams:
@@ -655,9 +662,9 @@ def _derive_params(model: pin.Model, collision: pin.GeometryModel, source: str) 
     upper_len = float(np.linalg.norm(chain.placement_translation[2]))
     fore_len = float(np.linalg.norm(chain.tip_frame))
     shoulder = chain.root_rotation @ chain.placement_translation[0] + chain.root_translation
-    lower = tuple(float(model.lowerPositionLimit[model.joints[j].idx_q]) for j in ids)
-    upper = tuple(float(model.upperPositionLimit[model.joints[j].idx_q]) for j in ids)
-    velocity = tuple(float(model.velocityLimit[model.joints[j].idx_v]) for j in ids)
+    lower = _xyz(model.lowerPositionLimit[model.joints[j].idx_q] for j in ids)
+    upper = _xyz(model.upperPositionLimit[model.joints[j].idx_q] for j in ids)
+    velocity = _xyz(model.velocityLimit[model.joints[j].idx_v] for j in ids)
     _, _, arm_moment = chain.points(np.zeros((1, 3)))
     neutral_com = chain.com_from_arm(arm_moment)[0]
     return RobotParams(
@@ -672,12 +679,12 @@ def _derive_params(model: pin.Model, collision: pin.GeometryModel, source: str) 
         forearm_length_m=fore_len,
         upper_arm_radius_m=float(upper_radius),
         forearm_radius_m=float(fore_radius),
-        shoulder_position_m=tuple(float(v) for v in shoulder),
+        shoulder_position_m=_xyz(shoulder),
         joint_lower_rad=lower,
         joint_upper_rad=upper,
         joint_velocity_limit_rad_s=velocity,
         gravity_m_s2=float(np.linalg.norm(model.gravity.linear)),
-        neutral_com_m=tuple(float(v) for v in neutral_com),
+        neutral_com_m=_xyz(neutral_com),
     )
 
 

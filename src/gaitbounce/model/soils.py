@@ -61,7 +61,7 @@ from dataclasses import dataclass
 from decimal import Decimal
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, SupportsFloat, cast
 
 import numpy as np
 
@@ -303,13 +303,15 @@ def _soil_from_record(record: dict[str, object], where: str) -> tuple[str, Soil]
             f"{where}: key must be lowercase letters, digits and '_', starting with a letter; "
             f"got {key!r}"
         )
+    quoted: dict[str, float] = {}
     for field in _BEKKER_FIELDS:
         value = record.get(field, 0.0)
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise SoilError(f"{where}: {field} must be a number, got {value!r}")
         if not _is_finite(value):
             raise SoilError(f"{where}: {field} must be finite, got {_describe(value)}")
-    quoted = {field: record[field] for field in _BEKKER_FIELDS if field in record}
+        if field in record:
+            quoted[field] = value
     si = dict(_RIGID_PLACEHOLDER) if rigid else {}
     if "n" in quoted:
         si["n"] = float(quoted["n"])
@@ -321,9 +323,9 @@ def _soil_from_record(record: dict[str, object], where: str) -> tuple[str, Soil]
         si["cohesion_pa"] = _times_1000(quoted["cohesion_kPa"])
     si["friction_angle_rad"] = math.radians(quoted.get("friction_angle_deg", 0.0))
     try:
-        soil = Soil(
-            name=record["name"],
-            source=record.get("source", ""),
+        soil = Soil(  # Soil.__post_init__ checks that name and source are strings
+            name=cast(str, record["name"]),
+            source=cast(str, record.get("source", "")),
             rigid=rigid,
             **si,
         )
@@ -332,7 +334,7 @@ def _soil_from_record(record: dict[str, object], where: str) -> tuple[str, Soil]
     return key, soil
 
 
-def _is_finite(value: float) -> bool:
+def _is_finite(value: SupportsFloat) -> bool:
     """True for a finite number that converts to float (a 400-digit integer does not)."""
     try:
         return math.isfinite(float(value))
@@ -340,7 +342,7 @@ def _is_finite(value: float) -> bool:
         return False
 
 
-def _describe(value: float) -> str:
+def _describe(value: SupportsFloat) -> str:
     """A short text for a non-finite or too large number (a huge integer has no float)."""
     try:
         return f"{float(value):g}"
@@ -584,7 +586,8 @@ def eq1_coefficients(
 
 
 def _positive_scalar(value: object, field: str, unit: str) -> float:
-    if np.ndim(value) != 0 or isinstance(value, bool | str):
+    # np.ndim takes any object at run time (it falls back to np.asarray); its stub wants ArrayLike
+    if np.ndim(value) != 0 or isinstance(value, bool | str):  # type: ignore[arg-type]
         raise GaitbounceError(f"{field} must be a single number in {unit}, got {value!r}")
     try:
         number = float(value)  # type: ignore[arg-type]

@@ -17,6 +17,7 @@ import math
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import NoReturn
 from xml.parsers import expat
 
 import numpy as np
@@ -189,7 +190,7 @@ def _safe_xml_root(text: str, source: str) -> ET.Element:
     standard library.
     """
 
-    def refuse(*_args: object) -> None:
+    def refuse(*_args: object) -> NoReturn:
         raise _RefusedXML
 
     scanner = expat.ParserCreate()
@@ -232,15 +233,16 @@ def _check_urdf_structure(text: str, source: str) -> ET.Element:
                 f"{source}: joint {name!r} has type {joint.get('type')!r}; "
                 f"URDF joint types are {list(_JOINT_TYPES)}"
             )
-        ends = []
+        ends: list[str] = []
         for tag in ("parent", "child"):
             found = joint.findall(tag)
-            if len(found) != 1 or found[0].get("link") not in links:
+            end = found[0].get("link") if len(found) == 1 else None
+            if end is None or end not in links:
                 raise RobotModelError(
                     f"{source}: joint {name!r} needs exactly one <{tag} link=...> naming a "
                     f"defined link"
                 )
-            ends.append(found[0].get("link"))
+            ends.append(end)
         parent, child = ends
         if child in parent_of:
             raise RobotModelError(f"{source}: link {child!r} is the child of two joints")
@@ -382,9 +384,10 @@ def _number(text: str, where: str) -> float:
 
 
 def _finite_attr(element: ET.Element | None, key: str, where: str) -> float:
-    if element is None or element.get(key) is None:
+    value = None if element is None else element.get(key)
+    if value is None:
         raise RobotModelError(f"{where}: missing attribute {key!r}")
-    return _number(element.get(key).strip(), f"{where} {key}")
+    return _number(value.strip(), f"{where} {key}")
 
 
 def _check_meshes(

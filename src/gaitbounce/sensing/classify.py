@@ -125,6 +125,7 @@ class TerrainClassifier:
     def predict(self, x: np.ndarray) -> np.ndarray:
         """Nearest-centroid terrain of each (N, K) spectrum, (N,) int."""
         z = self.transform(x)
+        assert self.centroids is not None  # fit sets it with method, which transform checked
         d2 = np.sum((z[:, None, :] - self.centroids[None, :, :]) ** 2, axis=-1)
         return np.argmin(d2, axis=1)
 
@@ -190,6 +191,7 @@ def classify_trials(train: NoisyTrials, test: NoisyTrials, gait: int = 0) -> Cla
     x_train, y_train = train.features(gait)
     x_test, y_test = test.features(gait)
     classifier = TerrainClassifier().fit(x_train, y_train)
+    assert classifier.method is not None  # set by fit
     predicted = classifier.predict(x_test)
     n_soils = len(test.soil_names)
     confusion = confusion_matrix(y_test, predicted, n_soils)

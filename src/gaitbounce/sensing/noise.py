@@ -319,8 +319,9 @@ def simulate_trials(
             f"evaluation holds {len(evaluation.genomes)} gaits but {len(validate_genomes(genomes))}"
             " genomes were given; pass the evaluation of these genomes"
         )
-    traj = evaluation.trajectory
-    tip, load, mask, lengths = evaluation.fingertip, evaluation.load, traj.mask, traj.lengths
+    traj, tip, load = evaluation.trajectory, evaluation.fingertip, evaluation.load
+    assert traj is not None and tip is not None  # kept (keep_intermediates=True) or checked above
+    mask, lengths = traj.mask, traj.lengths
     n_pop, n_samples = mask.shape
     soils = evaluator.soils
     n_soils = len(soils)
@@ -332,7 +333,9 @@ def simulate_trials(
         sinkage, _ = sinkage_table(load, p.tip_width_m, p.tip_diameter_m, trial_soils)
         sinkage = sinkage.reshape(trials, n_soils, n_pop, n_samples)
     else:
-        sinkage = np.broadcast_to(evaluation.sinkage, (trials, n_soils, n_pop, n_samples))
+        sinkage = np.broadcast_to(  # np.asarray gives the kept array itself, typed as an array
+            np.asarray(evaluation.sinkage), (trials, n_soils, n_pop, n_samples)
+        )
     model = evaluator.settings.bounce_model
     ideal = bounce(tip, sinkage, p.body_radius_m, p.body_length_m, p.tip_diameter_m, model)
     ideal = np.where(mask, ideal, 0.0)  # (R, T, P, S)

@@ -78,7 +78,7 @@ def run_study(
     fisher = robust_discriminability(
         evaluator, genomes, noises[at], ROBUST_TRIALS, seed, evaluation
     )
-    rows = []
+    rows: list[dict[str, Any]] = []  # one JSON record per gait
     for index, (label, gait) in enumerate(gaits):
         accuracy = {
             name: [

@@ -23,6 +23,8 @@ import numpy as np
 from gaitbounce.model.robot import ARM_JOINTS, SIDES
 
 if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
     from gaitbounce.collision.cull import CullResult
     from gaitbounce.model.evaluator import EvaluatorSettings
     from gaitbounce.model.gait import Gait
@@ -65,10 +67,10 @@ def pitch_transform(
 
 
 def base_poses(
-    bounce_rad: np.ndarray,
+    bounce_rad: ArrayLike,
     body_radius_m: float,
     body_length_m: float,
-    offset_m: Sequence[float] = (0.0, 0.0, 0.0),
+    offset_m: ArrayLike = (0.0, 0.0, 0.0),
 ) -> np.ndarray:
     """Free-flyer poses [x, y, z, qx, qy, qz, qw] of the pitched body, (..., 7).
 
@@ -190,13 +192,17 @@ def gait_motion(
 
     # The Evaluator needs two soils (Eq. 5 compares pairs); one soil twice gives its bounce.
     evaluation = Evaluator(robot, [soil, soil], settings, cull=culler).evaluate_gait(gait)
-    traj = evaluation.trajectory
+    traj, bounce, fingertip = evaluation.trajectory, evaluation.bounce, evaluation.fingertip
+    sinkage, contact = evaluation.sinkage, evaluation.contact
+    # evaluate_gait keeps the intermediates
+    assert traj is not None and bounce is not None and fingertip is not None
+    assert sinkage is not None and contact is not None
     n = int(traj.lengths[0])
     p = robot.params
-    bounce_rad = evaluation.bounce[0, 0, :n]
+    bounce_rad = bounce[0, 0, :n]
     offset = np.asarray(offset_m, dtype=float)
     transform = pitch_transform(bounce_rad, p.body_radius_m, p.body_length_m)
-    tip_body = evaluation.fingertip[0, :n]
+    tip_body = fingertip[0, :n]
     tip_world = apply_transform(transform, tip_body) + offset
     base = base_poses(bounce_rad, p.body_radius_m, p.body_length_m, offset)
     q = traj.q[0, :n]
@@ -207,8 +213,8 @@ def gait_motion(
         time_s=traj.time_s[:n].copy(),
         q=q.copy(),
         bounce_rad=bounce_rad.copy(),
-        sinkage_m=evaluation.sinkage[0, 0, :n].copy(),
-        contact=evaluation.contact[0, :n].copy(),
+        sinkage_m=sinkage[0, 0, :n].copy(),
+        contact=contact[0, :n].copy(),
         tip_body_m=tip_body.copy(),
         tip_world_m=tip_world,
         configurations=configurations,

@@ -28,6 +28,7 @@ from gaitbounce.viewer.motion import GaitMotion, base_poses
 
 if TYPE_CHECKING:
     import meshcat
+    from numpy.typing import ArrayLike
 
     from gaitbounce.collision.cull import CullResult
     from gaitbounce.model.gait import Gait
@@ -100,7 +101,7 @@ def _node_name(index: int, gait: Gait) -> str:
     return f"{ROOT}/{index}_{safe}"
 
 
-def _translation(point: Sequence[float], scale: float = 1.0) -> np.ndarray:
+def _translation(point: ArrayLike, scale: float = 1.0) -> np.ndarray:
     matrix = np.eye(4)
     matrix[:3, :3] *= scale
     matrix[:3, 3] = point
@@ -147,7 +148,7 @@ class GaitScene:
             self._draw_paths(node, motion)
             self._markers.append(self._draw_markers(node))
             if motion.cull is not None:
-                self._draw_culled(node, motion)
+                self._draw_culled(node, motion, motion.cull)
         self.set_camera(view)
         self.show(0.0)
 
@@ -203,11 +204,11 @@ class GaitScene:
             paths.append(path)
         return paths
 
-    def _draw_culled(self, node: str, motion: GaitMotion) -> None:
+    def _draw_culled(self, node: str, motion: GaitMotion, cull: CullResult) -> None:
         import pinocchio as pin
         from pinocchio.visualize import MeshcatVisualizer
 
-        for via, pose_deg, links in culled_poses(self.robot, motion.cull):
+        for via, pose_deg, links in culled_poses(self.robot, cull):
             ghost = MeshcatVisualizer(
                 self.robot.model, self.robot.collision_model, self.robot.visual_model
             )

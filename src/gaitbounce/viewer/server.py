@@ -13,12 +13,13 @@ import selectors
 import subprocess
 import sys
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from gaitbounce.errors import ViewerError
 
 if TYPE_CHECKING:
     import meshcat
+    from tornado.httpserver import HTTPServer
 
 __all__ = ["ViewerServer", "serve_loopback"]
 
@@ -53,7 +54,7 @@ def serve_forever() -> None:
         threading.Thread(target=_exit_with_parent, daemon=True).start()
 
     class LoopbackApplication(tornado.web.Application):
-        def listen(self, port: int, address: str = "", **kwargs: object) -> object:
+        def listen(self, port: int, address: str | None = "", **kwargs: Any) -> HTTPServer:
             return super().listen(port, address="127.0.0.1", **kwargs)
 
     class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
@@ -152,6 +153,7 @@ def serve_loopback(timeout_s: float = _SERVER_START_TIMEOUT_S) -> ViewerServer:
     urls: dict[str, str] = {}
     try:
         # Read the raw pipe (a buffered readline could hold the second line back from select).
+        assert process.stdout is not None  # stdout=subprocess.PIPE above
         fd = process.stdout.fileno()
         pending = b""
         with selectors.DefaultSelector() as selector:
