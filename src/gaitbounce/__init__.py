@@ -29,6 +29,7 @@ _LAZY = {
     "GeneticAlgorithm": "gaitbounce.evolution.ga",
     "Termination": "gaitbounce.evolution.ga",
     "EVOLVE_OBJECTIVES": "gaitbounce.evolution.registry",
+    "EvolveObjective": "gaitbounce.evolution.registry",
     "RunConfig": "gaitbounce.evolution.config",
     "register_objective": "gaitbounce.evolution.registry",
     "resolve_config": "gaitbounce.evolution.config",
