@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import itertools
 import math
 import tomllib
@@ -24,6 +23,7 @@ from gaitbounce.model.soils import (
     load_soils,
     resolve_soils,
     sinkage_table,
+    soils_for,
 )
 
 # Representative of the shipped robot: fingertip width b, diameter D, per-tip load W.
@@ -193,15 +193,45 @@ def test_default_soils_are_six_ordered_by_decreasing_sinkage_from_snow_to_loam()
     assert "loam" in soils[-1].name.lower()
 
 
-@pytest.mark.skipif(
-    importlib.util.find_spec("gaitbounce.model.robot") is None, reason="robot.py not written yet"
-)
 def test_default_soils_without_arguments_use_the_robot_fingertip():
     from gaitbounce.model.robot import Robot
 
     p = Robot.default().params
     expected = default_soils(p.total_mass_kg * 9.81 / 4, p.tip_width_m, p.tip_diameter_m)
     assert default_soils() == expected
+
+
+def test_a_heavier_custom_robot_orders_the_default_soils_by_its_own_load(urdf_maker, tmp_path):
+    # Grenville loam (n = 1.01) and Sandy loam LLL 15% (n = 0.7) swap places between about 50
+    # and 100 N per fingertip: a 30 kg body puts ~76 N on each tip.
+    from gaitbounce.model.robot import Robot
+
+    dims = dict(urdf_maker.DIMENSIONS, body_mass=30.0)
+    path = write(tmp_path, urdf_maker.urdf_text(dims), "heavy.urdf")
+    heavy = Robot.from_urdf(path)
+    p = heavy.params
+    assert p.weight_n / 4 > 70.0
+    ordered = soils_for(heavy)
+    assert ordered == default_soils(p.weight_n / 4, p.tip_width_m, p.tip_diameter_m)
+    shipped = soils_for(Robot.default())
+    assert shipped == default_soils()
+    assert [s.name for s in ordered] != [s.name for s in shipped]
+    assert {s.name for s in ordered} == {s.name for s in shipped}
+    sinkage = [float(bekker_sinkage(p.weight_n / 4, B_M, D_M, soil)) for soil in ordered]
+    assert sinkage == sorted(sinkage, reverse=True)
+
+
+def test_the_evaluate_command_lists_the_soils_of_the_given_robot(urdf_maker, tmp_path, capsys):
+    # Every command resolves its soils with `soils_for`: `evaluate --urdf` lists the heavy order.
+    from gaitbounce.cli import main
+    from gaitbounce.model.robot import Robot
+
+    path = write(
+        tmp_path, urdf_maker.urdf_text(dict(urdf_maker.DIMENSIONS, body_mass=30.0)), "h.urdf"
+    )
+    assert main(["evaluate", "swimming", "--urdf", str(path)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("soils: "))
+    assert line == "soils: " + ", ".join(s.name for s in soils_for(Robot.from_urdf(path)))
 
 
 def test_default_soils_reject_a_zero_load():
