@@ -170,3 +170,27 @@ def test_every_wing_is_a_package_with_a_docstring():
     for wing in WINGS:
         init = PACKAGE / wing / "__init__.py"
         assert ast.get_docstring(ast.parse(init.read_text(encoding="utf-8"))), wing
+
+
+def test_every_public_name_of_the_package_resolves():
+    import gaitbounce as gb
+
+    names = {
+        "Evaluator",
+        "Robot",
+        "Gait",
+        "GeneticAlgorithm",
+        "RunConfig",
+        "run_evolution",
+        "reproduce",
+        "classify_gait",
+        "export_html",
+        "gait_motion",
+        "collides_exact",
+        "make_culler",
+    }
+    assert names <= set(gb.__all__)
+    for name in gb.__all__:
+        assert getattr(gb, name) is not None, name
+    with pytest.raises(AttributeError, match="no attribute"):
+        gb.not_a_name  # noqa: B018
