@@ -337,7 +337,7 @@ _setting_values = st.one_of(
     st.booleans(),
     st.none(),
     st.text(max_size=10),
-    st.sampled_from(("geometric", "paper", "GEOMETRIC")),
+    st.sampled_from(("geometric", "paper", "GEOMETRIC", "closed", "open", "Closed")),
     st.lists(st.integers(), max_size=2),
 )
 settings_mappings = st.one_of(
@@ -354,7 +354,7 @@ def check_settings(values: object) -> str:
     except Exception as err:
         expect_package_error(err)
         return "error"
-    numbers = [getattr(settings, name) for name in _KNOWN if name != "bounce_model"]
+    numbers = [getattr(settings, name) for name in _KNOWN if name not in ("bounce_model", "cycle")]
     assert all(isinstance(v, float) for v in numbers)
     assert_finite(numbers, "settings")
     return "settings"

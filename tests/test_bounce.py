@@ -13,7 +13,6 @@ from gaitbounce.model.soils import default_soils, get_soil
 
 R = 0.0375  # body radius r, m
 L = 0.2032  # body length l, m
-D = 0.025  # fingertip diameter, m
 
 
 def test_contact_is_strictly_below_the_resting_ground():
@@ -39,18 +38,33 @@ def test_noncompliant_bounce_is_zero_above_the_ground():
 def test_geometric_bounce_subtracts_the_sinkage_from_the_depth():
     tip = np.array([[0.0, 0.050, -0.0575]])  # 20 mm deep
     sink = np.array([[0.005], [0.030]])  # 5 mm, then deeper than the stroke
-    b = bounce(tip, sink, R, L, D, "geometric")
+    b = bounce(tip, sink, R, L, "geometric")
     assert b.shape == (2, 1)
     assert b[0, 0] == pytest.approx(math.atan(0.015 / 0.2532), abs=1e-15)
     assert b[1, 0] == 0.0
 
 
-def test_paper_bounce_subtracts_s_over_d_from_the_angle_and_stops_at_zero():
+def test_paper_bounce_subtracts_s_over_the_lever_from_the_angle_and_stops_at_zero():
+    # Eq. 4 as printed, D_tip = l + y = 0.2032 + 0.050 = 0.2532 m (the lever of Eq. 3).
+    tip = np.array([[0.0, 0.050, -0.0575]])  # 20 mm deep: B_nc = atan(0.020 / 0.2532)
+    sink = np.array([[0.005], [0.030]])  # 5 mm: s / D_tip = 0.0197472 rad; then 30 mm
+    b = bounce(tip, sink, R, L, "paper")
+    # atan(0.0789889) = 0.0788253 rad (by its series), minus 0.005 / 0.2532 = 0.0197472 rad
+    assert b[0, 0] == pytest.approx(0.0788253 - 0.0197472, abs=1e-7)
+    assert b[0, 0] == pytest.approx(math.atan(0.020 / 0.2532) - 0.005 / 0.2532, abs=1e-15)
+    assert b[1, 0] == 0.0  # 0.0788 - 0.1185 < 0: the tip sank more than its depth
+
+
+def test_the_paper_form_is_the_first_order_expansion_of_the_geometric_form():
+    # atan((d - s) / L) = atan(d / L) - s / (L (1 + (d / L)^2)) + O(s^2): for a small s the two
+    # differ by (d / L)^2 of the sinkage term.
     tip = np.array([[0.0, 0.050, -0.0575]])
-    sink = np.array([[0.0005], [0.010]])  # s/D = 0.02 and 0.4 rad
-    b = bounce(tip, sink, R, L, D, "paper")
-    assert b[0, 0] == pytest.approx(math.atan(0.020 / 0.2532) - 0.02, abs=1e-15)
-    assert b[1, 0] == 0.0  # atan(0.079) - 0.4 < 0
+    small = np.array([[1e-5]])
+    paper = bounce(tip, small, R, L, "paper")[0, 0]
+    geometric = bounce(tip, small, R, L, "geometric")[0, 0]
+    lever, depth = 0.2532, 0.020
+    expected = 1e-5 / lever * (1 - 1 / (1 + (depth / lever) ** 2))
+    assert geometric - paper == pytest.approx(expected, rel=1e-3)
 
 
 def test_both_models_reduce_to_eq_3_on_rigid_ground():
@@ -58,17 +72,17 @@ def test_both_models_reduce_to_eq_3_on_rigid_ground():
     zero = np.zeros((1, len(tips)))
     expected = bounce_noncompliant(tips, R, L)
     for model in ("geometric", "paper"):
-        assert np.array_equal(bounce(tips, zero, R, L, D, model)[0], expected)
+        assert np.array_equal(bounce(tips, zero, R, L, model)[0], expected)
 
 
 def test_bounce_is_zero_off_the_ground_whatever_the_sinkage():
     tip = np.array([[0.0, 0.05, -0.02]])
-    assert bounce(tip, np.array([[-0.01]]), R, L, D)[0, 0] == 0.0
+    assert bounce(tip, np.array([[-0.01]]), R, L)[0, 0] == 0.0
 
 
 def test_unknown_bounce_model_is_rejected():
     with pytest.raises(ConfigError, match="bounce_model"):
-        bounce(np.zeros((1, 3)), np.zeros((1, 1)), R, L, D, "linear")
+        bounce(np.zeros((1, 3)), np.zeros((1, 1)), R, L, "linear")
 
 
 def _bounce_of(robot, gait, soils, **settings):
@@ -80,11 +94,12 @@ def _bounce_of(robot, gait, soils, **settings):
 
 
 def test_swimming_bounce_on_the_hard_floor_is_a_flattened_bell(robot):
-    """Fig. 3: zero at both ends, a rise, a plateau in the middle, a fall."""
+    """Fig. 3: zero at both ends, a rise, a plateau in the middle, a fall; a closed cycle."""
     floor = get_soil("hard_floor")
     b, ev = _bounce_of(robot, Gait.preset("swimming", robot), [floor, get_soil("dry_sand_lll")])
     curve = b[0]
     assert curve[0] == 0.0 and curve[-1] == 0.0
+    np.testing.assert_array_equal(ev.joint_trajectory_rad[-1], ev.joint_trajectory_rad[0])
     on = np.flatnonzero(curve > 0)
     assert len(on) > 20  # one contact phase ...
     assert np.all(np.diff(on) == 1)  # ... without gaps
@@ -112,9 +127,12 @@ def test_swimming_gives_six_distinct_bounce_curves_ordered_by_sinkage(robot):
             assert np.max(np.abs(b[i] - b[j])) > 1e-3  # rad, visibly different curves
 
 
-def test_paper_model_flattens_snow_and_sand_to_zero_on_the_swimming_gait(robot):
-    """Why "geometric" is the default: s/D >= B_nc on the two softest soils."""
+def test_paper_and_geometric_bounce_agree_within_0_3_deg_on_the_swimming_gait(robot):
+    """Eq. 4 read with D_tip = l + y: no soil is flattened, six distinct curves."""
     soils = default_soils()
-    b, _ = _bounce_of(robot, Gait.preset("swimming", robot), soils, bounce_model="paper")
-    assert np.all(b[0] == 0.0) and np.all(b[1] == 0.0)
-    assert np.all(b[2:].max(axis=1) > 0.01)
+    gait = Gait.preset("swimming", robot)
+    paper, _ = _bounce_of(robot, gait, soils, bounce_model="paper")
+    geometric, _ = _bounce_of(robot, gait, soils)
+    assert np.degrees(np.max(np.abs(paper - geometric))) < 0.3
+    assert np.all(paper.max(axis=1) > np.radians(2.0))  # every soil lifts the body
+    assert np.all(np.diff(paper.max(axis=1)) > 0)

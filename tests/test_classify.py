@@ -117,15 +117,18 @@ def test_timing_jitter_reads_the_signal_at_the_jittered_times(evaluator, genomes
     noise = NoiseSettings(sensor_noise_deg=0.0, soil_variability=0.0, timing_jitter_s=0.004)
     clean = evaluator.evaluate(genomes, keep_intermediates=True)
     trials = simulate_trials(evaluator, genomes, noise, 2, _rng(3))
-    rate = clean.trajectory.sample_rate_hz
+    traj = clean.trajectory
+    assert traj.closed
     offsets = trials.draws.time_offsets_s
     assert np.std(offsets) == pytest.approx(0.004, rel=0.1)
-    for p, length in enumerate(clean.trajectory.lengths):
+    for p, length in enumerate(traj.lengths):
         k = np.arange(length)
+        rate = 1.0 / traj.sample_interval_s[p]  # closed cycles: N intervals of T / N
         for r in range(2):
             for t in range(6):
                 when = np.clip(k + offsets[r, t, :length] * rate, 0, length - 1)
                 expected = np.interp(when, k, clean.bounce[t, p, :length])
+                expected[-1] = expected[0]  # the end of the cycle is the next one's first sample
                 np.testing.assert_allclose(trials.bounce[r, t, p, :length], expected, atol=1e-15)
 
 

@@ -550,8 +550,9 @@ def test_swept_bound_never_clears_a_motion_whose_samples_collide(robot):
     np.testing.assert_array_equal(checker.swept_collides(start, end, unknown, s1), brute)
 
 
-def _walk(robot, genomes, names):
-    """Reference culling: one genome and one via at a time, every swept sample checked."""
+def _walk(robot, genomes, names, closed=True):
+    """Reference culling: one genome and one via at a time, every swept sample checked; then,
+    for a closed cycle, the last kept via dropped while the return to the start collides."""
     lower, upper = joint_limits_deg(robot)
     out = genomes.copy()
     culled_by = np.full((len(out), N_VIAS), "", dtype="<U32")
@@ -564,8 +565,13 @@ def _walk(robot, genomes, names):
                 return name
         return ""
 
+    def motion_agent(a, b):
+        samples, _ = cull.swept_poses(a[None].astype(float), b[None].astype(float))
+        return first_agent(samples) if len(samples) else ""
+
     for g, genome in enumerate(out):
         last = genome[:3].copy()
+        kept = []
         inside = np.all((last >= lower) & (last <= upper))
         start_bad[g] = not inside or first_agent(last) != ""
         for k in range(N_VIAS):
@@ -578,25 +584,32 @@ def _walk(robot, genomes, names):
             else:
                 reason = first_agent(cand)
                 if not reason:
-                    samples, _ = cull.swept_poses(
-                        last[None].astype(float), cand[None].astype(float)
-                    )
-                    hit = first_agent(samples) if len(samples) else ""
+                    hit = motion_agent(last, cand)
                     reason = hit + cull.SWEPT_SUFFIX if hit else ""
             if reason:
                 genome[3 + 3 * k : 6 + 3 * k] = 0
                 culled_by[g, k] = reason
             else:
                 last = cand
+                kept.append(k)
+        while closed and kept and (hit := motion_agent(last, genome[:3])):
+            k = kept.pop()
+            last = last - genome[3 + 3 * k : 6 + 3 * k]
+            genome[3 + 3 * k : 6 + 3 * k] = 0
+            culled_by[g, k] = hit + cull.RETURN_SUFFIX
     return out, culled_by, start_bad
 
 
+@pytest.mark.parametrize("closed", [True, False])
 @pytest.mark.parametrize("names", [("exact",), ("arm_arm", "exact"), agents.AGENTS])
-def test_optimistic_passes_match_a_walk_via_by_via(robot, names):
+def test_optimistic_passes_match_a_walk_via_by_via(robot, names, closed):
     genomes = random_genomes(robot, 120, np.random.default_rng(34))
     genomes[:8, 3:] = np.random.default_rng(35).integers(-40, 41, size=(8, 24))  # big moves
-    res = cull.cull_genomes(robot, genomes, names)
-    out, culled_by, start_bad = _walk(robot, genomes, names)
+    genomes[8:40, 3:] = np.random.default_rng(36).integers(-60, 61, size=(32, 24))  # bigger
+    res = cull.cull_genomes(robot, genomes, names, closed=closed)
+    returns = np.char.endswith(res.culled_by, cull.RETURN_SUFFIX).sum()
+    assert (returns > 0) == closed  # the batch exercises the return to the start
+    out, culled_by, start_bad = _walk(robot, genomes, names, closed)
     np.testing.assert_array_equal(res.genomes, out)
     np.testing.assert_array_equal(res.culled_by, culled_by)
     np.testing.assert_array_equal(res.start_collides, start_bad)

@@ -79,7 +79,10 @@ def test_the_swimming_gait_travels_forward(robot, evaluator):
     # Planted at y = +35 mm and pulled back to -35 mm: about 70 mm per cycle (the exact value
     # depends on where the tip meets the ground along the down-stroke).
     assert 0.050 < values["distance"] < 0.090
-    assert values["discriminability"] > 1e-3
+    # Eq. 5 leaves out the snow pair (snow sinks beyond Eq. 1's range): the five other soils.
+    assert values["discriminability"] > 5e-5
+    # Eq. 7: one contact phase, the tip travels the ~70 mm stroke along y: at least (60 mm)^2.
+    assert values["probe"] > 0.060**2
 
 
 def test_the_probing_gait_goes_nowhere(robot, evaluator):
@@ -87,7 +90,9 @@ def test_the_probing_gait_goes_nowhere(robot, evaluator):
     values = ev.row(0)
     assert np.any(ev.contact[0])  # it does touch the ground ...
     assert abs(values["distance"]) < 0.002  # ... but moves the body by less than 2 mm
-    assert values["probe"] < 1e-5  # (net travel per contact phase)^2 < (3 mm)^2
+    # Eq. 7: straight down and up, the tip's path along y in contact is a few mm (joint-space
+    # interpolation between whole-degree vias wobbles it): below (8 mm)^2.
+    assert values["probe"] < 0.008**2
 
 
 def test_a_batch_gives_the_same_values_as_single_evaluations(robot, evaluator):
@@ -190,3 +195,60 @@ def test_cli_evaluate_reports_a_bad_gait_file_in_one_line(tmp_path):
     )
     assert run.returncode == 1
     assert run.stderr.startswith("error: ") and "Traceback" not in run.stderr
+
+
+def test_one_gait_exposes_its_closed_joint_trajectory_and_bounce(robot, evaluator, soils):
+    genome = random_genomes(robot, 1, np.random.default_rng(5))[0]
+    ev = evaluator.evaluate_gait(Gait(genome))
+    q, b = ev.joint_trajectory_rad, ev.bounce_rad
+    n = int(ev.trajectory.lengths[0])
+    assert q.shape == (n, 3) and b.shape == (len(soils), n)
+    # one closed cycle: the end is the start (to the bit), so is every quantity derived from it
+    np.testing.assert_array_equal(q[-1], q[0])
+    np.testing.assert_array_equal(q[0], np.radians(genome[:3]))
+    np.testing.assert_array_equal(b[:, -1], b[:, 0])
+    with pytest.raises(GaitError, match="one gait"):
+        _ = evaluator.evaluate(np.stack([genome, genome]), keep_intermediates=True).bounce_rad
+
+
+def test_a_scrub_scores_at_least_its_contact_path_squared(robot, evaluator):
+    # Planted (start in contact), swept 20 deg back in pitch and 20 deg forward again: the
+    # return lies on the same path, the net travel is 0, the path along y twice the sweep.
+    genome = np.zeros(27, dtype=np.int64)
+    genome[:3] = Gait.preset("swimming", robot).vias_deg[2]  # the tip planted 57 mm deep
+    genome[3:6] = (0, -20, 0)
+    ev = evaluator.evaluate_gait(Gait(genome))
+    contact = ev.contact[0, : ev.trajectory.lengths[0]]
+    assert contact.all()  # in contact the whole cycle
+    y = ev.fingertip[0, : ev.trajectory.lengths[0], 1]
+    path = np.sum(np.abs(np.diff(y)))
+    assert path > 0.040  # tens of mm of scrubbing ...
+    values = ev.row(0)
+    assert abs(values["distance"]) < 1e-12  # ... that moves the body nowhere
+    assert values["probe"] >= path**2 * (1 - 1e-9)
+
+
+def test_eq_5_leaves_out_the_pairs_beyond_eq_1s_range(robot, evaluator):
+    ev = evaluator.evaluate_gait(Gait.preset("swimming", robot))
+    counts = ev.invalid_samples[:, 0]
+    assert counts[0] > 0 and np.all(counts[1:] == 0)  # snow only
+    f = ev.spectra[:, 0]
+    pairs = [np.sum((f[t + 1] - f[t]) ** 2) for t in range(1, len(f) - 1)]
+    assert ev.row(0)["discriminability"] == pytest.approx(np.sum(pairs) / (len(f) - 1), rel=1e-12)
+
+
+def test_the_open_form_keeps_the_paper_literal_via_list(robot, soils):
+    # The swimming preset ends where it starts, so its open and closed forms differ only in the
+    # sampling (k / f against k T / N): the same stroke within a fraction of a sample.
+    gait = Gait.preset("swimming", robot)
+    closed = Evaluator(robot, soils).evaluate_gait(gait)
+    open_ = Evaluator(robot, soils, EvaluatorSettings(cycle="open")).evaluate_gait(gait)
+    assert not open_.trajectory.closed and closed.trajectory.closed
+    assert open_.row(0)["distance"] == pytest.approx(closed.row(0)["distance"], rel=0.01)
+    # A gait that does not come back: open, it ends away from the start; closed, it returns.
+    genome = gait.genome.copy()
+    genome[-6:] = 0  # drop the last two vias: the stroke ends behind the start
+    open_ = Evaluator(robot, soils, EvaluatorSettings(cycle="open")).evaluate_gait(Gait(genome))
+    closed = Evaluator(robot, soils).evaluate_gait(Gait(genome))
+    assert np.abs(open_.joint_trajectory_rad[-1] - open_.joint_trajectory_rad[0]).max() > 0.1
+    np.testing.assert_array_equal(closed.joint_trajectory_rad[-1], closed.joint_trajectory_rad[0])

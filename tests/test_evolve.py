@@ -7,6 +7,7 @@ What "identical" means here: every file a run writes is compared byte for byte, 
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import signal
@@ -19,10 +20,15 @@ import numpy as np
 import pytest
 
 from gaitbounce.cli import main
-from gaitbounce.evolution.config import RunConfig, with_overrides
+from gaitbounce.collision.cull import swept_poses
+from gaitbounce.collision.exact import collides_exact
 from gaitbounce.evolution.nsga2 import non_dominated_sort
 from gaitbounce.evolution.reproduce import reproduce
+from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import Gait
+from gaitbounce.model.objectives import OBJECTIVE_SCALES
+from gaitbounce.model.robot import Robot
+from gaitbounce.model.soils import default_soils
 
 SMALL = ["--population", "12", "--generations", "6", "--no-progress"]
 COMPARED = (
@@ -190,15 +196,16 @@ def test_pareto_mode_writes_a_non_dominated_front(tmp_path):
         for j in range(len(fit)):
             assert not (np.all(fit[j] <= fit[i]) and np.any(fit[j] < fit[i]))
     row = doc["front"][0]
-    assert row["fitness"][0] == pytest.approx(-row["objectives"]["discriminability"] / 1e-3)
+    scale = OBJECTIVE_SCALES["discriminability"]
+    assert row["fitness"][0] == pytest.approx(-row["objectives"]["discriminability"] / scale)
     assert (out / "pareto.png").is_file() and (out / "best_gait.json").is_file()
 
 
 def test_config_file_and_flags_resolve_in_order(tmp_path):
     cfg = tmp_path / "run.toml"
     cfg.write_text(
-        'objective = "efficiency"\npopulation = 10\ngenerations = 2\nseed = 5\n'
-        '[ga]\ncrossover = "uniform"\n[weights]\nenergy = 0.5\n'
+        'objective = "disc+distance"\npopulation = 10\ngenerations = 2\nseed = 5\n'
+        '[ga]\ncrossover = "uniform"\n[weights]\ndistance = 0.5\n'
     )
     out = tmp_path / "out"
     assert (
@@ -218,12 +225,12 @@ def test_config_file_and_flags_resolve_in_order(tmp_path):
     )
     s = json.loads((out / "config.json").read_text())["settings"]
     assert (s["objective"], s["population"], s["generations"], s["seed"]) == (
-        "efficiency",
+        "disc+distance",
         10,
         3,
         5,
     )
-    assert s["ga"]["crossover"] == "uniform" and s["weights"] == {"energy": 0.5}
+    assert s["ga"]["crossover"] == "uniform" and s["weights"] == {"distance": 0.5}
 
 
 @pytest.mark.parametrize(
@@ -272,89 +279,109 @@ def test_non_empty_out_needs_resume_or_force_and_resume_needs_a_run(tmp_path, ca
 
 
 # ------------------------------------------------------------------ the paper's claims
-CLAIM_SEEDS = (0, 1, 2)
-CLAIM_BUDGET = ["--population", "24", "--generations", "20", "--checkpoint-every", "100"]
+QUICK = ["--population", "12", "--generations", "1", "--checkpoint-every", "100"]
 
 
 @pytest.fixture(scope="module")
 def claims(tmp_path_factory):
-    """`gaitbounce reproduce` on a reduced budget (24 x 20 generations, 464 evaluations per gait
-    kind) for seeds 0, 1, 2; rows per seed as in table.csv. Seed 0 also draws the figures."""
-    rows = {}
-    for seed in CLAIM_SEEDS:
-        out = tmp_path_factory.mktemp(f"reproduce{seed}")
-        if seed == 0:  # through the API: the comparison figures, not each run's
-            base = with_overrides(
-                RunConfig(seed=0, generations=20, checkpoint_every=100), population=24
-            )
-            reproduce(out, base, progress=False, run_figures=False)
-            rows["dir"] = out
-        else:
-            argv = ["reproduce", "--out", str(out), "--seed", str(seed), *CLAIM_BUDGET]
-            assert main([*argv, "--no-figures", "--no-progress"]) == 0
-        rows[seed] = json.loads((out / "summary.json").read_text())["rows"]
-    return rows
+    """`gaitbounce reproduce` at its default budget and seeds (0-4, population 48, 60
+    generations, 2,808 evaluations per run): the README's Fig. 6 table. Through the API, with
+    the comparison figures but not each run's."""
+    out = tmp_path_factory.mktemp("reproduce") / "fig6"
+    result = reproduce(out, progress=False, run_figures=False)
+    summary = json.loads((out / "summary.json").read_text())
+    return result, summary, out
 
 
-def _mean(claims, kind, key):
-    return float(np.mean([claims[s][kind][key] for s in CLAIM_SEEDS]))
+def _claim(summary, start):
+    found = [c for c in summary["claims"] if c["claim"].startswith(start)]
+    assert len(found) == 1, start
+    return found[0]
 
 
-def test_reproduce_writes_the_figure_and_the_table(claims):
-    out = claims["dir"]
+def test_reproduce_writes_the_figures_the_table_and_a_closed_gait_per_kind_and_seed(claims):
+    result, summary, out = claims
+    assert result.seeds == (0, 1, 2, 3, 4) and summary["seeds"] == [0, 1, 2, 3, 4]
     for name in ("fig6_spectra.png", "bounce_curves.png", "table.md", "table.csv"):
         assert (out / name).stat().st_size > 0
     table = (out / "table.md").read_text().splitlines()
-    assert table[0].startswith("| gait | f_dB (rad^2) | distance (mm/cycle)")
-    assert [line.split("|")[1].strip() for line in table[2:]] == [
+    assert table[0].startswith("Mean +- sample sd over 5 seeds (0, 1, 2, 3, 4)")
+    assert [line.split("|")[1].strip() for line in table[4:7]] == [
         "efficiency",
         "disc+distance",
         "discriminability",
     ]
+    rows = list(csv.DictReader((out / "table.csv").open()))
+    assert len(rows) == 15
+    evaluator = Evaluator(Robot.default(), default_soils())
     for kind in ("efficiency", "disc+distance", "discriminability"):
-        gait = Gait.from_json(out / "runs" / kind.replace("+", "_") / "best_gait.json")
-        assert gait.metadata["objective"] == kind
+        for seed in range(5):
+            path = out / "runs" / kind.replace("+", "_") / f"seed-{seed}" / "best_gait.json"
+            _assert_closed(evaluator, Gait.from_json(path), kind)
+
+
+def _assert_closed(evaluator, gait, objective):
+    """The gait a run writes repeats: its cycle ends at its start and its return is free."""
+    assert gait.metadata["objective"] == objective and gait.metadata["cycle"] == "closed"
+    ev = evaluator.evaluate_gait(gait)
+    q = ev.joint_trajectory_rad
+    np.testing.assert_allclose(q[-1], q[0], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(ev.bounce_rad[:, -1], ev.bounce_rad[:, 0])
+    np.testing.assert_array_equal(ev.genomes[0], gait.genome)  # culling leaves it as written
+    vias = gait.vias_deg.astype(float)
+    kept = vias[np.r_[True, gait.genome[3:].reshape(8, 3).any(axis=1)]]
+    samples, _ = swept_poses(kept[-1:], kept[:1])
+    assert not collides_exact(evaluator.robot, np.radians(samples)).any()
 
 
 def test_claim_discriminability_gaits_spread_the_soils_more_than_efficiency(claims):
-    # Paper, Fig. 6: stars (discriminability) > triangles (disc + distance) > circles (efficiency).
-    for seed in CLAIM_SEEDS:
-        r = claims[seed]
-        assert r["disc+distance"]["f_dB"] > 2.5 * r["efficiency"]["f_dB"]
-        assert r["discriminability"]["f_dB"] > 2.5 * r["efficiency"]["f_dB"]
-        assert r["disc+distance"]["mean_pair_rad"] > 1.3 * r["efficiency"]["mean_pair_rad"]
-    # Averaged over the seeds, discriminability-only comes out ahead of disc + distance on both
-    # measures (seed 1 alone reverses it: at this budget the two are close, see the docs).
-    assert _mean(claims, "discriminability", "f_dB") > _mean(claims, "disc+distance", "f_dB")
-    assert _mean(claims, "discriminability", "mean_pair_rad") > _mean(
-        claims, "disc+distance", "mean_pair_rad"
-    )
+    # Paper, Fig. 6: stars (discriminability) and triangles (disc + distance) > circles
+    # (efficiency), on every seed and with a paired t-test p < 0.001.
+    _, summary, _ = claims
+    for start in ("the discriminability-only gait (stars)", "the disc+distance gait (triangles)"):
+        claim = _claim(summary, start)
+        assert claim["holds"], claim
+        assert claim["test"]["seeds_in_order"] == 5 and claim["test"]["p_value"] < 1e-3
 
 
-def test_claim_the_efficiency_gait_travels_forward_clearly(claims):
-    # The paper reports ~130 cm per gait for its robot; here one cycle of this robot's gait.
-    for seed in CLAIM_SEEDS:
-        assert claims[seed]["efficiency"]["distance_mm"] > 100.0
+def test_finding_stars_and_triangles_spread_the_soils_alike(claims):
+    # The paper's stars > triangles does not hold: adding distance leaves Eq. 5 as it is
+    # (the disc+distance gaits do not move either, see below).
+    _, summary, _ = claims
+    claim = _claim(summary, "the discriminability-only gait spreads them more")
+    assert not claim["holds"] and claim["test"]["p_value"] > 0.05
 
 
-def test_finding_the_discriminability_only_gait_does_not_probe_in_this_model(claims):
-    # The paper's discriminability-only gait was a probing gait (no forward progress). Not
-    # reproduced: in this model the load on a fingertip, and with it the soil-dependent sinkage
-    # (Eq. 1, 2), grows as the planted tip is pulled back towards the back contact, so the most
-    # discriminating gaits also stroke backwards in contact and travel > 10 cm per cycle.
-    for seed in CLAIM_SEEDS:
-        assert claims[seed]["discriminability"]["distance_mm"] > 100.0
+def test_finding_the_discriminability_only_gait_makes_no_forward_progress(claims):
+    # The paper's probing gait, reproduced on repeatable gaits: no forward progress on any seed
+    # (before closed cycles, the open stroke travelled > 10 cm "per cycle")...
+    _, summary, _ = claims
+    claim = _claim(summary, "the discriminability-only gait is a probing gait")
+    assert claim["holds"] and np.all(np.abs(claim["distance_mm"]) <= 1.0)
+    # ... but its planted tip scrubs back and forth more than 10 cm along y (Eq. 7).
+    claim = _claim(summary, "the discriminability-only gait probes in Eq. 7's sense")
+    assert not claim["holds"] and min(claim["probe_mm2"]) > 100.0**2
 
 
-def test_reproduce_resume_reuses_finished_runs_and_rejects_other_settings(claims, capsys):
-    out = claims["dir"].parent / "again"
-    argv = ["reproduce", "--out", str(out), "--seed", "1", *CLAIM_BUDGET, "--no-figures"]
-    assert main([*argv, "--population", "12", "--generations", "1", "--no-progress"]) == 0
+def test_claim_the_efficiency_gait_locomotes_and_the_disc_distance_gait_does_not(claims):
+    _, summary, _ = claims
+    claim = _claim(summary, "the gait evolved for efficiency locomotes")
+    assert claim["holds"] and min(claim["distance_mm"]) > 30.0
+    claim = _claim(summary, "the disc+distance gait locomotes")
+    assert not claim["holds"] and max(np.abs(claim["distance_mm"])) <= 1.0
+
+
+def test_reproduce_resume_reuses_finished_runs_and_rejects_other_settings(tmp_path, capsys):
+    out = tmp_path / "again"
+    argv = ["reproduce", "--out", str(out), "--seeds", "1", "2", *QUICK, "--no-figures"]
+    assert main([*argv, "--no-progress"]) == 0
+    assert sorted(p.name for p in (out / "runs" / "efficiency").iterdir()) == ["seed-1", "seed-2"]
     table = (out / "table.csv").read_bytes()
-    assert main([*argv, "--population", "12", "--generations", "1", "--no-progress"]) == 1
+    assert main([*argv, "--no-progress"]) == 1
     assert "not empty" in capsys.readouterr().err
-    resumed = [*argv, "--population", "12", "--generations", "1", "--resume", "--no-progress"]
-    assert main(resumed) == 0
+    assert main([*argv, "--resume", "--no-progress"]) == 0
     assert (out / "table.csv").read_bytes() == table
-    assert main([*resumed[:-2], "--seed", "2", "--resume", "--no-progress"]) == 1
+    assert main([*argv, "--generations", "3", "--resume", "--no-progress"]) == 1
     assert "settings differ" in capsys.readouterr().err
+    assert main([*argv, "--seed", "1", "--no-progress"]) == 1
+    assert "not both" in capsys.readouterr().err

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from gaitbounce.collision.cull import make_culler
+from gaitbounce.collision.cull import RETURN_SUFFIX, cull_genomes, make_culler
 from gaitbounce.errors import ConfigError
-from gaitbounce.model.evaluator import Evaluator
+from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
 from gaitbounce.model.gait import Gait, random_genomes
 from gaitbounce.model.parallel import ParallelEvaluator
 from gaitbounce.model.soils import default_soils
@@ -16,17 +16,25 @@ from gaitbounce.reference import NaiveEvaluator
 def setup(robot):
     soils = default_soils()
     genomes = random_genomes(robot, 40, np.random.default_rng(11))
+    # Large deltas (as in tests/test_collision.py): some returns to the start collide.
+    genomes[:12, 3:] = np.random.default_rng(2).integers(-40, 41, size=(12, 24))
     genomes = np.vstack([genomes, Gait.preset("swimming", robot).genome])
     return soils, genomes
 
 
-def test_fast_path_matches_the_naive_pinocchio_loop_gait_by_gait(robot, setup):
+@pytest.mark.parametrize("cycle", ["closed", "open"])
+def test_fast_path_matches_the_naive_pinocchio_loop_gait_by_gait(robot, setup, cycle):
     soils, genomes = setup
-    fast = Evaluator(robot, soils, cull=make_culler(robot)).evaluate(genomes)
-    naive = NaiveEvaluator(robot, soils)
+    settings = EvaluatorSettings(cycle=cycle)
+    closed = cycle == "closed"
+    culler = make_culler(robot, closed=closed)
+    fast = Evaluator(robot, soils, settings, cull=culler).evaluate(genomes)
+    naive = NaiveEvaluator(robot, soils, settings)
     culled = np.array([naive.cull_genome(g) for g in genomes])
     assert np.array_equal(fast.genomes, culled)
     assert (culled != genomes).any()  # the batch does exercise culling
+    reasons = cull_genomes(robot, genomes, closed=closed).culled_by
+    assert (np.char.endswith(reasons, RETURN_SUFFIX).sum() > 0) == closed  # and the return
     for i, genome in enumerate(genomes):
         expected = naive.evaluate_one(genome)
         for key, value in expected.items():

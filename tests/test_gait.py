@@ -20,6 +20,8 @@ from gaitbounce.model.gait import (
     joint_limits_deg,
     random_genomes,
     resolve_gait,
+)
+from gaitbounce.model.trajectory import (
     sample_trajectory,
 )
 

@@ -8,7 +8,7 @@ from gaitbounce.model import objectives as obj
 from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
 from gaitbounce.model.gait import Gait, random_genomes
 from gaitbounce.model.kernel import N_RESAMPLE, amplitudes, resample_cycles
-from gaitbounce.model.soils import Soil, default_soils
+from gaitbounce.model.soils import MAX_SINKAGE_FRACTION, Soil, default_soils
 from gaitbounce.model.spectrum import bounce_spectrum
 
 RIGID = Soil("rigid", 1.0, 0.0, 0.0, 0.0, 0.0, "test", rigid=True)
@@ -25,15 +25,26 @@ def _genomes(robot, count, seed):
     return np.vstack([genomes, swimming, probe, still, repeated])
 
 
-def _numpy_values(evaluation, settings):
+def _numpy_invalid(evaluation, robot):
+    """(T, P) contact samples of one cycle whose sinkage exceeds D/2, from the numpy sinkage."""
+    traj = evaluation.trajectory
+    one_cycle = traj.mask.copy()
+    if traj.closed:  # the end of a closed cycle is its first sample again
+        one_cycle[np.arange(len(one_cycle)), traj.lengths - 1] = False
+    beyond = evaluation.sinkage > MAX_SINKAGE_FRACTION * robot.params.tip_diameter_m
+    return (beyond & one_cycle).sum(axis=2)
+
+
+def _numpy_values(evaluation, settings, robot):
     """Eq. 5-8 and the spectra from the numpy stage functions' intermediate arrays."""
     traj = evaluation.trajectory
     tip_y = evaluation.fingertip[..., 1]
     spectra = bounce_spectrum(evaluation.bounce, traj.lengths)
+    pairs = obj.valid_pairs(_numpy_invalid(evaluation, robot))
     return spectra, {
-        "discriminability": obj.discriminability(spectra),
+        "discriminability": obj.discriminability(spectra, pairs),
         "distance": obj.distance(tip_y, evaluation.contact, traj.mask),
-        "probe": obj.probe(tip_y, evaluation.contact, traj.mask),
+        "probe": obj.probe(tip_y, evaluation.contact, traj.mask, traj.closed),
         "energy": obj.energy(
             traj.q,
             evaluation.contact,
@@ -52,6 +63,8 @@ def _numpy_values(evaluation, settings):
         (EvaluatorSettings(sample_rate_hz=2.0, joint_speed_rad_s=3.0), False),  # steps > 0.05
         (EvaluatorSettings(sample_rate_hz=2000.0, joint_speed_rad_s=0.3), False),  # recurrence
         (EvaluatorSettings(bounce_model="paper", energy_contact_j_per_rad=1.3), True),
+        (EvaluatorSettings(cycle="open"), False),
+        (EvaluatorSettings(cycle="open", sample_rate_hz=400.0, bounce_model="paper"), True),
     ],
 )
 def test_kernel_equals_the_numpy_stage_functions(robot, settings, with_rigid):
@@ -60,8 +73,11 @@ def test_kernel_equals_the_numpy_stage_functions(robot, settings, with_rigid):
     evaluation = Evaluator(robot, soils, settings).evaluate(
         _genomes(robot, count, 3), keep_intermediates=True
     )
-    spectra, values = _numpy_values(evaluation, settings)
-    assert values["probe"].max() > 0 and values["distance"].max() > 0  # non-trivial gaits
+    assert evaluation.trajectory.closed == settings.closed
+    np.testing.assert_array_equal(evaluation.invalid_samples, _numpy_invalid(evaluation, robot))
+    assert (evaluation.invalid_samples[0] > 0).mean() >= 0.8  # snow: beyond Eq. 1 in contact
+    spectra, values = _numpy_values(evaluation, settings, robot)
+    assert values["probe"].max() > 0 and values["energy"].max() > 0  # non-trivial gaits
     np.testing.assert_allclose(evaluation.spectra, spectra, rtol=0, atol=1e-13)
     for key, value in values.items():
         scale = np.abs(value).max()

@@ -255,17 +255,21 @@ def one_delta_genome(delta_deg: int) -> np.ndarray:
     return genome
 
 
-def test_samples_per_gait_are_limited_exactly_at_the_documented_count(robot, soils):
-    # 30 deg at omega and f = 10 kHz: T f + 1 samples; omega picks T f = 99,998 and 100,000.
+@pytest.mark.parametrize(("cycle", "delta_deg"), [("open", 30), ("closed", 15)])
+def test_samples_per_gait_are_limited_exactly_at_the_documented_count(
+    robot, soils, cycle, delta_deg
+):
+    # 30 deg of motion (open: one 30 deg segment; closed: 15 deg there and 15 deg back) at
+    # omega and f = 10 kHz: T f + 1 samples; omega picks T f = 99,998 and 100,000.
     rate = 10000.0
     ok_speed = math.radians(30) * rate / 99_998
     bad_speed = math.radians(30) * rate / 100_000
-    settings = EvaluatorSettings(joint_speed_rad_s=ok_speed, sample_rate_hz=rate)
-    evaluation = Evaluator(robot, soils, settings).evaluate(one_delta_genome(30), True)
+    settings = EvaluatorSettings(joint_speed_rad_s=ok_speed, sample_rate_hz=rate, cycle=cycle)
+    evaluation = Evaluator(robot, soils, settings).evaluate(one_delta_genome(delta_deg), True)
     assert 99_998 <= evaluation.trajectory.lengths[0] <= 99_999
-    settings = EvaluatorSettings(joint_speed_rad_s=bad_speed, sample_rate_hz=rate)
+    settings = EvaluatorSettings(joint_speed_rad_s=bad_speed, sample_rate_hz=rate, cycle=cycle)
     with pytest.raises(ConfigError, match="MAX_SAMPLES_PER_GAIT"):
-        Evaluator(robot, soils, settings).evaluate(one_delta_genome(30))
+        Evaluator(robot, soils, settings).evaluate(one_delta_genome(delta_deg))
 
 
 @pytest.mark.parametrize(
@@ -273,11 +277,11 @@ def test_samples_per_gait_are_limited_exactly_at_the_documented_count(robot, soi
     [(1001, "MAX_BATCH_SAMPLES"), (800, "MAX_SOIL_BATCH_SAMPLES")],
 )
 def test_batch_sample_limits_refuse_before_allocating(robot, soils, population, limit):
-    # 30 deg at 1 rad/s sampled at 10 kHz x (about 95) -> ~50,000 samples per gait.
+    # 15 deg there and back (a closed cycle of 30 deg) at 10 kHz -> 50,001 samples per gait.
     rate = 10000.0
     speed = math.radians(30) * rate / 50_000
     settings = EvaluatorSettings(joint_speed_rad_s=speed, sample_rate_hz=rate)
-    genomes = np.tile(one_delta_genome(30), (population, 1))
+    genomes = np.tile(one_delta_genome(15), (population, 1))
     rss = peak_rss_mb()
     with pytest.raises(ConfigError, match=limit):
         Evaluator(robot, soils, settings).evaluate(genomes)

@@ -26,6 +26,11 @@ from pathlib import Path
 
 import pytest
 
+from gaitbounce.commands.viewing import DEFAULT_VIEW_SOIL
+from gaitbounce.model.gait import Gait
+from gaitbounce.model.robot import Robot
+from gaitbounce.model.soils import get_soil
+from gaitbounce.viewer.motion import gait_motion
 from gaitbounce.viewer.server import serve_loopback
 from tests.procfs import listening_sockets
 
@@ -219,7 +224,10 @@ def test_view_once_leaves_no_process_behind():
         children = _descendants(proc.pid)
         assert server_pid in children
         assert proc.wait(timeout=60) == 0
-        assert "played 184 frames" in proc.stdout.read()
+        # one frame per sample of the closed swimming cycle (its end is its start: not repeated)
+        soil = get_soil(DEFAULT_VIEW_SOIL)
+        frames = len(gait_motion(Robot.default(), Gait.preset("swimming"), soil).time_s)
+        assert f"played {frames} frames" in proc.stdout.read()
         assert _wait_gone(children, 5.0) == set()
     finally:
         _stop(proc)

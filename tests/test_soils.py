@@ -172,14 +172,32 @@ def test_shipped_library_is_package_data():
 
 def test_every_shipped_soil_validates():
     library = load_soils()
-    assert len(library) == 20  # 19 of Wong's soils and the hard floor
+    assert len(library) == 22  # the 21 soils of Wong's Table 2.3 and the hard floor
     for key, soil in library.items():
         assert isinstance(soil, Soil)
         assert dataclasses.replace(soil) == soil  # re-running the validation passes
         if not soil.rigid:
             assert 0 < soil.n < 3 and soil.k_phi > 0 and soil.k_c >= 0, key
-            assert "Wong" in soil.source
+            # book, edition and table, then the table's own row
+            assert soil.source.startswith(
+                "J. Y. Wong, Theory of Ground Vehicles, 4th ed., Wiley, 2008, Table 2.3: "
+            ), key
     assert [key for key, soil in library.items() if soil.rigid] == ["hard_floor"]
+
+
+@pytest.mark.parametrize(
+    ("key", "n", "k_c", "k_phi", "c", "phi_deg"),
+    [
+        ("sandy_loam_hanamoto_26", 0.3, 2790.0, 141110.0, 13790.0, 22.0),
+        ("sandy_loam_hanamoto_32", 0.5, 770.0, 51910.0, 5170.0, 11.0),
+    ],
+)
+def test_the_hanamoto_sandy_loams_hold_the_values_of_wongs_table(key, n, k_c, k_phi, c, phi_deg):
+    # Table 2.3 quotes k_c in kN/m^(n+1), k_phi in kN/m^(n+2), c in kPa: stored in SI, x 1000.
+    soil = load_soils()[key]
+    assert (soil.n, soil.k_c, soil.k_phi, soil.cohesion_pa) == (n, k_c, k_phi, c)
+    assert soil.friction_angle_rad == pytest.approx(math.radians(phi_deg), abs=1e-15)
+    assert "Hanamoto" in soil.source
 
 
 def test_default_soils_are_six_ordered_by_decreasing_sinkage_from_snow_to_loam():
@@ -276,7 +294,7 @@ def test_an_empty_soil_list_is_rejected():
 
 def test_user_toml_file_adds_its_soils(tmp_path):
     library = load_soils(write(tmp_path, GOOD_TOML))
-    assert len(library) == 21
+    assert len(library) == len(load_soils()) + 1
     loam = library["garden_loam"]
     assert (loam.n, loam.k_c, loam.k_phi, loam.cohesion_pa) == (0.9, 20000.0, 1.5e6, 4000.0)
     assert loam.friction_angle_rad == pytest.approx(math.radians(28))

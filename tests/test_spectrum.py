@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from gaitbounce.errors import GaitbounceError
-from gaitbounce.model.spectrum import N_RESAMPLE, SPECTRUM_BINS, bounce_spectrum
+from gaitbounce.model.spectrum import (
+    N_RESAMPLE,
+    SPECTRUM_BINS,
+    bin_frequencies_hz,
+    bounce_spectrum,
+)
 
 
 def sinusoid(n_samples: int, amplitude: float, cycles: int, mean: float = 0.0) -> np.ndarray:
@@ -115,3 +120,44 @@ def test_lengths_of_the_wrong_shape_are_rejected():
 def test_a_scalar_signal_is_rejected():
     with pytest.raises(GaitbounceError, match="sample axis"):
         bounce_spectrum(1.0)
+
+
+def test_a_closed_periodic_bounce_gives_its_harmonics_and_no_end_point_step():
+    # One closed cycle sampled at N + 1 = 257 points (the last = the first): the resampling to
+    # 256 points is then exact, and F reads mean 0.1 rad at bin 0, 0.05 rad at the 1st harmonic
+    # and 0.02 rad at the 3rd, nothing elsewhere.
+    k = np.arange(257)
+    phase = 2 * np.pi * k / 256
+    signal = 0.1 + 0.05 * np.sin(phase) + 0.02 * np.cos(3 * phase)
+    assert signal[-1] == pytest.approx(signal[0], abs=1e-15)
+    f = bounce_spectrum(signal)
+    expected = np.zeros(SPECTRUM_BINS)
+    expected[[0, 1, 3]] = [0.1, 0.05, 0.02]
+    np.testing.assert_allclose(f, expected, atol=1e-15)
+    # An open stroke that rises without coming back (the old end-point step) spreads over every
+    # harmonic instead: its 1st harmonic alone is ~1/pi of the rise.
+    ramp = bounce_spectrum(np.linspace(0.0, 0.3, 257))
+    assert ramp[1] == pytest.approx(0.3 / np.pi, rel=0.01)
+    assert np.all(ramp[1:20] > 0.3 / (np.pi * 21))
+
+
+def test_bins_are_harmonics_of_the_cycle_in_hz():
+    freq = bin_frequencies_hz(np.array([2.0, 0.5]))
+    assert freq.shape == (2, SPECTRUM_BINS)
+    np.testing.assert_allclose(freq[0, :4], [0.0, 0.5, 1.0, 1.5])
+    np.testing.assert_allclose(freq[1, :4], [0.0, 2.0, 4.0, 6.0])
+    assert np.isnan(bin_frequencies_hz(0.0)).all()  # a motionless gait has no cycle
+
+
+def test_the_mean_pitch_enters_eq_5_as_any_bin_does():
+    # Two soils whose bounce differs by a constant offset c are c^2 apart in Eq. 5, as two
+    # whose bounce differs by a sinusoid of amplitude c at one harmonic.
+    from gaitbounce.model.objectives import discriminability
+
+    phase = 2 * np.pi * np.arange(257) / 256
+    base = 0.1 + 0.05 * np.sin(phase)
+    c = 0.01
+    offset = bounce_spectrum(np.stack([base, base + c]))[:, None, :]
+    wave = bounce_spectrum(np.stack([base, base + c * np.sin(2 * phase)]))[:, None, :]
+    assert discriminability(offset)[0] == pytest.approx(c**2, rel=1e-12)
+    assert discriminability(wave)[0] == pytest.approx(c**2, rel=1e-12)

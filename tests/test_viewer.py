@@ -139,7 +139,8 @@ def test_html_animation_has_one_keyframe_per_sample_for_every_link(robot, swimmi
     visuals = [o.name for o in robot.visual_model.geometryObjects]
     for name in visuals:
         clip = clips[f"/meshcat/gaitbounce/0_swimming/robot/visuals/{name}"]
-        assert clip["fps"] == swimming.sample_rate_hz == 50.0
+        # a closed cycle of N = round(T f) intervals: N / T frames per second, within 1 % of f
+        assert clip["fps"] == swimming.sample_rate_hz == pytest.approx(50.0, rel=0.01)
         tracks = {t["name"]: t for t in clip["tracks"]}
         assert [k["time"] for k in tracks[".position"]["keys"]] == list(range(n))
     # the body's keyframes carry the pitch: at the peak the body cylinder (axis along y, i.e.

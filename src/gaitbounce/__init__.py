@@ -18,11 +18,12 @@ from gaitbounce.errors import (
     UnreachableTargetError,
 )
 from gaitbounce.model.evaluator import Evaluation, Evaluator, EvaluatorSettings
-from gaitbounce.model.gait import Gait, Trajectory, decode_genomes, encode_vias, random_genomes
+from gaitbounce.model.gait import Gait, decode_genomes, encode_vias, random_genomes
 from gaitbounce.model.objectives import OBJECTIVE_KEYS, OBJECTIVE_SETS, scalar_fitness
 from gaitbounce.model.robot import ArmKinematics, Robot, RobotParams
 from gaitbounce.model.soils import Soil, bekker_sinkage, default_soils, get_soil, load_soils
 from gaitbounce.model.spectrum import bounce_spectrum
+from gaitbounce.model.trajectory import Trajectory
 
 _LAZY = {
     "GASettings": "gaitbounce.evolution.ga",

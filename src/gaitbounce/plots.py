@@ -96,7 +96,7 @@ def plot_bounce(
     traj, bounce = evaluation.trajectory, evaluation.bounce
     assert traj is not None and bounce is not None  # checked by _needs
     n = int(traj.lengths[i])
-    t = traj.time_s[:n]
+    t = traj.time_s[i, :n]
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
     for label, b in zip(_labels(evaluation, soils), bounce[:, i, :n], strict=True):

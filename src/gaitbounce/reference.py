@@ -72,43 +72,64 @@ class NaiveEvaluator:
             )
         )
 
+    def motion_collides(self, start_deg: np.ndarray, end_deg: np.ndarray) -> bool:
+        """Whether an interior sample of the straight motion start -> end (deg) collides."""
+        delta = end_deg - start_deg
+        n = max(math.ceil(np.max(np.abs(delta)) / self.step_deg - 1e-9), 1)
+        return any(self.collides(start_deg + delta * (i / n)) for i in range(1, n))
+
     def cull_genome(self, genome: Sequence[int]) -> np.ndarray:
-        """Walk the vias in order; zero each delta whose pose or motion collides (IV.C)."""
+        """Walk the vias in order; zero each delta whose pose or motion collides (IV.C).
+
+        For a closed cycle, then zero the last kept delta while the return to the start collides.
+        """
         out = np.array(genome, dtype=np.int64)
-        last = out[:3].astype(float)
+        start = out[:3].astype(float)
+        last = start.copy()
+        kept = []
         for k in range(N_VIAS):
             delta = out[3 + 3 * k : 6 + 3 * k].astype(float)
             if not delta.any():
                 continue
             target = last + delta
             bad = bool(np.any(target < self.lower) or np.any(target > self.upper))
-            bad = bad or self.collides(target)
-            if not bad:
-                n = max(math.ceil(np.max(np.abs(delta)) / self.step_deg - 1e-9), 1)
-                for i in range(1, n):
-                    if self.collides(last + delta * (i / n)):
-                        bad = True
-                        break
+            bad = bad or self.collides(target) or self.motion_collides(last, target)
             if bad:
                 out[3 + 3 * k : 6 + 3 * k] = 0
             else:
                 last = target
+                kept.append(k)
+        while self.settings.closed and kept and self.motion_collides(last, start):
+            k = kept.pop()
+            last = last - out[3 + 3 * k : 6 + 3 * k]
+            out[3 + 3 * k : 6 + 3 * k] = 0
         return out
 
     # ------------------------------------------------------------------ evaluation
     def samples(self, genome: np.ndarray) -> list[np.ndarray]:
-        """Joint angles (rad) at each sensor sample of one cycle at constant joint speed."""
+        """Joint angles (rad) at each sensor sample of one cycle at constant joint speed.
+
+        Open: t_i = i / f for i = 0..floor(T f). Closed: back to the start, t_i = i T / N for
+        i = 0..N with N = round(T f) (at least 1), the last sample being the start.
+        """
         s = self.settings
         vias = np.radians(np.cumsum(np.asarray(genome, float).reshape(N_VIAS + 1, 3), axis=0))
+        if s.closed:
+            vias = np.vstack([vias, vias[:1]])
         durations = [
             float(np.max(np.abs(vias[k + 1] - vias[k]))) / s.joint_speed_rad_s
-            for k in range(N_VIAS)
+            for k in range(len(vias) - 1)
         ]
         total = sum(durations)
-        n_samples = math.floor(total * s.sample_rate_hz + 1e-9) + 1
+        if s.closed:
+            periods = max(math.floor(total * s.sample_rate_hz + 0.5), 1)
+            times = [total * (i / periods) for i in range(periods + 1)]
+        else:
+            times = [
+                i / s.sample_rate_hz for i in range(math.floor(total * s.sample_rate_hz + 1e-9) + 1)
+            ]
         out = []
-        for i in range(n_samples):
-            t = i / s.sample_rate_hz
+        for i, t in enumerate(times):
             start = 0.0
             q = vias[-1]
             for k, dur in enumerate(durations):
@@ -116,7 +137,7 @@ class NaiveEvaluator:
                     q = vias[k] + (t - start) / dur * (vias[k + 1] - vias[k])
                     break
                 start += dur
-            out.append(q)
+            out.append(vias[0] if s.closed and i == len(times) - 1 else q)
         return out
 
     def evaluate_one(self, genome: Sequence[int]) -> dict[str, float]:
@@ -132,7 +153,9 @@ class NaiveEvaluator:
         qs = self.samples(g)
         tips, alpha = [], []
         bounce: list[list[float]] = [[] for _ in self.soils]
-        for q in qs:
+        beyond = [0 for _ in self.soils]  # samples of one cycle beyond Eq. 1's range (s > D/2)
+        one_cycle = len(qs) - 1 if self.settings.closed else len(qs)
+        for index, q in enumerate(qs):
             full = self.robot.full_configuration(q)
             pin.forwardKinematics(model, data, full)
             pin.updateFramePlacements(model, data)
@@ -147,25 +170,36 @@ class NaiveEvaluator:
                     bounce[t].append(0.0)
                     continue
                 sink = float(bekker_sinkage(load, p.tip_width_m, p.tip_diameter_m, soil))
+                if sink > 0.5 * p.tip_diameter_m and index < one_cycle:
+                    beyond[t] += 1
                 lever = max(length + tip[1], 1e-3)
                 bounce[t].append(math.atan(max(-r - tip[2] - sink, 0.0) / lever))
         spectra = [_spectrum(curve) for curve in bounce]
-        disc = float(
-            np.mean([np.sum((spectra[t + 1] - spectra[t]) ** 2) for t in range(len(spectra) - 1)])
-        )
-        dist, probe, phase = 0.0, 0.0, 0.0
+        pairs = [
+            float(np.sum((spectra[t + 1] - spectra[t]) ** 2))
+            if beyond[t] == beyond[t + 1] == 0
+            else 0.0
+            for t in range(len(spectra) - 1)
+        ]
+        disc = float(np.mean(pairs))
+        dist = 0.0
+        phases: list[float] = []  # fingertip travel |dy| of each contact phase (Eq. 7)
+        in_phase = False
         rotation = {True: 0.0, False: 0.0}
         for k in range(1, len(qs)):
             both = alpha[k] and alpha[k - 1]
             dy = tips[k][1] - tips[k - 1][1]
             if both:
                 dist -= dy
-                phase += dy
-            else:  # a contact phase (if any) ends: Eq. 7 adds its net travel squared
-                probe += phase**2
-                phase = 0.0
+                if not in_phase:
+                    phases.append(0.0)
+                phases[-1] += abs(dy)
+            in_phase = both
             rotation[both] += float(np.sum(np.abs(qs[k] - qs[k - 1])))
-        probe += phase**2
+        steps = [alpha[k] and alpha[k - 1] for k in range(1, len(qs))]
+        if self.settings.closed and len(phases) > 1 and steps[0] and steps[-1]:
+            phases[0] += phases.pop()  # the last phase runs on into the first one
+        probe = sum(path**2 for path in phases)
         s = self.settings
         energy = 2 * (
             s.energy_noncontact_j_per_rad * rotation[False]

@@ -35,6 +35,7 @@ from gaitbounce.model.robot import Robot
 
 __all__ = [
     "LIMITS",
+    "RETURN_SUFFIX",
     "SWEPT_SUFFIX",
     "CullResult",
     "cull_genomes",
@@ -46,6 +47,8 @@ __all__ = [
 
 LIMITS = "limits"
 SWEPT_SUFFIX = " (swept)"
+RETURN_SUFFIX = " (return)"
+"""Reason suffix of a via culled because the cycle could not return from it to the start."""
 
 
 # --------------------------------------------------------------------------- culling
@@ -216,6 +219,7 @@ def cull_genomes(
     agents: str | Sequence[str] = DEFAULT_AGENTS,
     swept: bool = True,
     step_deg: float = DEFAULT_STEP_DEG,
+    closed: bool = True,
 ) -> CullResult:
     """Cull the vias that collide or leave the joint limits (section IV.C), batched over genomes.
 
@@ -225,6 +229,11 @@ def cull_genomes(
     (sampled so that no joint moves more than `step_deg` between samples). A culled via leaves the
     last kept pose unchanged, so the next delta applies to it, as the encoding (IV.A) implies. An
     undefined via (delta 0) is skipped. The start pose is checked and reported, never culled.
+
+    With `closed` (and `swept`), the gait is a cycle: it returns from its last kept pose to the
+    start. When that return motion collides, the last kept via is culled too (reason "AGENT
+    (return)"), and so on from the end until the return is free, which it is at the latest once
+    no via is left (the start alone does not move). So every culled genome closes.
 
     The walk runs in optimistic passes: every via still undecided is checked at once, as if the
     vias before it were kept, and a gait resumes after its first culled via in the next pass;
@@ -237,6 +246,7 @@ def cull_genomes(
         agents: agent names from `AGENTS`, or "paper" / "all".
         swept: also check the motion between consecutive kept poses.
         step_deg: sampling step of the swept check, deg (0 < step_deg <= 15).
+        closed: also check the return from the last kept pose to the start (with `swept`).
 
     Returns:
         CullResult.
@@ -268,6 +278,8 @@ def cull_genomes(
     start_bad[ok] = first >= 0
     if state is not None:
         state[:, ok] = start_state
+    start = last.copy()
+    start_clear = None if state is None else state.copy()
 
     # Optimistic passes: every via still to decide is checked at once, as if all were kept; the
     # first culled via of a gait makes the checks after it moot, and the next pass resumes
@@ -335,6 +347,31 @@ def cull_genomes(
         next_via[genomes_cut] = via[cut] + 1
         remaining = defined[genomes_cut] & (via_index >= next_via[genomes_cut, None])
         active = genomes_cut[remaining.any(axis=1)]
+    if closed and swept:
+        # The return to the start: from the end, drop the last kept via while its return collides.
+        kept = defined & ~culled
+        todo = np.flatnonzero(kept.any(axis=1))
+        while len(todo):
+            clear_from = clear_to = None
+            if checker is not None:
+                assert state is not None and start_clear is not None  # made with the checker
+                clear_from, clear_to = state[:, todo], start_clear[:, todo]
+            hit = _swept_first_flags(
+                robot, names, last[todo], start[todo], clear_from, clear_to, step_deg, checker
+            )
+            bad = todo[hit >= 0]
+            if len(bad) == 0:
+                break
+            drop = N_VIAS - 1 - np.argmax(kept[bad, ::-1], axis=1)  # each gait's last kept via
+            kept[bad, drop] = False
+            culled[bad, drop] = True
+            culled_by[bad, drop] = [names[a] + RETURN_SUFFIX for a in hit[hit >= 0]]
+            deltas[bad, drop] = 0
+            last[bad] = out[bad, :3] + deltas[bad].sum(axis=1)
+            if checker is not None:
+                assert state is not None
+                state[:, bad] = _first_flags(robot, names, last[bad], checker)[1]
+            todo = bad[kept[bad].any(axis=1)]
     return CullResult(out, original, culled, culled_by, start_bad, names)
 
 
@@ -344,19 +381,22 @@ def make_culler(
     *,
     swept: bool = True,
     step_deg: float = DEFAULT_STEP_DEG,
+    closed: bool = True,
 ) -> Callable[[np.ndarray], np.ndarray]:
     """A `genomes -> culled genomes` function for the Evaluator's `cull=` argument.
 
     The Evaluator then scores the culled gaits. Whether the GA writes them back into its population
     (Lamarckian, the paper's reading of "culling those vias") or keeps the originals (Baldwinian)
-    is the GA's setting; `cull_genomes` returns both.
+    is the GA's setting; `cull_genomes` returns both. `closed` (default, as the Evaluator's
+    default `cycle = "closed"`) also culls vias from the end until the return to the start is
+    free (see `cull_genomes`); use `closed=False` with `cycle = "open"`.
     """
     names = resolve_agents(agents)
     if not (0.0 < step_deg <= 15.0):
         raise ConfigError(f"step_deg must lie in (0, 15] deg, got {step_deg}")
 
     def cull(genomes: np.ndarray) -> np.ndarray:
-        return cull_genomes(robot, genomes, names, swept=swept, step_deg=step_deg).genomes
+        return cull_genomes(robot, genomes, names, swept, step_deg, closed).genomes
 
     return cull
 

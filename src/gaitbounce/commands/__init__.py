@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from gaitbounce.model.evaluator import Evaluation
     from gaitbounce.model.robot import Robot
+    from gaitbounce.model.soils import Soil
 
 Command = tuple[str, str, Callable[[argparse.ArgumentParser], None], Callable[..., int]]
 
@@ -92,3 +94,19 @@ def evaluate_gait_args(args: argparse.Namespace) -> tuple:
     gait.check_limits(robot)
     soils = load_soils_arg(args, robot)
     return robot, gait, soils, Evaluator(robot, soils).evaluate_gait(gait)
+
+
+def out_of_range_lines(evaluation: Evaluation, soils: Sequence[Soil], index: int = 0) -> list[str]:
+    """Lines naming the soils on which gait `index` sinks beyond Eq. 1's range (s > D/2).
+
+    Such soils' pairs add nothing to Eq. 5 (`gaitbounce.model.objectives.discriminability`).
+    """
+    counts = evaluation.invalid_samples[:, index]
+    lines = []
+    for soil, count in zip(soils, counts, strict=True):
+        if count:
+            lines.append(
+                f"  beyond Eq. 1's range (sinkage > D/2) on {soil.name}: {int(count)} samples; "
+                f"its pairs add 0 to Eq. 5"
+            )
+    return lines

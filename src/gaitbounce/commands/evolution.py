@@ -109,8 +109,12 @@ def _run_evolve(args: argparse.Namespace) -> int:
     print(
         f"best gait: discriminability {o['discriminability']:.4e} rad^2, "
         f"distance {o['distance'] * 1e3:.1f} mm/cycle, probe {o['probe'] * 1e6:.1f} mm^2, "
-        f"energy {o['energy']:.3f} J"
+        f"energy {o['energy']:.3f} J, efficiency {o['efficiency'] * 1e3:.1f} mm/J"
     )
+    beyond = result.best.metadata.get("eq1_out_of_range_samples", {})
+    for soil, count in beyond.items():
+        if count:
+            print(f"  beyond Eq. 1's range on {soil}: {count} samples; its pairs add 0 to Eq. 5")
     if result.front:
         print(f"Pareto front: {len(result.front)} gaits in {out / 'pareto.json'}")
     print(f"wrote {out / 'best_gait.json'}, history.csv, config.json and figures in {out}")
@@ -126,21 +130,37 @@ def _add_reproduce(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="a small budget (population 16, 8 generations) for smoke tests",
     )
+    parser.add_argument(
+        "--seeds",
+        type=int_at_least(0),
+        nargs="+",
+        default=None,
+        metavar="S",
+        help="seeds of the experiment, each run for the three gait kinds (default 0 1 2 3 4; "
+        "--seed S is the same as --seeds S)",
+    )
     _add_budget(parser)
 
 
 def _run_reproduce(args: argparse.Namespace) -> int:
+    from gaitbounce.errors import ConfigError
     from gaitbounce.evolution.config import resolve_config
-    from gaitbounce.evolution.reproduce import reproduce
+    from gaitbounce.evolution.reproduce import DEFAULT_SEEDS, reproduce
 
     overrides = _overrides(args)
     if args.quick:
         overrides["population"] = overrides["population"] or 16
         overrides["generations"] = overrides["generations"] or 8
+    if args.seed is not None and args.seeds is not None:
+        raise ConfigError("give --seed S or --seeds S [S ...], not both")
+    seeds = (
+        DEFAULT_SEEDS if args.seed is None and args.seeds is None else (args.seeds or [args.seed])
+    )
     base = resolve_config(args.config, overrides)
     result = reproduce(
         args.out,
         base,
+        seeds=tuple(seeds),
         resume=args.resume,
         force=args.force,
         progress=not args.no_progress,

@@ -9,6 +9,7 @@ from gaitbounce.commands import (
     add_soils_option,
     add_urdf_option,
     evaluate_gait_args,
+    out_of_range_lines,
 )
 
 
@@ -63,12 +64,17 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     robot, gait, soils, evaluation = evaluate_gait_args(args)
     values = evaluation.row(0)
     traj = evaluation.trajectory
-    print(f"gait: {gait.name}  ({traj.duration_s[0]:.2f} s, {traj.lengths[0]} samples)")
+    assert traj is not None  # evaluate_gait keeps the intermediates
+    kind = "closed cycle" if traj.closed else "open (no return to the start)"
+    print(f"gait: {gait.name}  ({kind}, {traj.duration_s[0]:.2f} s, {traj.lengths[0]} samples)")
     print("soils: " + ", ".join(soil.name for soil in soils))
     print(f"discriminability (Eq. 5)  {values['discriminability']:.4e} rad^2")
     print(f"distance (Eq. 6)          {values['distance'] * 1000:.1f} mm per cycle")
     print(f"probe (Eq. 7)             {values['probe'] * 1e6:.1f} mm^2")
     print(f"energy (Eq. 8)            {values['energy']:.3f} J")
+    print(f"efficiency                {values['efficiency'] * 1000:.1f} mm per J")
+    for line in out_of_range_lines(evaluation, soils):
+        print(line)
     if args.plot:
         from gaitbounce.plots import plot_gait
 

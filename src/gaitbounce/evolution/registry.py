@@ -24,7 +24,13 @@ __all__ = [
     "register_objective",
 ]
 
-OBJECTIVE_SENSES = {"discriminability": "max", "distance": "max", "probe": "min", "energy": "min"}
+OBJECTIVE_SENSES = {
+    "discriminability": "max",
+    "distance": "max",
+    "probe": "min",
+    "energy": "min",
+    "efficiency": "max",
+}
 """Whether each raw objective of `Evaluation.objectives` is better large or small."""
 
 
@@ -111,7 +117,7 @@ for _name, _text in (
     ("distance", "maximise forward progress per cycle (Eq. 6)"),
     ("probe", "minimise the squared contact travel (Eq. 7): a probing gait"),
     ("energy", "minimise the energy per cycle (Eq. 8)"),
-    ("efficiency", "maximise distance and minimise energy (Eq. 6, 8; the paper's circles)"),
+    ("efficiency", "maximise distance per energy (Eq. 6 / Eq. 8; the paper's circles)"),
     ("disc+distance", "maximise Eq. 5 and distance (the paper's triangles)"),
 ):
     register_objective(_scalar_entry(_name, _text))

@@ -1,41 +1,56 @@
-"""The paper's Fig. 6 experiment: three gait kinds evolved on the six soils, compared.
+"""The paper's Fig. 6 experiment: three gait kinds evolved on the six soils, over several seeds.
 
-`reproduce(out_dir)` evolves, with the same seed and budget, the paper's three kinds of gait:
+`reproduce(out_dir)` evolves, with the same budget, the paper's three kinds of gait:
 
-- **efficiency** (circles): maximise distance (Eq. 6) and minimise energy (Eq. 8);
+- **efficiency** (circles): maximise distance per energy (Eq. 6 / Eq. 8);
 - **disc+distance** (triangles): maximise discriminability (Eq. 5) and distance;
 - **discriminability** (stars): maximise Eq. 5 only;
 
-each in `out_dir/runs/<kind>/` (a full `gaitbounce evolve` output, resumable), then evaluates the
-three best gaits on every soil and writes
+each for every seed of `seeds` (default 0-4) in `out_dir/runs/<kind>/seed-<S>/` (a full
+`gaitbounce evolve` output, resumable), evaluates the best gaits on every soil, and tests the
+paper's claims across the seeds, paired by seed (the three kinds of one seed share the seed, the
+budget and the settings):
 
-- `fig6_spectra.png`: the 18 bounce spectra (3 gaits x 6 soils, 128 bins each) projected on
-  their first three principal components (PCA over the 18 vectors), marker per gait kind,
-  colour per soil, as the paper's Fig. 6 plots three frequency bins;
-- `bounce_curves.png`: bounce B(t) (Eq. 4) per gait (panel) and soil (line);
-- `table.md` and `table.csv`: per gait f_dB (Eq. 5, rad^2), distance per cycle (mm), energy
-  (J), and the mean and minimum Euclidean distance between the spectra of any two soils (rad),
-  i.e. over all 15 pairs rather than Eq. 5's 5 consecutive ones.
+- `table.md`: per gait kind the mean +- sample sd over the seeds of f_dB (Eq. 5, rad^2),
+  distance per cycle (mm), energy (J), efficiency (mm/J), Eq. 7 (mm^2), and the mean and minimum
+  Euclidean distance between the spectra of any two soils within Eq. 1's range for that gait
+  (rad); then each claim, whether it holds, and its evidence (paired t-test over the seeds,
+  `scipy.stats.ttest_rel`, two-sided, and how many seeds show the ordering);
+- `table.csv`: one row per gait kind and seed; `summary.json`: every number above, the settings
+  and the gaits;
+- `fig6_spectra.png` and `bounce_curves.png` for the first seed: its 18 bounce spectra
+  (3 gaits x 6 soils, 128 bins each) projected on their first three principal components, and
+  the bounce B(t) (Eq. 4) per gait and soil.
 """
 
 from __future__ import annotations
 
 import itertools
-import json
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.stats
 
 from gaitbounce import files
 from gaitbounce.errors import ConfigError
 from gaitbounce.evolution.config import RunConfig, load_run_config, with_overrides
 from gaitbounce.evolution.runner import prepare_out_dir, run_evolution, setup_run
-from gaitbounce.files import csv_text
+from gaitbounce.files import csv_text, json_text
+from gaitbounce.model.evaluator import Evaluation
 from gaitbounce.model.gait import Gait
 
-__all__ = ["GAIT_KINDS", "ReproduceResult", "pairwise_spectral_distances", "reproduce"]
+__all__ = [
+    "DEFAULT_SEEDS",
+    "GAIT_KINDS",
+    "METRICS",
+    "ReproduceResult",
+    "pairwise_spectral_distances",
+    "reproduce",
+]
 
 GAIT_KINDS = (
     ("efficiency", "efficiency", "o"),
@@ -44,35 +59,52 @@ GAIT_KINDS = (
 )
 """(label, `--objective`, matplotlib marker) of the paper's three gait kinds (Fig. 6)."""
 
-TABLE_HEADER = (
-    "gait",
-    "f_dB (rad^2)",
-    "distance (mm/cycle)",
-    "energy (J/cycle)",
-    "mean pairwise spectral distance (rad)",
-    "min pairwise spectral distance (rad)",
-    "closest soils",
+DEFAULT_SEEDS = (0, 1, 2, 3, 4)
+"""Seeds of the experiment: five, so that a paired test across seeds has four degrees of freedom."""
+
+METRICS = (
+    ("f_dB", "f_dB (rad^2)", "{:.3e}"),
+    ("distance_mm", "distance (mm/cycle)", "{:.1f}"),
+    ("energy_j", "energy (J/cycle)", "{:.2f}"),
+    ("efficiency_mm_per_j", "efficiency (mm/J)", "{:.1f}"),
+    ("probe_mm2", "Eq. 7 (mm^2)", "{:.0f}"),
+    ("mean_pair_rad", "mean pairwise spectral distance (rad)", "{:.4f}"),
+    ("min_pair_rad", "min pairwise spectral distance (rad)", "{:.4f}"),
 )
+"""(key, column title, format) of the per-gait numbers."""
+
+MOVES_MM = 1.0
+"""A gait "moves" when it travels more than this per cycle, mm; below it is a probing gait."""
+
+PROBE_TRAVEL_MM = 10.0
+"""A probe's planted tip travels at most this along y per contact phase, mm (sqrt of Eq. 7 for
+one phase); the probe preset's is about 5 mm."""
+
 OUTPUTS = ("fig6_spectra.png", "bounce_curves.png", "table.md", "table.csv", "summary.json")
 
 
 @dataclass(frozen=True)
 class ReproduceResult:
-    """The three evolved gaits and the table's numbers.
+    """The evolved gaits, their numbers and the claims tested on them.
 
     Attributes:
         out_dir: the output folder.
-        gaits: label -> best gait.
-        rows: label -> {"f_dB", "distance_mm", "energy_j", "probe_mm2", "mean_pair_rad",
-            "min_pair_rad", "closest"}.
+        seeds: the seeds, in order.
+        gaits: label -> seed -> best gait.
+        rows: seed -> label -> {metric key: value, "closest": "soil / soil"}.
+        stats: label -> metric key -> {"mean", "sd"} over the seeds (sd with ddof = 1).
+        claims: the paper's claims, each {"claim", "holds", "evidence", ...}.
         soil_names: the soils, in Eq. 5 order.
-        spectra: (3, T, 128) rad, gait kinds in `GAIT_KINDS` order.
+        spectra: (3, T, 128) rad of the first seed, gait kinds in `GAIT_KINDS` order.
 
     """
 
     out_dir: Path
-    gaits: dict[str, Gait]
-    rows: dict[str, dict[str, Any]]
+    seeds: tuple[int, ...]
+    gaits: dict[str, dict[int, Gait]]
+    rows: dict[int, dict[str, dict[str, Any]]]
+    stats: dict[str, dict[str, dict[str, float]]]
+    claims: list[dict[str, Any]]
     soil_names: tuple[str, ...]
     spectra: np.ndarray
 
@@ -97,19 +129,21 @@ def reproduce(
     out_dir: str | Path,
     base: RunConfig | None = None,
     *,
+    seeds: Sequence[int] = DEFAULT_SEEDS,
     resume: bool = False,
     force: bool = False,
     progress: bool = True,
     figures: bool = True,
     run_figures: bool | None = None,
-    log=None,
+    log: Callable[[str], None] | None = None,
 ) -> ReproduceResult:
-    """Evolve the three gait kinds and write the Fig. 6 analogue, bounce curves and table.
+    """Evolve the three gait kinds for every seed and write the table, claims and figures.
 
     Args:
         out_dir: output folder.
-        base: settings shared by the three runs (objective is set per kind); default
+        base: settings shared by the runs (objective and seed are set per run); default
             `RunConfig()`.
+        seeds: the seeds, at least one (the claims' tests need two or more).
         resume: continue interrupted runs in `out_dir/runs/*`.
         force: overwrite a non-empty `out_dir`'s run files.
         progress: progress bars on stderr.
@@ -121,101 +155,304 @@ def reproduce(
         The `ReproduceResult`.
 
     Raises:
-        ConfigError: bad settings or a non-empty folder without resume / force.
+        ConfigError: bad settings or seeds, or a non-empty folder without resume / force.
 
     """
     out = Path(out_dir)
     say = log or (lambda _m: None)
     base = RunConfig() if base is None else base
+    seeds = tuple(seeds)
+    if (
+        not seeds
+        or len(set(seeds)) != len(seeds)
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
+    ):
+        raise ConfigError(f"seeds must be distinct integers >= 0, at least one; got {seeds!r}")
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not (resume or force):
         raise ConfigError(
             f"output folder {out} is not empty; use --resume to continue or --force to overwrite"
         )
-    gaits: dict[str, Gait] = {}
-    for label, objective, _ in GAIT_KINDS:
-        run_dir = out / "runs" / label.replace("+", "_")
-        config = with_overrides(base, objective=objective)
-        again = resume and (run_dir / "config.json").is_file()
-        if again and load_run_config(run_dir) != config:
-            raise ConfigError(f"cannot resume {run_dir}: its settings differ from this command's")
-        if force and not again:
-            prepare_out_dir(run_dir, resume=False, force=True)
-        say(f"evolving the {label} gait ({objective}) in {run_dir}")
-        result = run_evolution(
-            None if again else config,
-            run_dir,
-            resume=again,
-            force=force,
-            progress=progress,
-            figures=figures if run_figures is None else run_figures,
-        )
-        gaits[label] = result.best
-    return _compare(out, base, gaits, figures)
+    gaits: dict[str, dict[int, Gait]] = {label: {} for label, _, _ in GAIT_KINDS}
+    for seed in seeds:
+        for label, objective, _ in GAIT_KINDS:
+            run_dir = out / "runs" / label.replace("+", "_") / f"seed-{seed}"
+            config = with_overrides(base, objective=objective, seed=seed)
+            again = resume and (run_dir / "config.json").is_file()
+            if again and load_run_config(run_dir) != config:
+                raise ConfigError(
+                    f"cannot resume {run_dir}: its settings differ from this command's"
+                )
+            if force and not again:
+                prepare_out_dir(run_dir, resume=False, force=True)
+            say(f"evolving the {label} gait ({objective}, seed {seed}) in {run_dir}")
+            result = run_evolution(
+                None if again else config,
+                run_dir,
+                resume=again,
+                force=force,
+                progress=progress,
+                figures=figures if run_figures is None else run_figures,
+            )
+            gaits[label][seed] = result.best
+    return _compare(out, base, seeds, gaits, figures)
 
 
-def _compare(out: Path, base: RunConfig, gaits: dict[str, Gait], figures: bool) -> ReproduceResult:
+def _compare(
+    out: Path,
+    base: RunConfig,
+    seeds: tuple[int, ...],
+    gaits: dict[str, dict[int, Gait]],
+    figures: bool,
+) -> ReproduceResult:
     setup = setup_run(with_overrides(base, objective="discriminability"))
-    soils = setup.soils
-    names = tuple(s.name for s in soils)
-    genomes = np.stack([gaits[label].genome for label, _, _ in GAIT_KINDS])
-    evaluation = setup.evaluator.evaluate(genomes, keep_intermediates=True)
-    assert evaluation.spectra is not None  # kept by keep_intermediates=True
-    spectra = np.transpose(evaluation.spectra, (1, 0, 2))  # (3, T, 128)
-    rows: dict[str, dict[str, Any]] = {}
-    for k, (label, _, _) in enumerate(GAIT_KINDS):
-        dist, pairs = pairwise_spectral_distances(spectra[k])
-        closest = pairs[int(np.argmin(dist))]
-        rows[label] = {
-            "f_dB": float(evaluation.objectives["discriminability"][k]),
-            "distance_mm": float(evaluation.objectives["distance"][k]) * 1e3,
-            "energy_j": float(evaluation.objectives["energy"][k]),
-            "probe_mm2": float(evaluation.objectives["probe"][k]) * 1e6,
-            "mean_pair_rad": float(np.mean(dist)),
-            "min_pair_rad": float(np.min(dist)),
-            "closest": f"{names[closest[0]]} / {names[closest[1]]}",
+    names = tuple(s.name for s in setup.soils)
+    rows: dict[int, dict[str, dict[str, Any]]] = {}
+    first: Evaluation | None = None
+    for seed in seeds:
+        genomes = np.stack([gaits[label][seed].genome for label, _, _ in GAIT_KINDS])
+        evaluation = setup.evaluator.evaluate(genomes, keep_intermediates=True)
+        first = evaluation if first is None else first
+        rows[seed] = {
+            label: _row(evaluation, k, names) for k, (label, _, _) in enumerate(GAIT_KINDS)
         }
-    _write_table(out, rows)
+    assert first is not None and first.spectra is not None  # at least one seed, intermediates
+    stats = {
+        label: {key: _mean_sd([rows[seed][label][key] for seed in seeds]) for key, _, _ in METRICS}
+        for label, _, _ in GAIT_KINDS
+    }
+    claims = _claims(rows, seeds)
+    _write_tables(out, seeds, rows, stats, claims)
     files.write_text(
         out / "summary.json",
-        json.dumps(
-            {
-                "soils": list(names),
-                "settings": base.to_dict(),
-                "gaits": {label: gaits[label].to_dict() for label in gaits},
-                "rows": rows,
-            },
-            indent=2,
-        )
-        + "\n",
+        json_text(
+            _no_nan(
+                {
+                    "soils": list(names),
+                    "seeds": list(seeds),
+                    "settings": base.to_dict(),
+                    "gaits": {
+                        label: {str(seed): gait.to_dict() for seed, gait in by_seed.items()}
+                        for label, by_seed in gaits.items()
+                    },
+                    "rows": {str(seed): row for seed, row in rows.items()},
+                    "stats": stats,
+                    "claims": claims,
+                }
+            )
+        ),
     )
+    spectra = np.transpose(first.spectra, (1, 0, 2))  # (3, T, 128)
     if figures:
-        plot_fig6(spectra, names, out / "fig6_spectra.png")
-        plot_bounce_curves(evaluation, names, out / "bounce_curves.png")
-    return ReproduceResult(out, gaits, rows, names, spectra)
+        in_range = (first.invalid_samples == 0).T  # (gaits, soils)
+        plot_fig6(spectra, names, out / "fig6_spectra.png", in_range)
+        plot_bounce_curves(first, names, out / "bounce_curves.png")
+    return ReproduceResult(out, seeds, gaits, rows, stats, claims, names, spectra)
 
 
-def _write_table(out: Path, rows: dict[str, dict[str, Any]]) -> None:
+def _row(evaluation: Evaluation, k: int, names: tuple[str, ...]) -> dict[str, Any]:
+    """Gait k's numbers; pairwise distances over the soils within Eq. 1's range for it."""
+    assert evaluation.spectra is not None
+    o = evaluation.objectives
+    valid = np.flatnonzero(evaluation.invalid_samples[:, k] == 0)
+    row: dict[str, Any] = {
+        "f_dB": float(o["discriminability"][k]),
+        "distance_mm": float(o["distance"][k]) * 1e3,
+        "energy_j": float(o["energy"][k]),
+        "efficiency_mm_per_j": float(o["efficiency"][k]) * 1e3,
+        "probe_mm2": float(o["probe"][k]) * 1e6,
+        "mean_pair_rad": math.nan,
+        "min_pair_rad": math.nan,
+        "closest": "",
+        "soils_in_range": len(valid),
+    }
+    if len(valid) >= 2:
+        dist, pairs = pairwise_spectral_distances(evaluation.spectra[valid, k])
+        i, j = pairs[int(np.argmin(dist))]
+        row.update(
+            mean_pair_rad=float(np.mean(dist)),
+            min_pair_rad=float(np.min(dist)),
+            closest=f"{names[valid[i]]} / {names[valid[j]]}",
+        )
+    return row
+
+
+def _no_nan(value: Any) -> Any:
+    """NaN (an undefined sd or p-value) as None, so that the document is strict JSON."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _no_nan(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_no_nan(v) for v in value]
+    return value
+
+
+def _mean_sd(values: Sequence[float]) -> dict[str, float]:
+    v = np.asarray(values, dtype=float)
+    sd = float(np.std(v, ddof=1)) if len(v) > 1 else math.nan
+    return {"mean": float(np.mean(v)), "sd": sd}
+
+
+def _paired(
+    rows: dict[int, dict[str, dict[str, Any]]],
+    seeds: tuple[int, ...],
+    key: str,
+    greater: str,
+    lesser: str,
+) -> dict[str, Any]:
+    """Paired comparison over the seeds of `key`: gait `greater` against gait `lesser`."""
+    a = np.array([rows[s][greater][key] for s in seeds], dtype=float)
+    b = np.array([rows[s][lesser][key] for s in seeds], dtype=float)
+    diff = a - b
+    p = math.nan
+    if len(seeds) >= 2 and np.ptp(diff) > 0:
+        p = float(scipy.stats.ttest_rel(a, b).pvalue)
+    elif len(seeds) >= 2 and diff[0] != 0:  # every seed gives the same nonzero difference
+        p = 0.0
+    return {
+        "metric": key,
+        "greater": greater,
+        "lesser": lesser,
+        "mean_difference": float(np.mean(diff)),
+        "seeds_in_order": int(np.sum(diff > 0)),
+        "seeds": len(seeds),
+        "p_value": p,
+    }
+
+
+def _claims(rows: dict[int, dict[str, dict[str, Any]]], seeds: tuple[int, ...]) -> list[dict]:
+    """The paper's claims of section V, each tested across the seeds (see the module docstring)."""
+    n = len(seeds)
+
+    def ordered(test: dict[str, Any]) -> bool:  # every seed in order, and p < 0.05 (n >= 2)
+        significant = n < 2 or (not math.isnan(test["p_value"]) and test["p_value"] < 0.05)
+        return test["seeds_in_order"] == n and significant
+
+    claims = []
+    for greater, lesser, text in (
+        (
+            "discriminability",
+            "efficiency",
+            "the discriminability-only gait (stars) spreads the "
+            "soils' spectra more than the efficiency gait (circles)",
+        ),
+        (
+            "disc+distance",
+            "efficiency",
+            "the disc+distance gait (triangles) spreads them more "
+            "than the efficiency gait (circles)",
+        ),
+        (
+            "discriminability",
+            "disc+distance",
+            "the discriminability-only gait spreads them more than the disc+distance gait",
+        ),
+    ):
+        test = _paired(rows, seeds, "f_dB", greater, lesser)
+        claims.append({"claim": text, "holds": ordered(test), "test": test})
+    distance = [rows[s]["discriminability"]["distance_mm"] for s in seeds]
+    probe = [rows[s]["discriminability"]["probe_mm2"] for s in seeds]
+    claims.append(
+        {
+            "claim": "the discriminability-only gait is a probing gait, in the paper's sense: no "
+            "forward progress",
+            "holds": bool(np.all(np.abs(distance) <= MOVES_MM)),
+            "distance_mm": distance,
+        }
+    )
+    claims.append(
+        {
+            "claim": "the discriminability-only gait probes in Eq. 7's sense too: its planted "
+            f"tip travels at most {PROBE_TRAVEL_MM:g} mm along y per contact phase",
+            "holds": bool(np.all(np.sqrt(probe) <= PROBE_TRAVEL_MM)),
+            "probe_mm2": probe,
+        }
+    )
+    for label, text in (
+        (
+            "efficiency",
+            "the gait evolved for efficiency locomotes (the paper: ~130 cm per gait, its robot)",
+        ),
+        ("disc+distance", "the disc+distance gait locomotes"),
+    ):
+        test = _paired(rows, seeds, "distance_mm", label, "discriminability")
+        moving = [rows[s][label]["distance_mm"] for s in seeds]
+        claims.append(
+            {
+                "claim": text,
+                "holds": bool(np.all(np.asarray(moving) > MOVES_MM)) and ordered(test),
+                "distance_mm": moving,
+                "test": test,
+            }
+        )
+    return claims
+
+
+def _write_tables(
+    out: Path,
+    seeds: tuple[int, ...],
+    rows: dict[int, dict[str, dict[str, Any]]],
+    stats: dict[str, dict[str, dict[str, float]]],
+    claims: list[dict[str, Any]],
+) -> None:
+    header = ["gait", "seed", *(title for _, title, _ in METRICS), "closest soils"]
     cells = [
         [
             label,
-            f"{r['f_dB']:.3e}",
-            f"{r['distance_mm']:.1f}",
-            f"{r['energy_j']:.2f}",
-            f"{r['mean_pair_rad']:.4f}",
-            f"{r['min_pair_rad']:.4f}",
-            r["closest"],
+            str(seed),
+            *(fmt.format(rows[seed][label][key]) for key, _, fmt in METRICS),
+            rows[seed][label]["closest"],
         ]
-        for label, r in rows.items()
+        for label, _, _ in GAIT_KINDS
+        for seed in seeds
     ]
-    files.write_text(out / "table.csv", csv_text(TABLE_HEADER, cells))
+    files.write_text(out / "table.csv", csv_text(header, cells))
+    titles = ["gait", *(title for _, title, _ in METRICS)]
     lines = [
-        "| " + " | ".join(TABLE_HEADER) + " |",
-        "|" + "|".join("---" for _ in TABLE_HEADER) + "|",
-        *("| " + " | ".join(c) + " |" for c in cells),
+        f"Mean +- sample sd over {len(seeds)} seeds ({', '.join(map(str, seeds))}); "
+        "pairwise spectral distances over the soils within Eq. 1's range for each gait.",
+        "",
+        "| " + " | ".join(titles) + " |",
+        "|" + "|".join("---" for _ in titles) + "|",
     ]
+    for label, _, _ in GAIT_KINDS:
+        cells_md = [_plus_minus(stats[label][key], fmt) for key, _, fmt in METRICS]
+        lines.append("| " + " | ".join([label, *cells_md]) + " |")
+    lines += ["", "The paper's claims (section V), tested across the seeds:", ""]
+    for claim in claims:
+        lines.append(
+            f"- {'holds' if claim['holds'] else 'does not hold'}: {claim['claim']}; "
+            f"{_evidence(claim)}"
+        )
     files.write_text(out / "table.md", "\n".join(lines) + "\n")
+
+
+def _plus_minus(stat: dict[str, float], fmt: str) -> str:
+    if math.isnan(stat["sd"]):
+        return fmt.format(stat["mean"])
+    return f"{fmt.format(stat['mean'])} ± {fmt.format(stat['sd'])}"
+
+
+def _evidence(claim: dict[str, Any]) -> str:
+    parts = []
+    test = claim.get("test")
+    if test is not None:
+        p = test["p_value"]
+        p_text = "n/a" if math.isnan(p) else f"{p:.2g}"
+        parts.append(
+            f"{test['metric']} {test['greater']} - {test['lesser']}: mean difference "
+            f"{test['mean_difference']:.3g}, in order on {test['seeds_in_order']} of "
+            f"{test['seeds']} seeds, paired t-test p = {p_text}"
+        )
+    if "distance_mm" in claim:
+        d = ", ".join(f"{v:.1f}" for v in claim["distance_mm"])
+        parts.append(f"distance per cycle (mm) by seed: {d}")
+    if "probe_mm2" in claim:
+        t = ", ".join(f"{math.sqrt(v):.0f}" for v in claim["probe_mm2"])
+        parts.append(f"sqrt(Eq. 7) (mm) by seed: {t}")
+    return "; ".join(parts)
 
 
 def pca_3(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -241,13 +478,20 @@ def pca_3(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return scores, share
 
 
-def plot_fig6(spectra: np.ndarray, soil_names: tuple[str, ...], path: str | Path) -> Path:
+def plot_fig6(
+    spectra: np.ndarray,
+    soil_names: tuple[str, ...],
+    path: str | Path,
+    in_range: np.ndarray | None = None,
+) -> Path:
     """Fig. 6 analogue: spectra of each gait on each soil in a 3-D PCA projection.
 
     Args:
         spectra: (G, T, K) rad, gait kinds in `GAIT_KINDS` order.
         soil_names: T soil names.
         path: PNG to write.
+        in_range: optional (G, T) bool, False where the gait sinks beyond Eq. 1's range on the
+            soil: drawn hollow (such pairs add nothing to Eq. 5).
 
     Returns:
         The written path.
@@ -263,12 +507,16 @@ def plot_fig6(spectra: np.ndarray, soil_names: tuple[str, ...], path: str | Path
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
     ax2 = fig.add_subplot(1, 2, 2)
     colours = plt.get_cmap("tab10")
+    valid = np.ones((g, t), dtype=bool) if in_range is None else np.asarray(in_range, bool)
     for gi, (_, _, marker) in enumerate(GAIT_KINDS[:g]):
         for ti in range(t):
             x, y, z = scores[gi, ti]
             size = 140 if marker == "*" else 60
-            ax3.scatter([x], [y], [z], marker=marker, s=size, color=colours(ti))
-            ax2.scatter([x], [y], marker=marker, s=size, color=colours(ti))
+            style = {"color": colours(ti)}
+            if not valid[gi, ti]:
+                style = {"facecolors": "none", "edgecolors": colours(ti)}
+            ax3.scatter([x], [y], [z], marker=marker, s=size, **style)
+            ax2.scatter([x], [y], marker=marker, s=size, **style)
         ax2.plot(scores[gi, :, 0], scores[gi, :, 1], color="0.7", lw=0.8, zorder=0)
     for ti, name in enumerate(soil_names):
         ax2.scatter([], [], marker="s", color=colours(ti), label=name)
@@ -279,7 +527,8 @@ def plot_fig6(spectra: np.ndarray, soil_names: tuple[str, ...], path: str | Path
         ax.set_ylabel(f"PC2 ({share[1]:.0%})")
     ax3.set_zlabel(f"PC3 ({share[2]:.0%})")
     ax3.set_title("Bounce spectra, 3-D PCA (Fig. 6 analogue)")
-    ax2.set_title("PC1 vs PC2 (grey line: soils in Eq. 5 order)")
+    title = "PC1 vs PC2 (grey line: soils in Eq. 5 order"
+    ax2.set_title(title + ("; hollow: beyond Eq. 1's range)" if not valid.all() else ")"))
     ax2.grid(True, alpha=0.3)
     ax2.legend(fontsize="x-small", loc="best")
     fig.tight_layout()
@@ -297,7 +546,7 @@ def plot_bounce_curves(evaluation, soil_names: tuple[str, ...], path: str | Path
     for gi, ax in enumerate(axes[0]):
         m = int(traj.lengths[gi])
         for ti, name in enumerate(soil_names):
-            ax.plot(traj.time_s[:m], np.degrees(evaluation.bounce[ti, gi, :m]), label=name)
+            ax.plot(traj.time_s[gi, :m], np.degrees(evaluation.bounce[ti, gi, :m]), label=name)
         ax.set_title(f"{GAIT_KINDS[gi][0]} gait")
         ax.set_xlabel("time (s)")
         ax.grid(True, alpha=0.3)

@@ -156,7 +156,9 @@ def setup_run(config: RunConfig) -> RunSetup:
         def pose_is_free(q: np.ndarray) -> np.ndarray:
             return ~np.asarray(collides_exact(robot, q), dtype=bool)
 
-        cull = make_culler(robot, config.cull, swept=config.cull_swept)
+        cull = make_culler(
+            robot, config.cull, swept=config.cull_swept, closed=config.evaluator.closed
+        )
 
     def initialize(count: int, rng: np.random.Generator) -> np.ndarray:
         return random_genomes(robot, count, rng, pose_is_free=pose_is_free)
@@ -455,17 +457,25 @@ def _write_outputs(
     assert ga.population is not None and ga.fitness is not None
     best = ga.best_index()
     values = {k: float(ga.info[k][best]) for k in obj.OBJECTIVE_KEYS}
+    # The gait as evaluated: culled (so its cycle closes) and clipped, also when the GA keeps
+    # the bred genomes (Baldwinian); the evaluation is deterministic, so it scores `values`.
+    evaluation = setup.evaluator.evaluate(ga.population[best])
     gait = Gait(
-        ga.population[best],
+        evaluation.genomes[0],
         name=f"evolved-{config.objective}",
         metadata={
             "objective": config.objective,
             "seed": config.seed,
             "generation": ga.generation,
             "evaluations": ga.evaluations,
+            "cycle": config.evaluator.cycle,
             "objectives": values,
             "fitness": [float(v) for v in ga.fitness[best]],
             "soils": [s.name for s in setup.soils],
+            "eq1_out_of_range_samples": {
+                s.name: int(n)
+                for s, n in zip(setup.soils, evaluation.invalid_samples[:, 0], strict=True)
+            },
         },
     )
     gait.to_json(out / "best_gait.json")
@@ -547,7 +557,7 @@ def _figures(
 
 
 def plot_convergence(history: list[list[str]], header: list[str], path: str | Path) -> Path:
-    """Best and mean of each objective per generation (history.csv) as a 2 x 2 figure."""
+    """Best and mean of each objective per generation (history.csv) as a 2 x 3 figure."""
     from gaitbounce.plots import pyplot, save_figure
 
     col = {name: i for i, name in enumerate(header)}
@@ -557,16 +567,12 @@ def plot_convergence(history: list[list[str]], header: list[str], path: str | Pa
         else np.zeros((0, len(header)))
     )
     gen = rows[:, col["generation"]] if len(rows) else np.zeros(0)
-    units = {
-        "discriminability": ("rad^2", 1.0),
-        "distance": ("mm", 1e3),
-        "probe": ("mm^2", 1e6),
-        "energy": ("J", 1.0),
-    }
     plt = pyplot()
-    fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
-    for ax, key in zip(axes.ravel(), obj.OBJECTIVE_KEYS, strict=True):
-        unit, scale = units[key]
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    for ax in axes.ravel()[len(obj.OBJECTIVE_KEYS) :]:
+        ax.set_visible(False)
+    for ax, key in zip(axes.ravel(), obj.OBJECTIVE_KEYS, strict=False):
+        unit, scale = obj.OBJECTIVE_UNITS[key]
         if len(rows):
             ax.plot(gen, rows[:, col[f"{key}_best"]] * scale, label="best")
             mean = rows[:, col[f"{key}_mean"]] * scale

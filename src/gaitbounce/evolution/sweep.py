@@ -104,12 +104,6 @@ RUNS_DIR = "runs"
 DONE_FILE = "done.json"
 ERROR_FILE = "error.txt"
 ID_TEXT_MAX = 96
-OBJECTIVE_UNITS = {
-    "discriminability": ("rad^2, Eq. 5", 1.0),
-    "distance": ("mm per cycle, Eq. 6", 1e3),
-    "probe": ("mm^2, Eq. 7", 1e6),
-    "energy": ("J per cycle, Eq. 8", 1.0),
-}
 
 
 # ------------------------------------------------------------------------------ the spec
@@ -797,10 +791,12 @@ def plot_summary(groups: Mapping[str, Sequence[RunOutcome]], path: str | Path) -
     plt = pyplot()
     labels = list(groups)
     width = min(18.0, max(10.0, 3.0 + 1.4 * len(labels)))
-    fig, axes = plt.subplots(2, 2, figsize=(width, 7.5), sharex=True)
+    fig, axes = plt.subplots(2, 3, figsize=(width, 7.5), sharex=True)
     x = np.arange(len(labels))
-    for ax, key in zip(axes.ravel(), obj.OBJECTIVE_KEYS, strict=True):
-        unit, scale = OBJECTIVE_UNITS[key]
+    for ax in axes.ravel()[len(obj.OBJECTIVE_KEYS) :]:
+        ax.set_visible(False)
+    for ax, key in zip(axes.ravel(), obj.OBJECTIVE_KEYS, strict=False):
+        unit, scale = obj.OBJECTIVE_UNITS[key]
         for i, label in enumerate(labels):
             v = np.array(
                 [o.objectives[key] for o in groups[label] if o.status == "done"], dtype=float

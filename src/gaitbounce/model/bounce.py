@@ -11,18 +11,18 @@ point y = -l, so the pitch is B_nc = atan(d / (l + y)) (Eq. 3). On soil the tip 
 (Eq. 1, Bekker) under its load W (Eq. 2):
 
 - ``"geometric"`` (default): the tip sinks s into the soil, so only the remaining depth lifts the
-  body: B = atan(max(d - s, 0) / (l + y)). This keeps units consistent (a length minus a length)
-  and reduces to Eq. 3 on rigid ground.
-- ``"paper"``: the literal Eq. 4, B = max(B_nc - s / D, 0), which subtracts the length ratio s/D
-  from an angle.
+  body: B = atan(max(d - s, 0) / (l + y)).
+- ``"paper"``: Eq. 4 as printed, B = max(B_nc - s / D_tip, 0), with D_tip the paper's symbol from
+  Eq. 2: the distance along y from the back ground contact to the fingertip, l + y (the lever of
+  Eq. 3, not the fingertip diameter D of Eq. 1). s / (l + y) is the small-angle pitch the body
+  loses when the tip sinks s, so Eq. 4 is the first-order expansion of the geometric form:
+  atan((d - s) / L) = atan(d / L) - s / (L (1 + (d/L)^2)) + O(s^2).
 
-Why geometric is the default: with the shipped fingertip (D = 25 mm) and the six default soils at
-about 2 N per tip, Eq. 1 gives s of about 39, 9.4, 4.2, 2.9, 1.5 and 0.84 mm, so s/D is 1.6, 0.38,
-0.17, 0.12, 0.06 and 0.03 rad. Even the swimming preset's deep stroke (57.5 mm below the
-ground, B_nc ~ 0.24 rad) leaves the paper's B at exactly zero on snow and dry sand, so two of the
-six curves coincide. Checked numerically on the swimming preset (tests/test_bounce.py): "paper"
-gives four distinct nonzero curves with snow and dry sand both identically 0; "geometric" gives
-six distinct curves, peak 3.8 deg on snow up to 13.6 deg on clayey loam.
+Both reduce to Eq. 3 on rigid ground and are dimensionally sound (an angle minus an angle). They
+differ by the factor 1 / (1 + tan^2 B) on the sinkage term and by second-order terms: on the
+swimming preset and the six default soils they agree within about 0.3 deg (tests/test_bounce.py).
+The geometric form stays the default because it never overshoots (B = 0 exactly when the sinkage
+takes up the whole depth) and the viewer's drawing follows it exactly.
 """
 
 from __future__ import annotations
@@ -92,7 +92,6 @@ def bounce(
     sinkage_m: np.ndarray,
     body_radius_m: float,
     body_length_m: float,
-    tip_diameter_m: float,
     model: str = "geometric",
 ) -> np.ndarray:
     """Gait bounce on soil for every soil at once (Eq. 4, read as set by `model`).
@@ -102,7 +101,6 @@ def bounce(
         sinkage_m: (T, ...) sinkage per soil, m (Eq. 1; e.g. (T, P, S)).
         body_radius_m: r, m.
         body_length_m: l, m.
-        tip_diameter_m: D, m (used by the "paper" model).
         model: "geometric" (default) or "paper" (see the module docstring).
 
     Returns:
@@ -121,7 +119,7 @@ def bounce(
         value = np.arctan(np.maximum(depth - sink, 0.0) / lever)
     elif model == "paper":
         b_nc = bounce_noncompliant(tip, body_radius_m, body_length_m)
-        value = np.maximum(b_nc - sink / tip_diameter_m, 0.0)
+        value = np.maximum(b_nc - sink / lever, 0.0)  # D_tip = l + y, the lever of Eq. 3
     else:
         raise ConfigError(f"bounce_model must be one of {list(BOUNCE_MODELS)}, got {model!r}")
     return np.where(in_contact, value, 0.0)

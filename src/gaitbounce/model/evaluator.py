@@ -23,18 +23,22 @@ from gaitbounce.model.bounce import BOUNCE_MODELS, bounce, contact
 from gaitbounce.model.gait import (
     N_VIAS,
     Gait,
-    Trajectory,
-    check_trajectory_size,
     decode_genomes,
     encode_vias,
     joint_limits_deg,
-    sample_trajectory,
     validate_genomes,
 )
 from gaitbounce.model.kernel import evaluate_vias
 from gaitbounce.model.robot import Robot
-from gaitbounce.model.soils import Soil, eq1_coefficients, sinkage_table
+from gaitbounce.model.soils import MAX_SINKAGE_FRACTION, Soil, eq1_coefficients, sinkage_table
 from gaitbounce.model.spectrum import SPECTRUM_BINS, cycle_spectrum
+from gaitbounce.model.trajectory import (
+    CYCLES,
+    Trajectory,
+    check_trajectory_size,
+    close_vias,
+    sample_trajectory,
+)
 from gaitbounce.settings import from_mapping as table_to_settings
 
 __all__ = ["Evaluation", "Evaluator", "EvaluatorSettings", "kernel_constants"]
@@ -54,6 +58,10 @@ class EvaluatorSettings:
             tiltmeter / inclinometer output rate (and a 25 fps video at two features per frame).
         bounce_model: "geometric" (default) or "paper", the reading of Eq. 4 (see
             `gaitbounce.model.bounce`).
+        cycle: "closed" (default): the trajectory returns from the last via to the start pose,
+            so the gait is a cycle the robot can repeat and the bounce, its spectrum and the
+            objectives are those of one period; "open": the paper's literal via list, ending at
+            the last via (see `gaitbounce.model.trajectory.sample_trajectory`).
         energy_noncontact_j_per_rad: e_n of Eq. 8, J/rad, >= 0 (default 0.1).
         energy_contact_j_per_rad: e_c of Eq. 8, J/rad, >= 0 (default 0.4).
 
@@ -65,6 +73,7 @@ class EvaluatorSettings:
     joint_speed_rad_s: float = 1.0
     sample_rate_hz: float = 50.0
     bounce_model: str = "geometric"
+    cycle: str = "closed"
     energy_noncontact_j_per_rad: float = obj.DEFAULT_ENERGY_NONCONTACT_J_PER_RAD
     energy_contact_j_per_rad: float = obj.DEFAULT_ENERGY_CONTACT_J_PER_RAD
 
@@ -92,6 +101,13 @@ class EvaluatorSettings:
             raise ConfigError(
                 f"bounce_model must be one of {list(BOUNCE_MODELS)}, got {self.bounce_model!r}"
             )
+        if self.cycle not in CYCLES:
+            raise ConfigError(f"cycle must be one of {list(CYCLES)}, got {self.cycle!r}")
+
+    @property
+    def closed(self) -> bool:
+        """True when gaits are evaluated as closed cycles."""
+        return self.cycle == "closed"
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, object]) -> EvaluatorSettings:
@@ -110,11 +126,16 @@ class Evaluation:
 
     Attributes:
         objectives: (P,) arrays keyed "discriminability" (rad^2), "distance" (m),
-            "probe" (m^2), "energy" (J).
+            "probe" (m^2), "energy" (J), "efficiency" (m/J).
         genomes: (P, 27) the genomes as evaluated (after culling and clipping).
         soil_names: names of the T soils, in order.
-        vias: (P, 9, 3) rad, when intermediates were kept (else None).
-        trajectory: the sampled `Trajectory` (q (P, S, 3), mask, lengths, times).
+        invalid_samples: (T, P) int, samples of one cycle on which a soil's sinkage exceeds
+            Eq. 1's range (s > D/2 on a contact sample); a pair of consecutive soils with any
+            adds 0 to Eq. 5 (`objectives.discriminability`).
+        vias: (P, 9, 3) rad, when intermediates were kept (else None); a closed cycle returns
+            from the last one to via 0.
+        trajectory: the sampled `Trajectory` (q (P, S, 3), mask, lengths, times); for a closed
+            cycle the last valid sample is the start again.
         fingertip: (P, S, 3) m; center_of_mass: (P, S, 3) m (zeros on padding samples).
         contact: (P, S) bool alpha; load: (P, S) N per fingertip (Eq. 2), zero off contact.
         sinkage: (T, P, S) m (Eq. 1), zero off contact; bounce: (T, P, S) rad (Eq. 3, 4);
@@ -125,6 +146,7 @@ class Evaluation:
     objectives: dict[str, np.ndarray]
     genomes: np.ndarray
     soil_names: tuple[str, ...]
+    invalid_samples: np.ndarray
     vias: np.ndarray | None = None
     trajectory: Trajectory | None = None
     fingertip: np.ndarray | None = None
@@ -138,6 +160,33 @@ class Evaluation:
     def row(self, index: int) -> dict[str, float]:
         """Objective values of gait `index` as plain floats."""
         return {key: float(value[index]) for key, value in self.objectives.items()}
+
+    def _single(self, what: str) -> int:
+        if self.trajectory is None:
+            raise GaitError(f"{what} needs an evaluation with intermediates (evaluate_gait)")
+        if len(self.genomes) != 1:
+            raise GaitError(
+                f"{what} is defined for one gait; this evaluation holds {len(self.genomes)}"
+            )
+        return int(self.trajectory.lengths[0])
+
+    @property
+    def joint_trajectory_rad(self) -> np.ndarray:
+        """(samples, 3) left-arm joint angles of the one gait evaluated, rad.
+
+        One cycle at the sample times `trajectory.time_s[0]`; for a closed cycle the last row is
+        the end of the cycle and equals the first (the sample after the last is the first).
+        """
+        n = self._single("joint_trajectory_rad")
+        assert self.trajectory is not None
+        return self.trajectory.q[0, :n]
+
+    @property
+    def bounce_rad(self) -> np.ndarray:
+        """(soils, samples) gait bounce B of the one gait evaluated on each soil, rad (Eq. 4)."""
+        n = self._single("bounce_rad")
+        assert self.bounce is not None
+        return self.bounce[:, 0, :n]
 
 
 class Evaluator:
@@ -217,7 +266,10 @@ class Evaluator:
         g = self.clip_to_limits(g)
         s = self.settings
         vias = decode_genomes(g)
-        check_trajectory_size(vias, s.joint_speed_rad_s, s.sample_rate_hz, len(self.soils))
+        path = close_vias(vias) if s.closed else vias
+        check_trajectory_size(
+            path, s.joint_speed_rad_s, s.sample_rate_hz, len(self.soils), closed=s.closed
+        )
         # The compiled loop (gaitbounce.model.kernel) in chunks that stay in cache: trajectory,
         # kinematics, Eq. 1-4 and 6-8 per sample, then each soil's cycle resampled and
         # transformed (Eq. 5's F).
@@ -225,27 +277,33 @@ class Evaluator:
         spectra = np.empty((n_soils, n_pop, SPECTRUM_BINS))
         sums = np.empty((n_pop, 3))
         disc = np.empty(n_pop)
+        invalid = np.empty((n_soils, n_pop), dtype=np.int64)
         for start in range(0, n_pop, _CHUNK_GAITS):
             part = slice(start, start + _CHUNK_GAITS)
-            cycles, sums[part] = evaluate_vias(vias[part], self._constants)
+            cycles, sums[part], invalid[:, part] = evaluate_vias(path[part], self._constants)
             spectra[:, part] = cycle_spectrum(cycles)
-            disc[part] = obj.discriminability(spectra[:, part])
+            valid = obj.valid_pairs(invalid[:, part])
+            disc[part] = obj.discriminability(spectra[:, part], valid)
         values = {
             "discriminability": disc,
             "distance": sums[:, 0],
             "probe": sums[:, 1],
             "energy": sums[:, 2],
+            "efficiency": obj.efficiency(sums[:, 0], sums[:, 2]),
         }
         names = tuple(soil.name for soil in self.soils)
         if not keep_intermediates:
-            return Evaluation(objectives=values, genomes=g, soil_names=names)
-        return self._with_intermediates(values, g, names, vias, spectra)
+            return Evaluation(
+                objectives=values, genomes=g, soil_names=names, invalid_samples=invalid
+            )
+        return self._with_intermediates(values, g, names, invalid, vias, spectra)
 
     def _with_intermediates(
         self,
         values: dict[str, np.ndarray],
         g: np.ndarray,
         names: tuple[str, ...],
+        invalid: np.ndarray,
         vias: np.ndarray,
         spectra: np.ndarray,
     ) -> Evaluation:
@@ -256,7 +314,7 @@ class Evaluator:
         """
         p = self.robot.params
         s = self.settings
-        traj = sample_trajectory(vias, s.joint_speed_rad_s, s.sample_rate_hz)
+        traj = sample_trajectory(vias, s.joint_speed_rad_s, s.sample_rate_hz, s.cycle)
         n_pop, n_samples = traj.mask.shape
         # Kinematics on valid samples only, soil terms on contact samples only (flat indices);
         # padding and off-contact samples keep zero load, sinkage and bounce.
@@ -267,9 +325,7 @@ class Evaluator:
         tip_c = tip_v[touch]
         load_c = self.robot.load_from_points(tip_c, com_v[touch])  # Eq. 2
         sink_c, _ = sinkage_table(load_c, p.tip_width_m, p.tip_diameter_m, self.soils)  # Eq. 1
-        b_c = bounce(
-            tip_c, sink_c, p.body_radius_m, p.body_length_m, p.tip_diameter_m, s.bounce_model
-        )
+        b_c = bounce(tip_c, sink_c, p.body_radius_m, p.body_length_m, s.bounce_model)
         n_soils = len(self.soils)
         b = np.zeros((n_soils, n_pop * n_samples))
         b[:, in_contact] = b_c  # Eq. 3, 4
@@ -289,6 +345,7 @@ class Evaluator:
             objectives=values,
             genomes=g,
             soil_names=names,
+            invalid_samples=invalid,
             vias=vias,
             trajectory=traj,
             fingertip=padded(tip_v, flat),
@@ -321,10 +378,11 @@ def kernel_constants(
     return {
         "speed": float(settings.joint_speed_rad_s),
         "rate": float(settings.sample_rate_hz),
+        "closed": settings.closed,
         **chain,
         "body_radius": p.body_radius_m,
         "body_length": p.body_length_m,
-        "diameter": p.tip_diameter_m,
+        "max_sinkage": MAX_SINKAGE_FRACTION * p.tip_diameter_m,
         "half_weight": 0.5 * p.weight_n,
         "soil_scale": np.array(scale, dtype=np.float64),
         "soil_exponent": np.array(exponent, dtype=np.float64),

@@ -1,4 +1,4 @@
-"""Gait encoding (the paper's section IV-A), presets and constant-joint-speed trajectories.
+"""Gait encoding (the paper's section IV-A), gait files and presets.
 
 A gait is one integer row of `GENOME_LENGTH` = 27 genes, in degrees: the start joint angles
 (roll, pitch, elbow) of the left arm, then `N_VIAS` = 8 joint deltas of 3 genes each ("a starting
@@ -6,17 +6,12 @@ position and a series of directional vectors that specify joint changes"). The r
 the left ("symmetric gaits"), so one 3-vector describes both arms. Decoding takes cumulative sums:
 via 0 is the start, via i the start plus deltas 1..i, in rad. A delta of (0, 0, 0) is an undefined
 via: it takes no time and changes nothing, so evolution can grow or shrink the number of vias.
-
-Trajectories (`sample_trajectory`) interpolate linearly in joint space at constant joint speed, as
-the robot's PD controller does: each segment lasts max_j |delta_j| / omega, so the joint that moves
-most runs at omega and the others proportionally slower; the cycle is sampled at the bounce
-sensor's rate.
+The trajectory through the vias (and back to the start) is `gaitbounce.model.trajectory`.
 """
 
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,16 +20,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError, GaitError
+from gaitbounce.errors import GaitError
 from gaitbounce.files import write_or_raise
-from gaitbounce.limits import (
-    MAX_BATCH_SAMPLES,
-    MAX_GENE_ABS_DEG,
-    MAX_SAMPLES_PER_GAIT,
-    MAX_SOIL_BATCH_SAMPLES,
-    read_text,
-)
-from gaitbounce.model.kernel import sample_count
+from gaitbounce.limits import MAX_GENE_ABS_DEG, read_text
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -48,15 +36,11 @@ __all__ = [
     "PRESETS",
     "START_REGION_M",
     "Gait",
-    "Trajectory",
-    "check_trajectory_size",
     "decode_genomes",
     "encode_vias",
     "joint_limits_deg",
     "random_genomes",
     "resolve_gait",
-    "sample_trajectory",
-    "segment_times",
     "validate_genomes",
 ]
 
@@ -540,168 +524,3 @@ def _check_vias_within_limits(vias_deg: np.ndarray, robot: Robot, where: str) ->
 
 
 # ------------------------------------------------------------------------------ trajectory
-@dataclass(frozen=True)
-class Trajectory:
-    """Joint trajectories of a population, sampled at the sensor rate and padded to one length.
-
-    Attributes:
-        q: (P, S, 3) left-arm joint angles, rad; padding repeats the final via.
-        mask: (P, S) bool, True on valid samples (the first lengths[p] of each row).
-        lengths: (P,) int, valid samples per gait (>= 1).
-        duration_s: (P,) cycle duration, s (sum of segment durations).
-        segment_duration_s: (P, 8) duration of each via-to-via segment, s.
-        time_s: (S,) sample times k / f, s.
-        sample_rate_hz: sensor rate f, Hz.
-        joint_speed_rad_s: joint speed omega, rad/s.
-
-    """
-
-    q: np.ndarray
-    mask: np.ndarray
-    lengths: np.ndarray
-    duration_s: np.ndarray
-    segment_duration_s: np.ndarray
-    time_s: np.ndarray
-    sample_rate_hz: float
-    joint_speed_rad_s: float
-
-
-def sample_trajectory(
-    vias_rad: np.ndarray, joint_speed_rad_s: float, sample_rate_hz: float
-) -> Trajectory:
-    """Interpolate via points linearly in joint space at constant joint speed and sample them.
-
-    Segment i (via i-1 -> via i) lasts max_j |delta_ij| / omega; a zero delta takes no time. The
-    cycle lasts T = sum of segments; samples are taken at t_k = k / f for k = 0 .. floor(T f), so
-    a gait has floor(T f) + 1 samples (a motionless gait has one) and the first sample is the
-    start pose. A tail shorter than one sensor period (< 1/f s, < omega/f rad) is not sampled, as
-    a sensor running at f would not sample it either. Example: one 30 deg segment at 1 rad/s and
-    50 Hz lasts 0.5236 s and gives floor(26.18) + 1 = 27 samples.
-
-    Args:
-        vias_rad: (P, 9, 3) absolute via joint angles, rad (see `decode_genomes`).
-        joint_speed_rad_s: omega, speed of the fastest joint on every segment, rad/s, > 0.
-        sample_rate_hz: f, the bounce sensor's sampling rate, Hz, > 0.
-
-    Returns:
-        The padded `Trajectory`; S = max over gaits of the sample count.
-
-    Raises:
-        GaitError: wrong shape, non-finite angles, or non-positive speed or rate.
-
-    """
-    vias = np.asarray(vias_rad, dtype=float)
-    if vias.ndim != 3 or vias.shape[1] < 1 or vias.shape[2] != 3:
-        raise GaitError(f"vias_rad must have shape (P, V, 3), got {vias.shape}")
-    if not np.all(np.isfinite(vias)):
-        raise GaitError("vias_rad must be finite (rad)")
-    for value, name, unit in (
-        (joint_speed_rad_s, "joint_speed_rad_s", "rad/s"),
-        (sample_rate_hz, "sample_rate_hz", "Hz"),
-    ):
-        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-            raise GaitError(f"{name} must be a finite number > 0 {unit}, got {value!r}")
-    n_pop = vias.shape[0]
-    delta = np.diff(vias, axis=1)  # (P, V-1, 3)
-    seg, ends, total = segment_times(vias, joint_speed_rad_s)
-    lengths = sample_count(total, float(sample_rate_hz)).astype(np.int64)
-    n_samples = int(lengths.max()) if n_pop else 1
-    time = np.arange(n_samples) / sample_rate_hz  # (S,)
-    if delta.shape[1] == 0:
-        q = np.broadcast_to(vias[:, :1], (n_pop, n_samples, 3)).copy()
-    else:
-        # Segment of each sample: how many segment ends lie at or before t (broadcast, no loop).
-        index = np.sum(time[None, :, None] >= ends[:, None, :], axis=2)
-        index = np.minimum(index, delta.shape[1] - 1)  # (P, S); t >= T stays on the last one
-        # Flat row indices into the (P * (V-1)) segments: plain fancy indexing is cheaper than
-        # take_along_axis, with the same values.
-        flat = np.arange(n_pop)[:, None] * delta.shape[1] + index
-        t0 = (ends - seg).ravel()[flat]
-        dur = seg.ravel()[flat]
-        frac = np.clip((time[None, :] - t0) / np.where(dur > 0, dur, 1.0), 0.0, 1.0)
-        frac = np.where(dur > 0, frac, 1.0)
-        base = vias[:, :-1].reshape(-1, 3)[flat]
-        step = delta.reshape(-1, 3)[flat]
-        q = base + frac[..., None] * step
-    mask = np.arange(n_samples)[None, :] < lengths[:, None]
-    return Trajectory(
-        q=q,
-        mask=mask,
-        lengths=lengths,
-        duration_s=total,
-        segment_duration_s=seg,
-        time_s=time,
-        sample_rate_hz=float(sample_rate_hz),
-        joint_speed_rad_s=float(joint_speed_rad_s),
-    )
-
-
-def segment_times(
-    vias_rad: np.ndarray, joint_speed_rad_s: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Durations and end times of the via-to-via segments at constant joint speed, s.
-
-    Segment i lasts max_j |delta_ij| / omega (the fastest joint runs at omega).
-
-    Args:
-        vias_rad: (P, V, 3) absolute via joint angles, rad.
-        joint_speed_rad_s: omega, rad/s.
-
-    Returns:
-        (durations (P, V-1), end times (P, V-1), cycle durations (P,)).
-
-    """
-    seg = np.max(np.abs(np.diff(vias_rad, axis=1)), axis=2, initial=0.0) / joint_speed_rad_s
-    ends = np.cumsum(seg, axis=1)
-    total = ends[:, -1] if ends.shape[1] else np.zeros(len(vias_rad))
-    return seg, ends, total
-
-
-def check_trajectory_size(
-    vias_rad: np.ndarray, joint_speed_rad_s: float, sample_rate_hz: float, n_soils: int
-) -> None:
-    """Check the samples a population of gaits would need before any array is allocated.
-
-    Uses the sample count of `sample_trajectory` (`gaitbounce.model.kernel.sample_count`).
-
-    Args:
-        vias_rad: (P, V, 3) absolute via joint angles, rad.
-        joint_speed_rad_s: omega, rad/s, > 0.
-        sample_rate_hz: f, Hz, > 0.
-        n_soils: T, the number of soils.
-
-    Raises:
-        ConfigError: a gait's samples exceed `gaitbounce.limits.MAX_SAMPLES_PER_GAIT`, or the
-            padded batch exceeds `MAX_BATCH_SAMPLES` (P x S) or `MAX_SOIL_BATCH_SAMPLES`
-            (T x P x S).
-
-    """
-    vias = np.asarray(vias_rad, dtype=float)
-    n_pop = vias.shape[0]
-    if n_pop == 0 or vias.shape[1] < 2:
-        return
-    with np.errstate(over="ignore", invalid="ignore"):
-        totals = segment_times(vias, joint_speed_rad_s)[2]
-        periods = totals * sample_rate_hz
-    worst = int(np.argmax(np.where(np.isfinite(periods), periods, np.inf)))
-    if not (math.isfinite(periods[worst]) and periods[worst] < MAX_SAMPLES_PER_GAIT):
-        raise ConfigError(
-            f"gait {worst} needs {periods[worst] + 1:.3g} samples per cycle ({sample_rate_hz:g} "
-            f"Hz x {periods[worst] / sample_rate_hz:.3g} s at {joint_speed_rad_s:g} rad/s); the "
-            f"limit is {MAX_SAMPLES_PER_GAIT} (gaitbounce.limits.MAX_SAMPLES_PER_GAIT): raise "
-            f"the joint speed or lower the sample rate"
-        )
-    longest = int(np.max(sample_count(totals, float(sample_rate_hz))))
-    batch = n_pop * longest
-    if batch > MAX_BATCH_SAMPLES:
-        raise ConfigError(
-            f"{n_pop} gaits x {longest} samples = {batch} samples exceed the limit "
-            f"of {MAX_BATCH_SAMPLES} (gaitbounce.limits.MAX_BATCH_SAMPLES); evaluate smaller "
-            f"batches"
-        )
-    if batch * n_soils > MAX_SOIL_BATCH_SAMPLES:
-        raise ConfigError(
-            f"{n_soils} soils x {batch} samples = {batch * n_soils} exceed the limit of "
-            f"{MAX_SOIL_BATCH_SAMPLES} (gaitbounce.limits.MAX_SOIL_BATCH_SAMPLES); evaluate "
-            f"smaller batches or fewer soils"
-        )

@@ -3,7 +3,7 @@
 `arm_points` is the batched forward kinematics behind `Robot.kinematics` (fingertip, elbow and
 arm centre of mass pushed outward joint by joint with Rodrigues matrices read off the Pinocchio
 model). `evaluate_vias`, the evaluator's hot path, runs, for every gait and every trajectory
-sample, the same stages as the numpy model functions (`gait.sample_trajectory`, the kinematics
+sample, the same stages as the numpy model functions (`trajectory.sample_trajectory`, the kinematics
 of `arm_points`, `bounce.contact`, `Robot.load_from_points` (Eq. 2),
 `soils.sinkage_table` (Eq. 1), `bounce.bounce` (Eq. 3, 4) and `objectives.distance` / `probe` /
 `energy` (Eq. 6-8)), without padding and without temporary arrays, and resamples each soil's
@@ -30,6 +30,7 @@ __all__ = [
     "amplitudes",
     "arm_points",
     "evaluate_vias",
+    "period_count",
     "resample_cycles",
     "sample_count",
 ]
@@ -58,6 +59,17 @@ def sample_count(duration_s, rate_hz):  # pragma: no cover - compiled
     compiled loop.
     """
     return math.floor(duration_s * rate_hz + _SAMPLE_TOLERANCE) + 1
+
+
+@vectorize(["int64(float64, float64)"], cache=True)
+def period_count(duration_s, rate_hz):  # pragma: no cover - compiled
+    """Sample intervals N of a closed cycle lasting `duration_s` s at about `rate_hz` Hz.
+
+    N = round(T f), at least 1: the cycle is sampled at t_k = k T / N, k = 0..N, so that it
+    holds a whole number of intervals (the sensor rate adjusted by at most half an interval per
+    cycle) and sample N, the end of the cycle, is sample 0 of the next one.
+    """
+    return max(math.floor(duration_s * rate_hz + 0.5), 1)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -221,7 +233,7 @@ def arm_points(q: np.ndarray, chain: dict[str, np.ndarray]) -> tuple[np.ndarray,
 def _segments(vias, p, speed, seg, ends):  # pragma: no cover - compiled
     """Durations seg and end times ends of gait p's segments, s; returns the cycle's duration.
 
-    A segment lasts (largest joint change) / speed, as in `gait.sample_trajectory`.
+    A segment lasts (largest joint change) / speed, as in `trajectory.sample_trajectory`.
     """
     end = 0.0
     for i in range(vias.shape[1] - 1):
@@ -234,11 +246,20 @@ def _segments(vias, p, speed, seg, ends):  # pragma: no cover - compiled
     return end
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _cycle_length(total, rate, closed):  # pragma: no cover - compiled
+    """Samples of a gait: N + 1 for a closed cycle (`period_count`), else `sample_count`."""
+    if closed:
+        return period_count(total, rate) + 1
+    return sample_count(total, rate)
+
+
 @njit(cache=True, nogil=True)
 def _kernel(
     vias,
     speed,
     rate,
+    closed,
     push_w,
     push_t,
     tip_frame,
@@ -248,7 +269,7 @@ def _kernel(
     com_arm_gain_y,
     body_radius,
     body_length,
-    diameter,
+    max_sinkage,
     half_weight,
     soil_scale,
     soil_exponent,
@@ -258,6 +279,7 @@ def _kernel(
     arms,
     cycles,
     objectives,
+    invalid,
 ):  # pragma: no cover - compiled
     n_pop, n_vias = vias.shape[0], vias.shape[1]
     n_seg = n_vias - 1
@@ -268,7 +290,7 @@ def _kernel(
     longest = 1
     for p in range(n_pop):
         total = _segments(vias, p, speed, seg, ends)
-        longest = max(longest, sample_count(total, rate))
+        longest = max(longest, _cycle_length(total, rate, closed))
     bounce = np.zeros((longest, n_soils))
     log_scale = np.empty(n_soils)  # -inf for rigid soils: exp(-inf) = 0 sinkage
     for soil in range(n_soils):
@@ -277,9 +299,15 @@ def _kernel(
     weight = np.empty(N_RESAMPLE)
     for p in range(n_pop):
         total = _segments(vias, p, speed, seg, ends)
-        length = sample_count(total, rate)
+        length = _cycle_length(total, rate, closed)
+        periods = length - 1  # closed: sample `periods` is the end of the cycle, = sample 0
+        for soil in range(n_soils):
+            invalid[soil, p] = 0
         distance_sum = 0.0
-        phase_net = 0.0
+        phase_path = 0.0  # fingertip travel |dy| of the current contact phase (Eq. 7)
+        first_open = False  # the phase that began with the first step has not ended yet
+        first_path = 0.0  # closed cycles: that phase's travel, waiting for the last phase ...
+        first_pending = False  # ... which continues it when the cycle repeats
         probe_sum = 0.0
         energy_sum = 0.0
         in_phase = False
@@ -291,12 +319,15 @@ def _kernel(
         trig_age = 0
         c0 = s0 = c1 = s1 = c2 = s2 = 0.0
         for k in range(length):
-            # Constant-speed trajectory (gait.sample_trajectory): segment = number of segment
+            end_of_cycle = closed and k == periods and k > 0
+            # Constant-speed trajectory (trajectory.sample_trajectory): segment = number of segment
             # ends at or before t (ends never decrease), the last one for t at the very end.
-            if n_seg == 0:
+            if n_seg == 0 or end_of_cycle:
+                # The end of a closed cycle is its start pose exactly (the last via is the start).
                 q0, q1, q2 = vias[p, 0, 0], vias[p, 0, 1], vias[p, 0, 2]
+                trig_segment = -1  # direct cos / sin: the very values of sample 0
             else:
-                t = k / rate
+                t = total * (k / periods) if closed else k / rate
                 while index < n_seg - 1 and ends[index] <= t:
                     index += 1
                 dur = seg[index]
@@ -340,8 +371,10 @@ def _kernel(
                 lever = max(body_length + tip_y, MIN_LEVER_M)
                 for soil in range(n_soils):
                     sink = math.exp(soil_exponent[soil] * (log_load + log_scale[soil]))
+                    if sink > max_sinkage and not end_of_cycle:
+                        invalid[soil, p] += 1
                     if paper_model:
-                        value = math.atan(max(depth, 0.0) / lever) - sink / diameter
+                        value = math.atan(max(depth, 0.0) / lever) - sink / lever
                     else:
                         value = math.atan(max(depth - sink, 0.0) / lever)
                     bounce[k, soil] = max(value, 0.0)
@@ -356,16 +389,27 @@ def _kernel(
                 if step_contact:
                     dy = tip_y - y_prev
                     distance_sum += dy
-                    phase_net = phase_net + dy if in_phase else dy
+                    phase_path = phase_path + abs(dy) if in_phase else abs(dy)
+                    first_open = first_open or k == 1
                     in_phase = True
                 elif in_phase:
-                    probe_sum += phase_net * phase_net
+                    if first_open and closed:
+                        first_path = phase_path
+                        first_pending = True
+                    else:
+                        probe_sum += phase_path * phase_path
+                    first_open = False
                     in_phase = False
             was_contact = contact
             y_prev = tip_y
             qp0, qp1, qp2 = q0, q1, q2
+        if in_phase and first_pending:  # the last phase runs on into the first one
+            phase_path += first_path
+            first_pending = False
         if in_phase:
-            probe_sum += phase_net * phase_net
+            probe_sum += phase_path * phase_path
+        if first_pending:
+            probe_sum += first_path * first_path
         objectives[p, 0] = -distance_sum
         objectives[p, 1] = probe_sum
         objectives[p, 2] = arms * energy_sum
@@ -378,21 +422,24 @@ def _kernel(
 def evaluate_vias(
     vias_rad: np.ndarray,
     constants: dict[str, object],
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Run the fused loop on (P, V, 3) absolute vias, rad.
 
     Args:
-        vias_rad: (P, V, 3) float, finite, validated by the caller.
+        vias_rad: (P, V, 3) float, finite, validated by the caller; for a closed cycle the last
+            via is the start (`gaitbounce.model.gait.close_vias`).
         constants: from `gaitbounce.model.evaluator.kernel_constants`.
 
     Returns:
-        (cycles (T, P, 256) rad: each soil's bounce resampled over one cycle, objectives (P, 3):
-        distance m (Eq. 6), probe m^2 (Eq. 7), energy J (Eq. 8)).
+        (cycles (T, P, 256) rad: each soil's bounce resampled over one cycle; objectives (P, 3):
+        distance m (Eq. 6), probe m^2 (Eq. 7), energy J (Eq. 8); invalid (T, P) int: samples of
+        one cycle whose sinkage exceeds Eq. 1's range, `max_sinkage`).
 
     """
     vias = np.ascontiguousarray(vias_rad, dtype=np.float64)
     n_soils = len(constants["soil_scale"])  # type: ignore[arg-type]
     cycles = np.empty((n_soils, len(vias), N_RESAMPLE))
     objectives = np.empty((len(vias), 3))
-    _kernel(vias, cycles=cycles, objectives=objectives, **constants)
-    return cycles, objectives
+    invalid = np.empty((n_soils, len(vias)), dtype=np.int64)
+    _kernel(vias, cycles=cycles, objectives=objectives, invalid=invalid, **constants)
+    return cycles, objectives, invalid

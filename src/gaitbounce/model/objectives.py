@@ -1,25 +1,35 @@
 """Objective functions of the paper (Eq. 5-8) and the scalar fitnesses the GA minimises.
 
 All functions are batched over the population (P) and read padded sample arrays with a validity
-mask, as produced by `gaitbounce.model.gait.sample_trajectory`. The paper writes Eq. 6-8 as sums
-over consecutive *via points*; here they are evaluated over consecutive *trajectory samples* at the
-sensor rate, which follows the actual motion (a via-to-via segment can enter or leave contact
-half-way) and converges as the rate grows. A step k-1 -> k counts as "in contact" when both samples
-are (alpha_k alpha_{k-1} = 1), exactly the paper's product.
+mask, as produced by `gaitbounce.model.trajectory.sample_trajectory`. The paper writes Eq. 6-8 as
+sums over consecutive *via points*; here they are evaluated over consecutive *trajectory samples*
+(of one closed cycle, the return to the start included, by default) at the sensor rate, which
+follows the actual motion (a via-to-via segment can enter or leave contact half-way) and converges
+as the rate grows. A step k-1 -> k counts as "in contact" when both samples are (alpha_k
+alpha_{k-1} = 1), exactly the paper's product.
 
 Objective values (`OBJECTIVE_KEYS`):
 
 - "discriminability" (Eq. 5), rad^2, maximised: mean over consecutive soils of the squared
-  Euclidean distance between their 128-bin bounce spectra.
+  Euclidean distance between their 128-bin bounce spectra. A pair of soils of which one sinks
+  beyond Eq. 1's range (s > D/2, `soils.MAX_SINKAGE_FRACTION`) on some contact sample of the
+  gait adds 0: the objective does not rest on sinkage the model cannot give.
 - "distance" (Eq. 6), m per cycle, maximised for locomotion: -sum alpha_k alpha_{k-1} dy_k. A
   fingertip planted on the ground that moves back relative to the body pushes the body forward,
   so the sign is chosen to make that positive.
-- "probe" (Eq. 7), m^2, minimised for a probing gait: sum over contact phases of (net dy of the
-  phase)^2. The literal per-sample sum of dy_k^2 shrinks like 1/f as the sampling rate f grows
-  (a 50 mm stroke in n samples gives n (50/n)^2), so it would reward fine sampling, not probing;
-  the net displacement of each contact phase is sampling-independent.
+- "probe" (Eq. 7), m^2, minimised for a probing gait ("minimization of the absolute distance
+  traveled"): sum over contact phases of (the fingertip's path length along y in the phase)^2.
+  The literal per-sample sum of dy_k^2 shrinks like 1/f as the sampling rate f grows (a 50 mm
+  stroke in n samples gives n (50/n)^2), so it would reward fine sampling, not probing; a
+  phase's path length sum |dy_k| is sampling-independent. Unlike a phase's net displacement, it
+  counts a scrub back and forth: only a tip that stays put along y while planted probes.
 - "energy" (Eq. 8), J per cycle: e_n |dtheta|_1 out of contact + e_c |dtheta|_1 in contact,
   summed over both arms.
+- "efficiency", m/J, maximised: distance per energy, the paper's "locomotion efficiency
+  (measured either as distance traveled per time or distance per energy)" (section III); 0 for a
+  gait that uses no energy. As a ratio it has no trivial optimum: a difference such as
+  distance/scale - energy/scale is best for the motionless gait (0, 0) whenever a cycle's
+  energy costs more than its distance gains, which holds for every closed cycle of this robot.
 """
 
 from __future__ import annotations
@@ -36,14 +46,26 @@ __all__ = [
     "OBJECTIVE_KEYS",
     "OBJECTIVE_SCALES",
     "OBJECTIVE_SETS",
+    "OBJECTIVE_UNITS",
     "discriminability",
     "distance",
+    "efficiency",
     "energy",
     "probe",
     "scalar_fitness",
+    "valid_pairs",
 ]
 
-OBJECTIVE_KEYS = ("discriminability", "distance", "probe", "energy")
+OBJECTIVE_KEYS = ("discriminability", "distance", "probe", "energy", "efficiency")
+
+OBJECTIVE_UNITS: dict[str, tuple[str, float]] = {
+    "discriminability": ("rad^2", 1.0),
+    "distance": ("mm per cycle", 1e3),
+    "probe": ("mm^2", 1e6),
+    "energy": ("J per cycle", 1.0),
+    "efficiency": ("mm per J", 1e3),
+}
+"""How each objective is shown to a user: (unit, factor from its SI value)."""
 
 DEFAULT_ENERGY_NONCONTACT_J_PER_RAD = 0.1
 """e_n, J/rad: moving an arm through the air. About 0.1 N m of gearmotor torque for a 95 g arm
@@ -54,18 +76,21 @@ DEFAULT_ENERGY_CONTACT_J_PER_RAD = 0.4
 (~0.25 N m) and drags the body, about four times the free-air torque."""
 
 OBJECTIVE_SCALES: dict[str, float] = {
-    "discriminability": 1e-3,
+    "discriminability": 1e-4,
     "distance": 0.05,
-    "probe": 2.5e-3,
+    "probe": 1e-2,
     "energy": 1.0,
+    "efficiency": 0.02,
 }
 """Typical magnitudes that make the terms of a scalar fitness commensurate (value / scale ~ 1).
 
-Measured on the default robot, soils and settings: over 1,024 random initial genomes the 90th
-percentiles are about 1.3e-3 rad^2 (discriminability), 0.04 m (distance), 1.6e-3 m^2 (probe) and
-2 J (energy); the swimming preset scores 2.9e-3 rad^2, 0.075 m, 5.7e-3 m^2 and 3.8 J. Hence
-discriminability 1e-3 rad^2, distance 0.05 m (a good stroke), probe 2.5e-3 m^2 = (50 mm)^2 (one
-stroke's net travel, squared) and energy 1 J.
+Measured on the default robot, soils and settings (closed cycles, exact culling): over 1,024
+random initial genomes (seed 0) the 90th percentiles are 1.2e-4 rad^2 (discriminability, the
+five soil pairs within Eq. 1's range), 8.8 mm (distance; 32 % of them move forward at all),
+1.1e-2 m^2 (probe) and 2.6 J (energy); the swimming preset scores 1.3e-4 rad^2, 78 mm,
+1.0e-2 m^2 and 4.1 J (19 mm/J). Hence discriminability 1e-4 rad^2, distance 0.05 m (a good
+stroke), probe 1e-2 m^2 = (100 mm)^2 (a stroke's contact travel, squared), energy 1 J and
+efficiency 0.02 m/J (the swimming gait's).
 """
 
 OBJECTIVE_SETS: dict[str, dict[str, float]] = {
@@ -73,7 +98,7 @@ OBJECTIVE_SETS: dict[str, dict[str, float]] = {
     "distance": {"distance": -1.0},
     "probe": {"probe": 1.0},
     "energy": {"energy": 1.0},
-    "efficiency": {"distance": -1.0, "energy": 1.0},
+    "efficiency": {"efficiency": -1.0},
     "disc+distance": {"discriminability": -1.0, "distance": -1.0},
 }
 """Named scalarisations the paper evolves: objective key -> signed weight (minimised).
@@ -82,17 +107,21 @@ A negative weight maximises that objective. Each value is divided by `OBJECTIVE_
 """
 
 
-def discriminability(spectra: np.ndarray) -> np.ndarray:
+def discriminability(spectra: np.ndarray, pair_valid: np.ndarray | None = None) -> np.ndarray:
     """Mean squared distance between consecutive soils' spectra (Eq. 5).
 
     Args:
         spectra: (T, P, K) bounce spectra, rad, soils in the configured order; T >= 2.
+        pair_valid: optional (T-1, P) bool: False where the pair (soil i, soil i+1) rests on
+            sinkage outside Eq. 1's range for that gait (`valid_pairs`). Such a pair adds 0 and
+            still counts in the mean over the T-1 pairs, so leaving Eq. 1's range never raises
+            a gait's score.
 
     Returns:
         (P,) rad^2, larger is more discriminable.
 
     Raises:
-        GaitbounceError: fewer than two soils.
+        GaitbounceError: fewer than two soils, or `pair_valid` of the wrong shape.
 
     """
     f = np.asarray(spectra, dtype=float)
@@ -102,7 +131,19 @@ def discriminability(spectra: np.ndarray) -> np.ndarray:
         )
     step = f[1:] - f[:-1]
     step *= step
-    return step.sum(axis=2).mean(axis=0)
+    pairs = step.sum(axis=2)
+    if pair_valid is not None:
+        valid = np.asarray(pair_valid, dtype=bool)
+        if valid.shape != pairs.shape:
+            raise GaitbounceError(f"pair_valid must have shape {pairs.shape}, got {valid.shape}")
+        pairs = np.where(valid, pairs, 0.0)
+    return pairs.mean(axis=0)
+
+
+def valid_pairs(invalid_samples: np.ndarray) -> np.ndarray:
+    """(T, P) counts of samples beyond Eq. 1's range -> (T-1, P) bool: both soils in range."""
+    ok = np.asarray(invalid_samples) == 0
+    return ok[1:] & ok[:-1]
 
 
 def _row_sum(values: np.ndarray) -> np.ndarray:
@@ -138,33 +179,47 @@ def distance(tip_y_m: np.ndarray, alpha: np.ndarray, mask: np.ndarray) -> np.nda
     return -_row_sum(np.where(_contact_steps(alpha, mask), dy, 0.0))
 
 
-def probe(tip_y_m: np.ndarray, alpha: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Squared fingertip travel in contact, m^2 (Eq. 7, sampling-independent reading).
+def probe(
+    tip_y_m: np.ndarray, alpha: np.ndarray, mask: np.ndarray, closed: bool = False
+) -> np.ndarray:
+    """Squared fingertip travel along y in contact, m^2 (Eq. 7, "absolute distance traveled").
 
-    Sum over contact phases (maximal runs of in-contact steps) of the squared net y displacement
-    of the phase; see the module docstring for why not the per-sample sum of squares.
+    Sum over contact phases (maximal runs of in-contact steps) of the squared length of the
+    fingertip's path along y in the phase, sum |y_k - y_{k-1}|: a planted tip scrubbed 50 mm
+    back and 50 mm forward travels 100 mm and scores (100 mm)^2; a tip that goes straight down
+    and up scores 0. The path length converges as the sensor rate grows (the per-sample sum of
+    squares would shrink as 1/f). In a closed cycle the last phase continues into the first one
+    when the tip is in contact across the end of the cycle.
 
     Args:
         tip_y_m: (P, S) fingertip y, m.
         alpha: (P, S) bool ground contact.
-        mask: (P, S) bool valid samples.
+        mask: (P, S) bool valid samples (a prefix of each row).
+        closed: the rows are closed cycles (their last valid sample is the first one again).
 
     Returns:
         (P,) m^2, zero for a gait whose planted tip does not slide along y.
 
     """
-    dy = np.diff(np.asarray(tip_y_m, dtype=float), axis=1)
+    travel = np.abs(np.diff(np.asarray(tip_y_m, dtype=float), axis=1))
     steps = _contact_steps(alpha, mask)
     n_pop, n_steps = steps.shape
     if n_steps == 0:
         return np.zeros(n_pop)
     starts = steps & ~np.pad(steps, ((0, 0), (1, 0)))[:, :-1]
     phase = np.cumsum(starts, axis=1)  # phase number of each step (0 before the first phase)
+    if closed:
+        # The last step of row p is step lengths[p] - 2; when it and the first step are both in
+        # contact, the last phase is the first one, continued: relabel it 1.
+        last = np.maximum(mask.sum(axis=1) - 2, 0)
+        rows = np.arange(n_pop)
+        wraps = steps[:, 0] & steps[rows, last] & (phase[rows, last] > 1)
+        phase = np.where(wraps[:, None] & (phase == phase[rows, last][:, None]), 1, phase)
     label = (np.arange(n_pop)[:, None] * (n_steps + 1) + phase).ravel()
-    net = np.bincount(
-        label, weights=np.where(steps, dy, 0.0).ravel(), minlength=n_pop * (n_steps + 1)
-    )
-    return np.sum(net.reshape(n_pop, n_steps + 1) ** 2, axis=1)
+    path = np.bincount(
+        label, weights=np.where(steps, travel, 0.0).ravel(), minlength=n_pop * (n_steps + 1)
+    ).reshape(n_pop, n_steps + 1)
+    return np.sum(path**2, axis=1)
 
 
 def energy(
@@ -197,6 +252,22 @@ def energy(
     return arms * _row_sum(rate * rotation)
 
 
+def efficiency(distance_m: np.ndarray, energy_j: np.ndarray) -> np.ndarray:
+    """Distance per energy, m/J: `distance / energy` where energy > 0, else 0.
+
+    Args:
+        distance_m: (P,) forward progress per cycle (Eq. 6), m.
+        energy_j: (P,) energy per cycle (Eq. 8), J, >= 0.
+
+    Returns:
+        (P,) m/J, negative for a gait that moves backwards.
+
+    """
+    d = np.asarray(distance_m, dtype=float)
+    e = np.asarray(energy_j, dtype=float)
+    return np.where(e > 0, d / np.where(e > 0, e, 1.0), 0.0)
+
+
 def scalar_fitness(
     objectives: Mapping[str, np.ndarray],
     name: str,
@@ -210,7 +281,7 @@ def scalar_fitness(
     Args:
         objectives: (P,) arrays keyed as `OBJECTIVE_KEYS` (e.g. `Evaluation.objectives`).
         name: one of `OBJECTIVE_SETS`: "discriminability", "distance", "probe", "energy",
-            "efficiency" (distance and energy), "disc+distance".
+            "efficiency" (distance per energy), "disc+distance".
         weights: optional non-negative multipliers per objective key of that set.
 
     Returns:

@@ -30,10 +30,12 @@ def _init_worker(evaluator: Evaluator) -> None:
     _WORKER_EVALUATOR = evaluator
 
 
-def _evaluate_chunk(genomes: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def _evaluate_chunk(
+    genomes: np.ndarray,
+) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
     assert _WORKER_EVALUATOR is not None
     result = _WORKER_EVALUATOR.evaluate(genomes)
-    return result.genomes, result.objectives
+    return result.genomes, result.objectives, result.invalid_samples
 
 
 class ParallelEvaluator:
@@ -75,12 +77,14 @@ class ParallelEvaluator:
         chunks = np.array_split(g, self.workers)
         futures = [self._pool.submit(_evaluate_chunk, chunk) for chunk in chunks[1:]]
         own = self.evaluator.evaluate(chunks[0])
-        parts = [(own.genomes, own.objectives)] + [future.result() for future in futures]
+        parts = [(own.genomes, own.objectives, own.invalid_samples)]
+        parts += [future.result() for future in futures]
         objectives = {key: np.concatenate([part[1][key] for part in parts]) for key in parts[0][1]}
         return Evaluation(
             objectives=objectives,
             genomes=np.concatenate([part[0] for part in parts]),
             soil_names=tuple(soil.name for soil in self.evaluator.soils),
+            invalid_samples=np.concatenate([part[2] for part in parts], axis=1),
         )
 
     def close(self) -> None:

@@ -3,15 +3,24 @@
 Convention (exact, so that spectra of different gaits are comparable):
 
 1. A signal's valid samples cover one gait cycle; the first and the last sample are its start
-   and its end (the same phase: the bounce is zero at both ends, the paper's Fig. 3).
+   and its end. For a closed cycle (the default, `EvaluatorSettings.cycle`) the end is the start
+   again, so the last sample equals the first and the signal is one period of a periodic one:
+   F has no end-point step. An open gait (the paper's literal via list) usually ends elsewhere
+   and its F carries the step between its end and its start.
 2. The samples are resampled by linear interpolation to `N_RESAMPLE` = 256 points spread
    uniformly over the cycle, t_j = j / 256 of the cycle for j = 0..255 (the end point is left
    out because it repeats the start).
-3. `scipy.fft.rfft` of those 256 points, without a window (one cycle of a signal that starts and
-   ends at zero is periodic); bins 0..127 are kept and the Nyquist bin 128 is dropped.
+3. `scipy.fft.rfft` of those 256 points, without a window (one period of a periodic signal needs
+   none); bins 0..127 are kept and the Nyquist bin 128 is dropped.
 4. Magnitudes are scaled so that bin k reads "amplitude at k cycles per gait": a sinusoid of
-   amplitude A completing k cycles over the gait gives A at bin k (1 <= k <= 127), and bin 0
-   is the absolute value of the mean.
+   amplitude A completing k cycles over the gait gives A at bin k (1 <= k <= 127). Bin k is the
+   k-th harmonic of the gait cycle, k / T Hz for a cycle of T s (`bin_frequencies_hz`).
+5. Bin 0 is the absolute value of the mean: the mean pitch over the cycle (>= 0 for a bounce).
+   It enters Eq. 5 like every other bin: two soils whose bounce differs by a constant offset c
+   are c^2 apart, as two whose bounce differs by a sinusoid of amplitude c. It is kept because
+   the bounce is measured from the resting pose (B = 0 on the ground), so its mean is the
+   average lift of the body, which the soil's sinkage lowers; with closed cycles it no longer
+   carries the step of an open gait.
 
 A signal with one valid sample is a constant; one with none gives zeros.
 """
@@ -24,7 +33,13 @@ import scipy.fft
 from gaitbounce.errors import GaitbounceError
 from gaitbounce.model.kernel import N_RESAMPLE, amplitudes, resample_cycles
 
-__all__ = ["N_RESAMPLE", "SPECTRUM_BINS", "bounce_spectrum", "cycle_spectrum"]
+__all__ = [
+    "N_RESAMPLE",
+    "SPECTRUM_BINS",
+    "bin_frequencies_hz",
+    "bounce_spectrum",
+    "cycle_spectrum",
+]
 
 SPECTRUM_BINS = 128
 """Length of the frequency vector F (the paper's 1 x 128)."""
@@ -76,6 +91,21 @@ def cycle_spectrum(cycles: np.ndarray) -> np.ndarray:
         raise GaitbounceError(f"cycles must have {N_RESAMPLE} points per row, got {x.shape}")
     bins = scipy.fft.rfft(x.reshape(-1, N_RESAMPLE), axis=-1)
     return amplitudes(bins, SPECTRUM_BINS).reshape(*x.shape[:-1], SPECTRUM_BINS)
+
+
+def bin_frequencies_hz(duration_s: object) -> np.ndarray:
+    """Frequencies of the 128 bins, Hz: bin k is the k-th harmonic of a cycle lasting T s.
+
+    Args:
+        duration_s: cycle durations T, s, any shape (e.g. `Trajectory.duration_s`).
+
+    Returns:
+        (..., 128) k / T Hz (NaN for a cycle of zero duration, whose spectrum is bin 0 only).
+
+    """
+    t = np.asarray(duration_s, dtype=float)[..., None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(t > 0, np.arange(SPECTRUM_BINS) / np.where(t > 0, t, 1.0), np.nan)
 
 
 def _valid_counts(lengths: object, batch: tuple[int, ...], n_samples: int) -> np.ndarray:

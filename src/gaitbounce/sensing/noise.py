@@ -337,16 +337,20 @@ def simulate_trials(
             np.asarray(evaluation.sinkage), (trials, n_soils, n_pop, n_samples)
         )
     model = evaluator.settings.bounce_model
-    ideal = bounce(tip, sinkage, p.body_radius_m, p.body_length_m, p.tip_diameter_m, model)
+    ideal = bounce(tip, sinkage, p.body_radius_m, p.body_length_m, model)
     ideal = np.where(mask, ideal, 0.0)  # (R, T, P, S)
 
     measured = ideal
     if noise.timing_jitter_s > 0:
         measured = _read_at_jittered_times(
-            ideal, lengths, draws.time_offsets_s, traj.sample_rate_hz
+            ideal, lengths, draws.time_offsets_s, traj.sample_interval_s
         )
     if noise.sensor_noise_deg > 0:
         measured = measured + draws.sensor_noise_rad[:, :, None, :]
+    if traj.closed:  # the end of a closed cycle is the next cycle's first sample, read once
+        rows = np.arange(n_pop)
+        measured = np.array(np.broadcast_to(measured, (trials, n_soils, n_pop, n_samples)))
+        measured[..., rows, lengths - 1] = measured[..., rows, 0]
     measured = np.where(mask, measured, 0.0)
     measured = np.ascontiguousarray(np.broadcast_to(measured, (trials, n_soils, n_pop, n_samples)))
     spectra = bounce_spectrum(measured, lengths)
@@ -362,12 +366,16 @@ def simulate_trials(
 
 
 def _read_at_jittered_times(
-    signal: np.ndarray, lengths: np.ndarray, offsets_s: np.ndarray, rate_hz: float
+    signal: np.ndarray, lengths: np.ndarray, offsets_s: np.ndarray, interval_s: np.ndarray
 ) -> np.ndarray:
-    """Linear reading of (R, T, P, S) signals at sample k + delta_k f, clipped to the cycle."""
+    """Linear reading of (R, T, P, S) signals at sample k + delta_k / dt, clipped to the cycle.
+
+    `interval_s` (P,) is each gait's time between samples, dt (`Trajectory.sample_interval_s`).
+    """
     n_samples = signal.shape[-1]
     last = (np.maximum(lengths, 1) - 1)[None, None, :, None]  # (1, 1, P, 1)
-    position = np.arange(n_samples) + offsets_s[:, :, None, :] * rate_hz  # (R, T, 1, S)
+    rate = (1.0 / np.asarray(interval_s))[None, None, :, None]
+    position = np.arange(n_samples) + offsets_s[:, :, None, :] * rate  # (R, T, P, S)
     position = np.clip(position, 0.0, last)  # (R, T, P, S)
     lower = np.floor(position).astype(np.intp)
     upper = np.minimum(lower + 1, last)

@@ -1,7 +1,7 @@
 """What the viewer shows of a gait, as plain arrays (pure numpy: testable without meshcat).
 
 A gait is shown as the robot would crawl it on one soil: both arms follow the sampled joint
-trajectory (constant joint speed, sensor rate; see `gaitbounce.model.gait.sample_trajectory`)
+trajectory (constant joint speed, sensor rate; see `gaitbounce.model.trajectory.sample_trajectory`)
 and the whole body pitches by the gait bounce B of Eq. 3/4 computed on that soil by the
 `Evaluator`. The pitch is a rotation about the x axis through the back contact point (0, -l, -r),
 the pivot of Eq. 3, so B > 0 lifts the front: a point at height z_rel and lever y_rel = y + l
@@ -106,7 +106,8 @@ class GaitMotion:
     Attributes:
         gait: the gait as given.
         soil: the soil the bounce is computed on.
-        time_s: (N,) sample times, s (N valid samples of one cycle).
+        time_s: (N,) sample times, s: one cycle (for a closed cycle, without its end, which is
+            the next cycle's first sample).
         q: (N, 3) left-arm joint angles, rad (as evaluated: after culling and clipping).
         bounce_rad: (N,) gait bounce B on the soil, rad (Eq. 3, 4).
         sinkage_m: (N,) fingertip sinkage on the soil, m (Eq. 1).
@@ -115,7 +116,7 @@ class GaitMotion:
         tip_world_m: (N, 3) left fingertip in the world frame after the pitch and offset, m.
         configurations: (N, nq) Pinocchio configurations (free-flyer base pitched by B).
         offset_m: (3,) world offset of this robot, m.
-        sample_rate_hz: sensor rate of the samples, Hz.
+        sample_rate_hz: rate of the samples, Hz (1 / `Trajectory.sample_interval_s`).
         cull: the `CullResult` when the gait was culled for display, else None.
 
     """
@@ -181,23 +182,27 @@ def gait_motion(
         GaitbounceError: a bad gait, soil, setting or agent name.
 
     """
-    from gaitbounce.model.evaluator import Evaluator
+    from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
 
-    cull = culler = None
+    settings = EvaluatorSettings() if settings is None else settings
+    cull = None
+    genome = gait.genome
     if cull_agents is not None:
-        from gaitbounce.collision.cull import cull_genomes, make_culler
+        from gaitbounce.collision.cull import cull_genomes
 
-        cull = cull_genomes(robot, gait.genome, cull_agents)  # what to draw
-        culler = make_culler(robot, cull_agents)  # the same culling, inside the Evaluator
+        cull = cull_genomes(robot, gait.genome, cull_agents, closed=settings.closed)
+        genome = cull.genomes[0]  # the gait as culled: what the GA scores and the viewer plays
 
     # The Evaluator needs two soils (Eq. 5 compares pairs); one soil twice gives its bounce.
-    evaluation = Evaluator(robot, [soil, soil], settings, cull=culler).evaluate_gait(gait)
+    evaluator = Evaluator(robot, [soil, soil], settings)
+    evaluation = evaluator.evaluate(genome, keep_intermediates=True)
     traj, bounce, fingertip = evaluation.trajectory, evaluation.bounce, evaluation.fingertip
     sinkage, contact = evaluation.sinkage, evaluation.contact
     # evaluate_gait keeps the intermediates
     assert traj is not None and bounce is not None and fingertip is not None
     assert sinkage is not None and contact is not None
-    n = int(traj.lengths[0])
+    # A closed cycle's last sample is its first again: the animation loops over the other n.
+    n = int(traj.lengths[0]) - (1 if traj.closed else 0)
     p = robot.params
     bounce_rad = bounce[0, 0, :n]
     offset = np.asarray(offset_m, dtype=float)
@@ -210,7 +215,7 @@ def gait_motion(
     return GaitMotion(
         gait=gait,
         soil=soil,
-        time_s=traj.time_s[:n].copy(),
+        time_s=traj.time_s[0, :n].copy(),
         q=q.copy(),
         bounce_rad=bounce_rad.copy(),
         sinkage_m=sinkage[0, 0, :n].copy(),
@@ -219,7 +224,7 @@ def gait_motion(
         tip_world_m=tip_world,
         configurations=configurations,
         offset_m=offset,
-        sample_rate_hz=float(traj.sample_rate_hz),
+        sample_rate_hz=float(1.0 / traj.sample_interval_s[0]),
         cull=cull,
     )
 
