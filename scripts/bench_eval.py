@@ -31,6 +31,7 @@ from gaitbounce.collision.exact import collides_exact  # noqa: E402
 from gaitbounce.evolution.ga import GASettings, GeneticAlgorithm  # noqa: E402
 from gaitbounce.evolution.operators import StartMutation  # noqa: E402
 from gaitbounce.model.evaluator import EvaluatorSettings  # noqa: E402
+from gaitbounce.model.objectives import OBJECTIVE_SCALES  # noqa: E402
 from gaitbounce.model.parallel import ParallelEvaluator  # noqa: E402
 from gaitbounce.reference import NaiveEvaluator  # noqa: E402
 
@@ -121,8 +122,11 @@ def main():
     reference = [naive.evaluate_one(g) for g in small]
     naive_s = (time.process_time() - start) / len(small)
     fast = evaluator.evaluate(small).objectives
+    # relative difference, against the objective's typical magnitude where the value is zero
+    # up to rounding (a closed cycle whose tip never lifts off travels y_N - y_0 = 0)
     worst = max(
-        abs(fast[key][i] - reference[i][key]) / max(abs(reference[i][key]), 1e-12)
+        abs(fast[key][i] - reference[i][key])
+        / max(abs(reference[i][key]), OBJECTIVE_SCALES[key])
         for i in range(len(small))
         for key in fast
     )

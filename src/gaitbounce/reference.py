@@ -205,7 +205,14 @@ class NaiveEvaluator:
             s.energy_noncontact_j_per_rad * rotation[False]
             + s.energy_contact_j_per_rad * rotation[True]
         )
-        return {"discriminability": disc, "distance": dist, "probe": probe, "energy": energy}
+        efficiency = dist / energy if energy > 0 else 0.0
+        return {
+            "discriminability": disc,
+            "distance": dist,
+            "probe": probe,
+            "energy": energy,
+            "efficiency": efficiency,
+        }
 
 
 def _spectrum(curve: list[float]) -> np.ndarray:
