@@ -125,8 +125,7 @@ def main():
     # relative difference, against the objective's typical magnitude where the value is zero
     # up to rounding (a closed cycle whose tip never lifts off travels y_N - y_0 = 0)
     worst = max(
-        abs(fast[key][i] - reference[i][key])
-        / max(abs(reference[i][key]), OBJECTIVE_SCALES[key])
+        abs(fast[key][i] - reference[i][key]) / max(abs(reference[i][key]), OBJECTIVE_SCALES[key])
         for i in range(len(small))
         for key in fast
     )

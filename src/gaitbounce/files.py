@@ -26,6 +26,7 @@ __all__ = [
     "csv_text",
     "file_sha256",
     "json_text",
+    "number_text",
     "write_bytes",
     "write_or_raise",
     "write_text",
@@ -111,3 +112,9 @@ def csv_text(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
 def file_sha256(path: str | Path) -> str:
     """SHA-256 hex digest of a file."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def number_text(fmt: str, value: float) -> str:
+    """`fmt.format(value)` without the sign of a value that rounds to zero ("-0.0" -> "0.0")."""
+    text = fmt.format(value)
+    return text[1:] if text.startswith("-") and not text.strip("-0.e+") else text

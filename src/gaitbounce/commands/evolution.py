@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from gaitbounce.commands import Command, add_soils_option, add_urdf_option, int_at_least
+from gaitbounce.files import number_text
 
 
 def _add_budget(parser: argparse.ArgumentParser) -> None:
@@ -108,8 +109,9 @@ def _run_evolve(args: argparse.Namespace) -> int:
     )
     print(
         f"best gait: discriminability {o['discriminability']:.4e} rad^2, "
-        f"distance {o['distance'] * 1e3:.1f} mm/cycle, probe {o['probe'] * 1e6:.1f} mm^2, "
-        f"energy {o['energy']:.3f} J, efficiency {o['efficiency'] * 1e3:.1f} mm/J"
+        f"distance {number_text('{:.1f}', o['distance'] * 1e3)} mm/cycle, "
+        f"probe {o['probe'] * 1e6:.1f} mm^2, energy {o['energy']:.3f} J, "
+        f"efficiency {number_text('{:.1f}', o['efficiency'] * 1e3)} mm/J"
     )
     beyond = result.best.metadata.get("eq1_out_of_range_samples", {})
     for soil, count in beyond.items():

@@ -11,6 +11,7 @@ from gaitbounce.commands import (
     evaluate_gait_args,
     out_of_range_lines,
 )
+from gaitbounce.files import number_text
 
 
 # ------------------------------------------------------------------------------- soils
@@ -69,10 +70,12 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     print(f"gait: {gait.name}  ({kind}, {traj.duration_s[0]:.2f} s, {traj.lengths[0]} samples)")
     print("soils: " + ", ".join(soil.name for soil in soils))
     print(f"discriminability (Eq. 5)  {values['discriminability']:.4e} rad^2")
-    print(f"distance (Eq. 6)          {values['distance'] * 1000:.1f} mm per cycle")
+    distance = number_text("{:.1f}", values["distance"] * 1000)
+    print(f"distance (Eq. 6)          {distance} mm per cycle")
     print(f"probe (Eq. 7)             {values['probe'] * 1e6:.1f} mm^2")
     print(f"energy (Eq. 8)            {values['energy']:.3f} J")
-    print(f"efficiency                {values['efficiency'] * 1000:.1f} mm per J")
+    efficiency = number_text("{:.1f}", values["efficiency"] * 1000)
+    print(f"efficiency                {efficiency} mm per J")
     for line in out_of_range_lines(evaluation, soils):
         print(line)
     if args.plot:

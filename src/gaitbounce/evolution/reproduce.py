@@ -39,7 +39,7 @@ from gaitbounce import files
 from gaitbounce.errors import ConfigError
 from gaitbounce.evolution.config import RunConfig, load_run_config, with_overrides
 from gaitbounce.evolution.runner import prepare_out_dir, run_evolution, setup_run
-from gaitbounce.files import csv_text, json_text
+from gaitbounce.files import csv_text, json_text, number_text
 from gaitbounce.model.evaluator import Evaluation
 from gaitbounce.model.gait import Gait
 
@@ -431,8 +431,8 @@ def _write_tables(
 
 def _plus_minus(stat: dict[str, float], fmt: str) -> str:
     if math.isnan(stat["sd"]):
-        return fmt.format(stat["mean"])
-    return f"{fmt.format(stat['mean'])} ± {fmt.format(stat['sd'])}"
+        return number_text(fmt, stat["mean"])
+    return f"{number_text(fmt, stat['mean'])} ± {number_text(fmt, stat['sd'])}"
 
 
 def _evidence(claim: dict[str, Any]) -> str:
@@ -447,7 +447,7 @@ def _evidence(claim: dict[str, Any]) -> str:
             f"{test['seeds']} seeds, paired t-test p = {p_text}"
         )
     if "distance_mm" in claim:
-        d = ", ".join(f"{v:.1f}" for v in claim["distance_mm"])
+        d = ", ".join(number_text("{:.1f}", v) for v in claim["distance_mm"])
         parts.append(f"distance per cycle (mm) by seed: {d}")
     if "probe_mm2" in claim:
         t = ", ".join(f"{math.sqrt(v):.0f}" for v in claim["probe_mm2"])

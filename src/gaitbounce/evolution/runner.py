@@ -539,7 +539,7 @@ def _figures(
     if entry.pareto:
         plt = pyplot()
         fig, ax = plt.subplots(figsize=(6.5, 4.5))
-        d = ga.info["discriminability"] * 1e3
+        d = ga.info["discriminability"] * 1e4
         dist = ga.info["distance"] * 1e3
         sc = ax.scatter(dist, d, c=ga.info["energy"], cmap="viridis", s=18)
         front = ga.front()
@@ -548,7 +548,7 @@ def _figures(
         )
         fig.colorbar(sc, ax=ax, label="energy (J per cycle, Eq. 8)")
         ax.set_xlabel("distance (mm per cycle, Eq. 6)")
-        ax.set_ylabel("discriminability (1e-3 rad^2, Eq. 5)")
+        ax.set_ylabel("discriminability (1e-4 rad^2, Eq. 5)")
         ax.set_title(f"Final population, generation {ga.generation}")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize="small")
