@@ -354,7 +354,8 @@ def check_settings(values: object) -> str:
     except Exception as err:
         expect_package_error(err)
         return "error"
-    numbers = [getattr(settings, name) for name in _KNOWN if name not in ("bounce_model", "cycle")]
+    words = ("bounce_model", "cycle", "contact")
+    numbers = [getattr(settings, name) for name in _KNOWN if name not in words]
     assert all(isinstance(v, float) for v in numbers)
     assert_finite(numbers, "settings")
     return "settings"

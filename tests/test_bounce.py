@@ -111,7 +111,7 @@ def test_swimming_bounce_on_the_hard_floor_is_a_flattened_bell(robot):
     # The tip pulls back along a line through the back contact point, so B stays near constant.
     assert np.ptp(curve[plateau]) < 0.1 * peak
     # The peak equals Eq. 3 at the deepest tip, computed independently from the tip positions.
-    tip = ev.fingertip[0, : ev.trajectory.lengths[0]]
+    tip = ev.contact_point[0, : ev.trajectory.lengths[0]]  # the tip cylinder's lowest point
     depth = -R - tip[:, 2]
     assert peak == pytest.approx(np.max(np.arctan(np.maximum(depth, 0) / (L + tip[:, 1]))))
 

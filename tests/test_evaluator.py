@@ -25,17 +25,33 @@ def evaluator(robot, soils):
     return Evaluator(robot, soils)
 
 
-def _reference(robot, soils, q_samples):
-    """Objectives of one gait, one sample at a time, from Pinocchio and the paper's formulas."""
+def _reference(robot, soils, q_samples, shape=True):
+    """Objectives of one gait, one sample at a time, from Pinocchio and the paper's formulas.
+
+    The contact point: the fingertip frame, or (`shape`) the lowest point of the fingertip's
+    collision cylinder placed by `pin.updateGeometryPlacements`: z = c_z - h |a_z| -
+    rho sqrt(1 - a_z^2) (the cylinder's axis has no y component on this robot, so y = c_y).
+    """
     p = robot.params
     model, data = robot.model, robot.data
+    geom = robot.collision_model
+    geom_data = geom.createData()
+    cylinder = geom.getGeometryId("left_fingertip_link_0")
+    half, rho = 0.5 * p.tip_width_m, 0.5 * p.tip_diameter_m
     tip_id = robot.frame_id("left_fingertip")
     tips, coms = [], []
     for q in q_samples:
         full = robot.full_configuration(q)
         pin.forwardKinematics(model, data, full)
         pin.updateFramePlacements(model, data)
-        tips.append(data.oMf[tip_id].translation.copy())
+        pin.updateGeometryPlacements(model, data, geom, geom_data)
+        tip = data.oMf[tip_id].translation.copy()
+        if shape:
+            placed = geom_data.oMg[cylinder]
+            a_z = placed.rotation[2, 2]
+            tip = placed.translation.copy()
+            tip[2] -= half * abs(a_z) + rho * math.sqrt(max(1.0 - a_z**2, 0.0))
+        tips.append(tip)
         coms.append(pin.centerOfMass(model, data, full).copy())
     r, length, b_tip, d_tip = p.body_radius_m, p.body_length_m, p.tip_width_m, p.tip_diameter_m
     mg = p.total_mass_kg * p.gravity_m_s2
@@ -65,10 +81,12 @@ def _reference(robot, soils, q_samples):
     }
 
 
-def test_swimming_matches_a_per_sample_pinocchio_reference(robot, soils, evaluator):
+@pytest.mark.parametrize("contact", ["tip_shape", "point"])
+def test_swimming_matches_a_per_sample_pinocchio_reference(robot, soils, contact):
+    evaluator = Evaluator(robot, soils, EvaluatorSettings(contact=contact))
     ev = evaluator.evaluate_gait(Gait.preset("swimming", robot))
     n = int(ev.trajectory.lengths[0])
-    ref = _reference(robot, soils, ev.trajectory.q[0, :n])
+    ref = _reference(robot, soils, ev.trajectory.q[0, :n], contact == "tip_shape")
     np.testing.assert_allclose(ev.bounce[:, 0, :n], ref["bounce"], atol=1e-12)
     assert ev.objectives["distance"][0] == pytest.approx(ref["distance"], abs=1e-12)
     assert ev.objectives["energy"][0] == pytest.approx(ref["energy"], abs=1e-12)
@@ -220,7 +238,7 @@ def test_a_scrub_scores_at_least_its_contact_path_squared(robot, evaluator):
     ev = evaluator.evaluate_gait(Gait(genome))
     contact = ev.contact[0, : ev.trajectory.lengths[0]]
     assert contact.all()  # in contact the whole cycle
-    y = ev.fingertip[0, : ev.trajectory.lengths[0], 1]
+    y = ev.contact_point[0, : ev.trajectory.lengths[0], 1]
     path = np.sum(np.abs(np.diff(y)))
     assert path > 0.040  # tens of mm of scrubbing ...
     values = ev.row(0)

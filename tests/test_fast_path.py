@@ -22,10 +22,12 @@ def setup(robot):
     return soils, genomes
 
 
-@pytest.mark.parametrize("cycle", ["closed", "open"])
-def test_fast_path_matches_the_naive_pinocchio_loop_gait_by_gait(robot, setup, cycle):
+@pytest.mark.parametrize(
+    ("cycle", "contact"), [("closed", "tip_shape"), ("open", "tip_shape"), ("closed", "point")]
+)
+def test_fast_path_matches_the_naive_pinocchio_loop_gait_by_gait(robot, setup, cycle, contact):
     soils, genomes = setup
-    settings = EvaluatorSettings(cycle=cycle)
+    settings = EvaluatorSettings(cycle=cycle, contact=contact)
     closed = cycle == "closed"
     culler = make_culler(robot, closed=closed)
     fast = Evaluator(robot, soils, settings, cull=culler).evaluate(genomes)

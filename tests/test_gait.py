@@ -221,7 +221,7 @@ def test_presets_are_within_the_joint_limits_and_unknown_presets_are_rejected(ro
 
 
 def test_swimming_preset_reaches_forward_in_the_air_then_pulls_back_below_the_ground(robot):
-    tip = robot.fingertip_position(Gait.preset("swimming", robot).vias_rad)
+    tip = robot.contact_point(Gait.preset("swimming", robot).vias_rad)
     ground = -robot.params.body_radius_m
     assert tip[0, 2] > ground and tip[-1, 2] > ground  # starts and ends in the air
     assert tip[0, 1] > 0.05  # ahead of the body's front face

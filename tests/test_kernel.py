@@ -38,7 +38,7 @@ def _numpy_invalid(evaluation, robot):
 def _numpy_values(evaluation, settings, robot):
     """Eq. 5-8 and the spectra from the numpy stage functions' intermediate arrays."""
     traj = evaluation.trajectory
-    tip_y = evaluation.fingertip[..., 1]
+    tip_y = evaluation.contact_point[..., 1]
     spectra = bounce_spectrum(evaluation.bounce, traj.lengths)
     pairs = obj.valid_pairs(_numpy_invalid(evaluation, robot))
     return spectra, {

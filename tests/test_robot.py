@@ -238,6 +238,32 @@ def test_the_shipped_urdf_is_what_the_generator_writes(urdf_maker, shipped_urdf_
     assert urdf_maker.urdf_text(urdf_maker.DIMENSIONS) == shipped_urdf_text
 
 
+# ---------------------------------------------------------------- tip-shape contact
+def test_contact_point_is_the_lowest_point_of_the_placed_fingertip_cylinder(robot):
+    """Brute force: 200 x 64 points on each cap rim of the cylinder Pinocchio places."""
+    geom = robot.collision_model
+    geom_data, data = geom.createData(), robot.model.createData()
+    cylinder = geom.getGeometryId("left_fingertip_link_0")
+    shape = geom.geometryObjects[cylinder].geometry
+    assert robot.tip_radius_m == shape.radius == 0.5 * robot.params.tip_diameter_m
+    q = random_q(robot, 200, seed=21)
+    found = robot.contact_point(q)
+    angles = np.linspace(0.0, 2.0 * np.pi, 4096, endpoint=False)
+    rim = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1) * shape.radius
+    for k in range(len(q)):
+        pin.forwardKinematics(robot.model, data, robot.full_configuration(q[k]))
+        pin.updateGeometryPlacements(robot.model, data, geom, geom_data)
+        placed = geom_data.oMg[cylinder]
+        points = np.vstack([rim + [0, 0, side * shape.halfLength] for side in (-1, 1)])
+        world = points @ placed.rotation.T + placed.translation
+        lowest = world[np.argmin(world[:, 2])]
+        assert found[k, 2] == pytest.approx(lowest[2], abs=1e-8)  # sampling error ~ rho dphi^2
+        if abs(placed.rotation[2, 2]) < 0.99:  # a unique lowest point (not a disc face)
+            np.testing.assert_allclose(found[k], lowest, atol=2e-5)
+    # The point form is the fingertip frame.
+    np.testing.assert_array_equal(robot.contact_point(q, shape=False), robot.fingertip_position(q))
+
+
 # ---------------------------------------------------------------- Eq. 2 load
 def test_fingertip_load_of_a_straight_arm_pressed_down_matches_the_moment_balance(robot):
     # Straight arm pitched down until the tip is 2.5 mm below the resting ground.
@@ -250,7 +276,7 @@ def test_fingertip_load_of_a_straight_arm_pressed_down_matches_the_moment_balanc
         + 2 * sum(m * (SHOULDER[1] + d * math.cos(theta)) for m, d in ARM_PARTS)
     ) / 0.74
     expected = 0.5 * 0.74 * G * (com_y + L) / (tip_y + L)
-    assert robot.fingertip_load(q) == pytest.approx(expected, rel=1e-12)
+    assert robot.fingertip_load(q, shape=False) == pytest.approx(expected, rel=1e-12)
     assert expected == pytest.approx(1.6435, abs=1e-4)  # worked by hand: 3.6297 N * 0.1367 / 0.3019
 
 
@@ -260,8 +286,9 @@ def test_fingertip_load_is_zero_off_the_ground_and_at_most_half_the_weight(robot
     load = robot.fingertip_load(q)
     assert np.all(load >= 0.0)
     assert np.all(load <= 0.5 * 0.74 * G + 1e-12)
-    tips = robot.fingertip_position(q)
+    tips = robot.contact_point(q)  # the lowest point of the tip cylinder decides contact
     assert np.all(load[tips[:, 2] >= -R] == 0.0)
+    assert np.all(load[tips[:, 2] < -R] > 0.0)
 
 
 def test_a_tip_behind_the_back_contact_carries_half_the_weight(robot):

@@ -97,12 +97,19 @@ def test_pitched_fingertip_rests_sunk_by_its_sinkage_in_the_soil(robot, swimming
         -r - m.sinkage_m[lifted] * np.cos(m.bounce_rad[lifted]),
         atol=1e-12,
     )
-    # ... and the viewer's world tip is where Pinocchio puts frame left_fingertip
-    data = robot.model.createData()
-    fid = robot.model.getFrameId("left_fingertip")
+    # ... and the viewer's world tip lies on the surface of the fingertip's collision cylinder
+    # where Pinocchio places it in the pitched configuration.
+    geom = robot.collision_model
+    geom_data, data = geom.createData(), robot.model.createData()
+    cylinder = geom.getGeometryId("left_fingertip_link_0")
+    shape = geom.geometryObjects[cylinder].geometry
     for k in (0, int(np.argmax(m.bounce_rad)), len(m.time_s) - 1):
-        pin.framesForwardKinematics(robot.model, data, m.configurations[k])
-        np.testing.assert_allclose(data.oMf[fid].translation, m.tip_world_m[k], atol=1e-12)
+        pin.forwardKinematics(robot.model, data, m.configurations[k])
+        pin.updateGeometryPlacements(robot.model, data, geom, geom_data)
+        placed = geom_data.oMg[cylinder]
+        local = placed.rotation.T @ (m.tip_world_m[k] - placed.translation)
+        assert abs(local[2]) == pytest.approx(shape.halfLength, abs=1e-12)  # on a cap ...
+        assert math.hypot(local[0], local[1]) == pytest.approx(shape.radius, abs=1e-12)  # rim
     assert math.degrees(m.bounce_rad.max()) == pytest.approx(13.6, abs=0.1)
 
 

@@ -161,16 +161,16 @@ def plot_tip_path(evaluation: Evaluation, robot: Robot, index: int, path: str | 
         GaitbounceError: intermediates missing, index out of range, or the file not writable.
 
     """
-    i = _needs(evaluation, index, "fingertip", "contact", "trajectory")
-    traj, fingertip, contact = evaluation.trajectory, evaluation.fingertip, evaluation.contact
-    assert traj is not None and fingertip is not None and contact is not None  # checked by _needs
+    i = _needs(evaluation, index, "contact_point", "contact", "trajectory")
+    traj, point, contact = evaluation.trajectory, evaluation.contact_point, evaluation.contact
+    assert traj is not None and point is not None and contact is not None  # checked by _needs
     n = int(traj.lengths[i])
-    tip = fingertip[i, :n] * 1000.0
+    tip = point[i, :n] * 1000.0
     alpha = contact[i, :n]
     r = robot.params.body_radius_m * 1000.0
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(tip[:, 1], tip[:, 2], color="0.6", lw=1, label="fingertip path")
+    ax.plot(tip[:, 1], tip[:, 2], color="0.6", lw=1, label="contact point path")
     ax.scatter(tip[alpha, 1], tip[alpha, 2], s=8, color="tab:red", label="in contact")
     ax.scatter(tip[~alpha, 1], tip[~alpha, 2], s=8, color="tab:blue", label="in the air")
     ax.plot(tip[0, 1], tip[0, 2], "k^", label="start")
@@ -178,7 +178,7 @@ def plot_tip_path(evaluation: Evaluation, robot: Robot, index: int, path: str | 
     ax.set_xlabel("y, forward (mm)")
     ax.set_ylabel("z, up (mm)")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title("Fingertip path (left arm)")
+    ax.set_title("Path of the fingertip's contact point (left arm, body frame)")
     return _finish(fig, ax, path)
 
 

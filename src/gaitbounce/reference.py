@@ -60,6 +60,9 @@ class NaiveEvaluator:
             request.enable_contact = True
         self.data = robot.model.createData()
         self.tip_id = robot.frame_id("left_fingertip")
+        self.tip_geometry = robot.collision_model
+        self.tip_geometry_data = self.tip_geometry.createData()
+        self.tip_cylinder = self.tip_geometry.getGeometryId("left_fingertip_link_0")
         self.lower, self.upper = joint_limits_deg(robot)
 
     # ------------------------------------------------------------------ culling
@@ -140,6 +143,28 @@ class NaiveEvaluator:
             out.append(vias[0] if s.closed and i == len(times) - 1 else q)
         return out
 
+    def contact_point(self) -> np.ndarray:
+        """Where the left fingertip meets the ground, m, after `pin.forwardKinematics`.
+
+        "point": the fingertip frame. "tip_shape": the lowest point of the fingertip's collision
+        cylinder placed by `pin.updateGeometryPlacements`: centre c, unit axis a, half length h,
+        radius rho; the lower cap's centre c - sign(a_z) h a, then rho along the downward
+        direction perpendicular to a.
+        """
+        model, data = self.robot.model, self.data
+        pin.updateFramePlacements(model, data)
+        if self.settings.contact == "point":
+            return data.oMf[self.tip_id].translation.copy()
+        pin.updateGeometryPlacements(model, data, self.tip_geometry, self.tip_geometry_data)
+        placed = self.tip_geometry_data.oMg[self.tip_cylinder]
+        cylinder = self.tip_geometry.geometryObjects[self.tip_cylinder].geometry
+        axis, point = placed.rotation[:, 2], placed.translation.copy()
+        point -= np.sign(axis[2]) * cylinder.halfLength * axis
+        down = np.array([0.0, 0.0, -1.0]) + axis[2] * axis  # -e_z without its part along a
+        if np.linalg.norm(down) > 1e-12:
+            point += cylinder.radius * down / np.linalg.norm(down)
+        return point
+
     def evaluate_one(self, genome: Sequence[int]) -> dict[str, float]:
         """Objective values of one genome (culled first when `cull`), as plain floats."""
         g = self.cull_genome(genome) if self.cull else np.asarray(genome, np.int64)
@@ -158,8 +183,7 @@ class NaiveEvaluator:
         for index, q in enumerate(qs):
             full = self.robot.full_configuration(q)
             pin.forwardKinematics(model, data, full)
-            pin.updateFramePlacements(model, data)
-            tip = data.oMf[self.tip_id].translation.copy()
+            tip = self.contact_point()
             com = pin.centerOfMass(model, data, full)
             touch = bool(tip[2] < -r)
             tips.append(tip)

@@ -41,7 +41,10 @@ from gaitbounce.model.trajectory import (
 )
 from gaitbounce.settings import from_mapping as table_to_settings
 
-__all__ = ["Evaluation", "Evaluator", "EvaluatorSettings", "kernel_constants"]
+__all__ = ["CONTACTS", "Evaluation", "Evaluator", "EvaluatorSettings", "kernel_constants"]
+
+CONTACTS = ("tip_shape", "point")
+"""Where the fingertip meets the ground (`EvaluatorSettings.contact`)."""
 
 _CHUNK_GAITS = 64  # gaits per pass of the compiled loop, FFT and Eq. 5 (stays in cache)
 
@@ -58,6 +61,9 @@ class EvaluatorSettings:
             tiltmeter / inclinometer output rate (and a 25 fps video at two features per frame).
         bounce_model: "geometric" (default) or "paper", the reading of Eq. 4 (see
             `gaitbounce.model.bounce`).
+        contact: "tip_shape" (default): the fingertip meets the ground at the lowest point of its
+            collision cylinder (`Robot.contact_point`), which decides contact and enters Eq. 2,
+            3 and 4 and Eq. 6-7; "point": at the fingertip frame, the paper's point.
         cycle: "closed" (default): the trajectory returns from the last via to the start pose,
             so the gait is a cycle the robot can repeat and the bounce, its spectrum and the
             objectives are those of one period; "open": the paper's literal via list, ending at
@@ -73,6 +79,7 @@ class EvaluatorSettings:
     joint_speed_rad_s: float = 1.0
     sample_rate_hz: float = 50.0
     bounce_model: str = "geometric"
+    contact: str = "tip_shape"
     cycle: str = "closed"
     energy_noncontact_j_per_rad: float = obj.DEFAULT_ENERGY_NONCONTACT_J_PER_RAD
     energy_contact_j_per_rad: float = obj.DEFAULT_ENERGY_CONTACT_J_PER_RAD
@@ -103,6 +110,8 @@ class EvaluatorSettings:
             )
         if self.cycle not in CYCLES:
             raise ConfigError(f"cycle must be one of {list(CYCLES)}, got {self.cycle!r}")
+        if self.contact not in CONTACTS:
+            raise ConfigError(f"contact must be one of {list(CONTACTS)}, got {self.contact!r}")
 
     @property
     def closed(self) -> bool:
@@ -136,7 +145,9 @@ class Evaluation:
             from the last one to via 0.
         trajectory: the sampled `Trajectory` (q (P, S, 3), mask, lengths, times); for a closed
             cycle the last valid sample is the start again.
-        fingertip: (P, S, 3) m; center_of_mass: (P, S, 3) m (zeros on padding samples).
+        fingertip: (P, S, 3) m, the fingertip frame; contact_point: (P, S, 3) m, where it meets
+            the ground (`EvaluatorSettings.contact`), whose y and z enter Eq. 2-4 and 6-7;
+            center_of_mass: (P, S, 3) m (zeros on padding samples).
         contact: (P, S) bool alpha; load: (P, S) N per fingertip (Eq. 2), zero off contact.
         sinkage: (T, P, S) m (Eq. 1), zero off contact; bounce: (T, P, S) rad (Eq. 3, 4);
         spectra: (T, P, 128) rad.
@@ -150,6 +161,7 @@ class Evaluation:
     vias: np.ndarray | None = None
     trajectory: Trajectory | None = None
     fingertip: np.ndarray | None = None
+    contact_point: np.ndarray | None = None
     center_of_mass: np.ndarray | None = None
     contact: np.ndarray | None = None
     load: np.ndarray | None = None
@@ -319,7 +331,9 @@ class Evaluator:
         # Kinematics on valid samples only, soil terms on contact samples only (flat indices);
         # padding and off-contact samples keep zero load, sinkage and bounce.
         flat = np.flatnonzero(traj.mask)
-        tip_v, com_v = self.robot.tip_and_center_of_mass(traj.q.reshape(-1, 3)[flat])
+        q_v = traj.q.reshape(-1, 3)[flat]
+        frame_v, com_v = self.robot.tip_and_center_of_mass(q_v)
+        tip_v = self.robot.contact_point(q_v, s.contact == "tip_shape")
         touch = contact(tip_v, p.body_radius_m)  # alpha on the valid samples
         in_contact = flat[touch]
         tip_c = tip_v[touch]
@@ -348,7 +362,8 @@ class Evaluator:
             invalid_samples=invalid,
             vias=vias,
             trajectory=traj,
-            fingertip=padded(tip_v, flat),
+            fingertip=padded(frame_v, flat),
+            contact_point=padded(tip_v, flat),
             center_of_mass=padded(com_v, flat),
             contact=alpha,
             load=padded(load_c, in_contact),
@@ -375,6 +390,8 @@ def kernel_constants(
     p = robot.params
     scale, exponent = eq1_coefficients(tuple(soils), p.tip_width_m, p.tip_diameter_m)
     chain = {k: v for k, v in robot.chain_constants().items() if k != "elbow_frame"}
+    chain["contact_radius"] = robot.tip_radius_m
+    chain["point_contact"] = settings.contact == "point"
     return {
         "speed": float(settings.joint_speed_rad_s),
         "rate": float(settings.sample_rate_hz),

@@ -434,7 +434,18 @@ class Gait:
 
             robot = Robot.default()
         waypoints = np.asarray(PRESETS[name], dtype=float)
-        q, ok, residual = robot.inverse_kinematics_batch(waypoints, np.radians([50, -40, 60]))
+        # The waypoints are for the point where the fingertip meets the ground (the lowest point
+        # of its cylinder); IK places the fingertip frame, offset from it by an amount that
+        # depends on the tip's orientation: iterate on that offset (it settles in a few steps).
+        target = waypoints
+        q, ok, residual = robot.inverse_kinematics_batch(target, np.radians([50, -40, 60]))
+        for _ in range(_PRESET_ITERATIONS):
+            offset = robot.fingertip_position(q) - robot.contact_point(q)
+            moved = float(np.max(np.abs(waypoints + offset - target)))
+            target = waypoints + offset
+            q, ok, residual = robot.inverse_kinematics_batch(target, q)
+            if moved < 1e-9:
+                break
         if not np.all(ok):
             bad = int(np.flatnonzero(~ok)[0])
             raise GaitError(
@@ -444,6 +455,9 @@ class Gait:
         vias_deg = np.round(np.degrees(q)).astype(np.int64)
         genome = encode_vias(vias_deg)[0]
         return cls(genome, name=name, metadata={"preset": name})
+
+
+_PRESET_ITERATIONS = 12
 
 
 def _refuse_constant(name: str) -> float:

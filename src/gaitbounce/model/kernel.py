@@ -29,6 +29,7 @@ __all__ = [
     "N_RESAMPLE",
     "amplitudes",
     "arm_points",
+    "contact_points",
     "evaluate_vias",
     "period_count",
     "resample_cycles",
@@ -206,6 +207,57 @@ def _arm_points(q, push_w, push_t, tip_frame, elbow_frame, levers, masses, tip, 
         )
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _lowest_point(a0, a1, a2, b0, b1, b2, radius):  # pragma: no cover - compiled
+    """(x, y, z) of the lowest point of a cylinder with cap centres a, b and radius rho, m.
+
+    With c the centre, h the half length and a the unit axis: the lower cap's centre is
+    c - sign(a_z) h a, and the lowest point of its rim lies rho along -e_z's part normal to a,
+    (a_z a - e_z) / sqrt(1 - a_z^2): z = c_z - h |a_z| - rho sqrt(1 - a_z^2). A horizontal axis
+    (a_z = 0) leaves a line of lowest points (its middle is taken), a vertical one a disc (its
+    centre).
+    """
+    hx, hy, hz = 0.5 * (b0 - a0), 0.5 * (b1 - a1), 0.5 * (b2 - a2)
+    half = math.sqrt(hx * hx + hy * hy + hz * hz)
+    x, y, z = 0.5 * (a0 + b0), 0.5 * (a1 + b1), 0.5 * (a2 + b2)
+    if half == 0.0:
+        return x, y, z - radius
+    ax, ay, az = hx / half, hy / half, hz / half
+    if hz > 0.0:
+        x, y, z = x - hx, y - hy, z - hz
+    elif hz < 0.0:
+        x, y, z = x + hx, y + hy, z + hz
+    across = math.sqrt(max(1.0 - az * az, 0.0))
+    if across > 1e-12:
+        x += radius * az * ax / across
+        y += radius * az * ay / across
+    return x, y, z - radius * across
+
+
+@njit(cache=True, nogil=True)
+def _contact_points(q, push_w, push_t, ends, radius, out):  # pragma: no cover - compiled
+    """Lowest points of the tip cylinder (cap centres `ends` (2, 3) in the elbow joint's frame)."""
+    for n in range(q.shape[0]):
+        c0, s0 = math.cos(q[n, 0]), math.sin(q[n, 0])
+        c1, s1 = math.cos(q[n, 1]), math.sin(q[n, 1])
+        c2, s2 = math.cos(q[n, 2]), math.sin(q[n, 2])
+        a0, a1, a2 = _chain_point(push_w, push_t, ends[0], c0, s0, c1, s1, c2, s2)
+        b0, b1, b2 = _chain_point(push_w, push_t, ends[1], c0, s0, c1, s1, c2, s2)
+        out[n, 0], out[n, 1], out[n, 2] = _lowest_point(a0, a1, a2, b0, b1, b2, radius)
+
+
+def contact_points(q: np.ndarray, chain: dict[str, np.ndarray], radius_m: float) -> np.ndarray:
+    """Lowest point of the left fingertip's cylinder, (N, 3) m, for q (N, 3) rad.
+
+    `chain` holds `Robot.chain_constants()`; its `contact_ends` (2, 3) are the cylinder's cap
+    centres in the elbow joint's frame (`_lowest_point` says which point).
+    """
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    out = np.empty((len(q), 3))
+    _contact_points(q, chain["push_w"], chain["push_t"], chain["contact_ends"], radius_m, out)
+    return out
+
+
 def arm_points(q: np.ndarray, chain: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
     """Left fingertip, elbow and arm centre of mass, each (N, 3) m, for q (N, 3) rad.
 
@@ -263,6 +315,9 @@ def _kernel(
     push_w,
     push_t,
     tip_frame,
+    contact_ends,
+    contact_radius,
+    point_contact,
     levers,
     masses,
     com_offset_y,
@@ -354,8 +409,15 @@ def _kernel(
                 c1, s1 = _rotate(c1, s1, d1)
                 c2, s2 = _rotate(c2, s2, d2)
                 trig_age += 1
-            # Fingertip (and, in contact, the arm's centre of mass) in the model frame.
-            _, tip_y, tip_z = _chain_point(push_w, push_t, tip_frame, c0, s0, c1, s1, c2, s2)
+            # The point where the fingertip meets the ground: the fingertip frame (the paper's
+            # point), or the lowest point of the fingertip's cylinder; and, in contact, the arm's
+            # centre of mass, in the model frame.
+            if point_contact:
+                _, tip_y, tip_z = _chain_point(push_w, push_t, tip_frame, c0, s0, c1, s1, c2, s2)
+            else:
+                e0, e1, e2 = _chain_point(push_w, push_t, contact_ends[0], c0, s0, c1, s1, c2, s2)
+                f0, f1, f2 = _chain_point(push_w, push_t, contact_ends[1], c0, s0, c1, s1, c2, s2)
+                _, tip_y, tip_z = _lowest_point(e0, e1, e2, f0, f1, f2, contact_radius)
             contact = tip_z < -body_radius
             # Load (Eq. 2), sinkage (Eq. 1) and bounce (Eq. 3, 4) per soil.
             if contact:

@@ -26,7 +26,8 @@ import pinocchio as pin
 
 from gaitbounce.errors import RobotModelError, UnreachableTargetError
 from gaitbounce.limits import read_text
-from gaitbounce.model.kernel import LOAD_LEVER_M, arm_points
+from gaitbounce.model.arm_chain import LeftArmChain
+from gaitbounce.model.kernel import LOAD_LEVER_M, contact_points
 from gaitbounce.model.urdf import (
     ARM_JOINTS,
     MIRROR,
@@ -132,7 +133,10 @@ class Robot:
         self.visual_model = visual_model
         self.params = params
         self.urdf_path = urdf_path
-        self._chain = _LeftArmChain(model)
+        self._chain = LeftArmChain(model)
+        ends, radius = _tip_cylinder(model, collision_model)
+        self._chain.arrays["contact_ends"] = ends
+        self.tip_radius_m = radius
         self._lower = np.array(params.joint_lower_rad)
         self._upper = np.array(params.joint_upper_rad)
 
@@ -256,8 +260,9 @@ class Robot:
         push_w (3, 9, 3) and push_t (3, 3): per joint k, the Rodrigues push t + W0 x +
         cos(q_k) W1 x + sin(q_k) W2 x of a point x from joint k's frame to its parent's (the
         root placement folded into joint 0); tip_frame and elbow_frame (3,) m, the fingertip and
-        the elbow in the elbow joint's frame; levers (3, 3) m, each arm joint's link centre of
-        mass in that joint's frame; masses (3,) kg; and the whole-robot COM
+        the elbow in the elbow joint's frame; contact_ends (2, 3) m, the cap centres of the
+        fingertip's collision cylinder in that frame; levers (3, 3) m, each arm joint's link
+        centre of mass in that joint's frame; masses (3,) kg; and the whole-robot COM
         y = com_offset_y + com_arm_gain_y * (left-arm COM y), m.
         """
         chain = self._chain
@@ -269,8 +274,22 @@ class Robot:
         }
 
     def fingertip_position(self, q: np.ndarray) -> np.ndarray:
-        """Left fingertip contact point (frame `left_fingertip`), (..., 3) m."""
+        """Left fingertip frame `left_fingertip` (the paper's contact point), (..., 3) m."""
         return self.kinematics(q).fingertip
+
+    def contact_point(self, q: np.ndarray, shape: bool = True) -> np.ndarray:
+        """Where the left fingertip meets the ground, (..., 3) m.
+
+        With `shape` (the default, `EvaluatorSettings.contact = "tip_shape"`), the lowest point
+        of the fingertip's collision cylinder (axis a, centre c, half length h, radius rho):
+        z = c_z - h |a_z| - rho sqrt(1 - a_z^2), on the rim of the lower cap; x is the centre's.
+        Without, the fingertip frame (the paper's point, "point").
+        """
+        q = _as_joint_array(q)
+        if not shape:
+            return self.fingertip_position(q)
+        flat = contact_points(q.reshape(-1, 3), self._chain.arrays, self.tip_radius_m)
+        return flat.reshape(q.shape)
 
     def elbow_position(self, q: np.ndarray) -> np.ndarray:
         """Left elbow (frame `left_elbow`), (..., 3) m."""
@@ -284,23 +303,24 @@ class Robot:
         """True where the fingertip is below the resting ground plane z = -r (the paper's alpha)."""
         return np.asarray(tip_position_m)[..., 2] < -self.params.body_radius_m
 
-    def fingertip_load(self, q: np.ndarray) -> np.ndarray:
+    def fingertip_load(self, q: np.ndarray, shape: bool = True) -> np.ndarray:
         """Static load on each fingertip, N (Eq. 2, read as a moment balance).
 
         The body rests on its back contact point (y = -l) and on the two fingertips. Moments about
         the back contact give the tips together m g (y_com + l) / (y_tip + l); each carries half,
         clamped to [0, m g / 2] (a tip at or behind the back contact carries the whole half).
-        A tip above the ground (z >= -r) carries nothing.
+        A tip above the ground (z >= -r) carries nothing. y_tip and z are those of the contact
+        point (`contact_point`: the tip cylinder's lowest point, or with `shape=False` the frame).
 
         Args:
             q: (..., 3) left-arm joint angles, rad.
+            shape: contact at the tip's shape (default) or at the fingertip frame.
 
         Returns:
             (...) load per fingertip, N.
 
         """
-        kin = self.kinematics(q)
-        return self.load_from_points(kin.fingertip, kin.center_of_mass)
+        return self.load_from_points(self.contact_point(q, shape), self.center_of_mass(q))
 
     def load_from_points(self, tip_m: np.ndarray, com_m: np.ndarray) -> np.ndarray:
         """Eq. 2 from already computed fingertip and centre-of-mass positions (..., 3) m -> N."""
@@ -467,150 +487,6 @@ _IK_SEEDS = (
 )
 
 
-class _LeftArmChain:
-    """Vectorised numpy forward kinematics of the left arm, read off the Pinocchio model."""
-
-    def __init__(self, model: pin.Model) -> None:
-        data = model.createData()
-        q0 = pin.neutral(model)
-        pin.forwardKinematics(model, data, q0)
-        ids = [model.getJointId(f"left_{name}") for name in ARM_JOINTS]
-        root = model.parents[ids[0]]
-        self.root_rotation = data.oMi[root].rotation.copy()
-        self.root_translation = data.oMi[root].translation.copy()
-        self.placement_rotation = []
-        self.placement_translation = []
-        self.axes = []
-        for k, jid in enumerate(ids):
-            expected_parent = root if k == 0 else ids[k - 1]
-            if model.parents[jid] != expected_parent:
-                raise RobotModelError(
-                    f"joint left_{ARM_JOINTS[k]} must be the child of "
-                    f"{model.names[expected_parent]}, found {model.names[model.parents[jid]]}"
-                )
-            placement = model.jointPlacements[jid]
-            self.placement_rotation.append(placement.rotation.copy())
-            self.placement_translation.append(placement.translation.copy())
-            self.axes.append(_revolute_axis(model, jid))
-        last = ids[-1]
-        self.elbow_frame = _frame_in_joint(model, "left_elbow", last)
-        self.tip_frame = _frame_in_joint(model, "left_fingertip", last)
-        # Inertia of each arm joint's subtree body (fixed links merged by Pinocchio).
-        self.masses = np.array([model.inertias[j].mass for j in ids])
-        self.levers = np.array([model.inertias[j].lever for j in ids])
-        self.root_mass = model.inertias[root].mass
-        root_lever = model.inertias[root].lever
-        self.root_com = self.root_rotation @ root_lever + self.root_translation
-        self.total_mass = self.root_mass + 2.0 * self.masses.sum()
-        self.joint_ids = ids
-        push = self._push_matrices()
-        self.arrays = {  # what `gaitbounce.model.kernel.arm_points` reads
-            "push_w": np.array([w for w, _ in push]),
-            "push_t": np.array([t for _, t in push]),
-            "tip_frame": self.tip_frame,
-            "elbow_frame": self.elbow_frame,
-            "levers": self.levers,
-            "masses": self.masses,
-        }
-
-    def _push_matrices(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per joint k, (W_k (9, 3), t_k (3,)) that map points in joint k's frame to its parent.
-
-        With a the joint axis, K = [a]x and the placement (P_k, t_k) of joint k in its parent
-        (the root transform folded into joint 0), Rodrigues gives
-        T_parent(x) = t_k + P_k (a a^T) x + cos(q) P_k (I - a a^T) x + sin(q) P_k K x: the
-        rows of W_k are those three 3 x 3 blocks stacked.
-        """
-        push = []
-        for k in range(3):
-            rot, trans = self.placement_rotation[k], self.placement_translation[k]
-            if k == 0:  # fold the root (body) placement in: world = R_root (t + P x) + t_root
-                rot, trans = self.root_rotation @ rot, self.root_rotation @ trans
-                trans = trans + self.root_translation
-            a = self.axes[k]
-            outer = np.outer(a, a)
-            cross = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-            w = np.vstack([rot @ outer, rot @ (np.eye(3) - outer), rot @ cross])
-            push.append((w, trans))
-        return push
-
-    def _transforms(self, q: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """World rotations (N, 3, 3) and positions (N, 3) of the three left-arm joints."""
-        n = len(q)
-        rot = np.broadcast_to(self.root_rotation, (n, 3, 3))
-        pos = np.broadcast_to(self.root_translation, (n, 3))
-        rots, poss = [], []
-        for k in range(3):
-            pos = pos + rot @ self.placement_translation[k]
-            rot = rot @ self.placement_rotation[k] @ _rotation(self.axes[k], q[:, k])
-            rots.append(rot)
-            poss.append(pos)
-        return rots, poss
-
-    def points(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Fingertip, elbow and mass-weighted arm COM sum for q (N, 3), each (N, 3).
-
-        One compiled pass (`gaitbounce.model.kernel.arm_points`) pushes each point outward joint by
-        joint with the Rodrigues matrices of `_push_matrices`; equal to Pinocchio's
-        `forwardKinematics` / `centerOfMass` to ~1e-16 m.
-        """
-        tip, elbow, com = arm_points(q, self.arrays)
-        return tip, elbow, self.masses.sum() * com
-
-    def com_from_arm(self, arm_moment: np.ndarray) -> np.ndarray:
-        """Whole-robot COM from the left arm's mass moment, using the right arm as its mirror."""
-        both = arm_moment + arm_moment * MIRROR
-        return (self.root_mass * self.root_com + both) / self.total_mass
-
-    def tip_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """(N, 3, 3) translational Jacobian of the fingertip."""
-        rots, poss = self._transforms(q)
-        tip = poss[2] + rots[2] @ self.tip_frame
-        cols = [np.cross(rots[k] @ self.axes[k], tip - poss[k]) for k in range(3)]
-        return np.stack(cols, axis=-1)
-
-
-def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rodrigues rotation matrices (N, 3, 3) about a unit axis by angles (N,) rad."""
-    c, s = np.cos(angle)[:, None, None], np.sin(angle)[:, None, None]
-    x, y, z = axis
-    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
-
-
-def _revolute_axis(model: pin.Model, jid: int) -> np.ndarray:
-    """Unit rotation axis of revolute joint `jid` in its own frame (from its motion subspace)."""
-    joint = model.joints[jid]
-    if joint.nq != 1 or joint.nv != 1 or "Revolute" not in _joint_kind(joint):
-        raise RobotModelError(
-            f"joint {model.names[jid]} must be revolute, found {joint.shortname()}"
-        )
-    jdata = joint.createData()
-    joint.calc(jdata, np.zeros(1))
-    motion = np.asarray(jdata.S).reshape(6)
-    if np.linalg.norm(motion[:3]) > 1e-12:
-        raise RobotModelError(f"joint {model.names[jid]} must be revolute (it translates)")
-    return motion[3:] / np.linalg.norm(motion[3:])
-
-
-def _joint_kind(joint: pin.JointModel) -> str:
-    name = joint.shortname()
-    return "Revolute" if name in ("JointModelRX", "JointModelRY", "JointModelRZ") else name
-
-
-def _frame_in_joint(model: pin.Model, name: str, jid: int) -> np.ndarray:
-    """Position of frame `name` in the frame of joint `jid` (it must hang off that joint)."""
-    if not model.existFrame(name):
-        raise RobotModelError(f"URDF has no frame (link) named {name!r}")
-    frame = model.frames[model.getFrameId(name)]
-    if frame.parentJoint != jid:
-        raise RobotModelError(
-            f"frame {name!r} must be attached to joint {model.names[jid]}, "
-            f"found {model.names[frame.parentJoint]}"
-        )
-    return frame.placement.translation.copy()
-
-
 def _as_joint_array(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (3,):
@@ -623,6 +499,27 @@ def _check_params_finite(params: RobotParams, source: str) -> None:
     values = np.array([v for item in astuple(params) for v in np.ravel(item)], dtype=float)
     if not np.all(np.isfinite(values)):
         raise RobotModelError(f"{source}: the model gives non-finite parameters: {params}")
+
+
+def _tip_cylinder(model: pin.Model, collision: pin.GeometryModel) -> tuple[np.ndarray, float]:
+    """The left fingertip's collision cylinder: cap centres (2, 3) and radius, m.
+
+    The centres are in the elbow joint's frame; the cylinder is the shape of the tip-shape
+    contact (`EvaluatorSettings.contact`).
+    """
+    for obj in collision.geometryObjects:
+        if obj.name.startswith("left_fingertip_link_") and hasattr(obj.geometry, "halfLength"):
+            if obj.parentJoint != model.getJointId("left_elbow_flex"):
+                raise RobotModelError(
+                    "the left fingertip's collision cylinder must move with left_elbow_flex"
+                )
+            axis = obj.placement.rotation[:, 2]  # Coal's cylinders lie along their local z
+            centre = obj.placement.translation
+            half = obj.geometry.halfLength
+            return np.array([centre - half * axis, centre + half * axis]), float(
+                obj.geometry.radius
+            )
+    raise RobotModelError("link 'left_fingertip_link' has no cylinder collision geometry")
 
 
 def _cylinder(collision: pin.GeometryModel, link: str, source: str) -> tuple[float, float, pin.SE3]:
@@ -641,7 +538,7 @@ def _xyz(values: Iterable[float]) -> tuple[float, float, float]:
 
 def _derive_params(model: pin.Model, collision: pin.GeometryModel, source: str) -> RobotParams:
     """Read r, l, b, D, masses, link lengths and limits off the built model."""
-    chain = _LeftArmChain(model)
+    chain = LeftArmChain(model)
     check_mirror_symmetry(model, source)
     radius, length, body_pose = _cylinder(collision, ROOT_LINK, source)
     axis = body_pose.rotation[:, 2]

@@ -312,14 +312,14 @@ def simulate_trials(
         raise ConfigError(f"evaluator must be an Evaluator, got {type(evaluator).__name__}")
     if evaluation is None:
         evaluation = evaluator.evaluate(genomes, keep_intermediates=True)
-    elif evaluation.trajectory is None or evaluation.fingertip is None:
+    elif evaluation.trajectory is None or evaluation.contact_point is None:
         raise ConfigError("evaluation must be made with keep_intermediates=True")
     elif len(evaluation.genomes) != len(validate_genomes(genomes)):
         raise ConfigError(
             f"evaluation holds {len(evaluation.genomes)} gaits but {len(validate_genomes(genomes))}"
             " genomes were given; pass the evaluation of these genomes"
         )
-    traj, tip, load = evaluation.trajectory, evaluation.fingertip, evaluation.load
+    traj, tip, load = evaluation.trajectory, evaluation.contact_point, evaluation.load
     assert traj is not None and tip is not None  # kept (keep_intermediates=True) or checked above
     mask, lengths = traj.mask, traj.lengths
     n_pop, n_samples = mask.shape

@@ -101,7 +101,7 @@ def apply_transform(transform: np.ndarray, points: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------------- one gait's motion
 @dataclass(frozen=True)
 class GaitMotion:
-    """One gait ready to show: samples, bounce on one soil, world fingertip paths.
+    """One gait ready to show: samples, bounce on one soil, world paths of the fingertips' contact.
 
     Attributes:
         gait: the gait as given.
@@ -112,8 +112,10 @@ class GaitMotion:
         bounce_rad: (N,) gait bounce B on the soil, rad (Eq. 3, 4).
         sinkage_m: (N,) fingertip sinkage on the soil, m (Eq. 1).
         contact: (N,) bool, fingertip in ground contact (alpha).
-        tip_body_m: (N, 3) left fingertip in the body frame, m.
-        tip_world_m: (N, 3) left fingertip in the world frame after the pitch and offset, m.
+        tip_body_m: (N, 3) where the left fingertip meets the ground (`Evaluation.contact_point`:
+            the lowest point of its cylinder, or the fingertip frame for contact "point") in the
+            body frame, m.
+        tip_world_m: (N, 3) that point in the world frame after the pitch and offset, m.
         configurations: (N, nq) Pinocchio configurations (free-flyer base pitched by B).
         offset_m: (3,) world offset of this robot, m.
         sample_rate_hz: rate of the samples, Hz (1 / `Trajectory.sample_interval_s`).
@@ -142,7 +144,7 @@ class GaitMotion:
 
     @property
     def tip_world_right_m(self) -> np.ndarray:
-        """(N, 3) right fingertip in the world frame, m: the left one mirrored in x = offset_x."""
+        """(N, 3) right fingertip's contact point in the world, m: the left one mirrored in x."""
         right = self.tip_world_m.copy()
         right[:, 0] = 2.0 * self.offset_m[0] - right[:, 0]
         return right
@@ -196,7 +198,7 @@ def gait_motion(
     # The Evaluator needs two soils (Eq. 5 compares pairs); one soil twice gives its bounce.
     evaluator = Evaluator(robot, [soil, soil], settings)
     evaluation = evaluator.evaluate(genome, keep_intermediates=True)
-    traj, bounce, fingertip = evaluation.trajectory, evaluation.bounce, evaluation.fingertip
+    traj, bounce, fingertip = evaluation.trajectory, evaluation.bounce, evaluation.contact_point
     sinkage, contact = evaluation.sinkage, evaluation.contact
     # evaluate_gait keeps the intermediates
     assert traj is not None and bounce is not None and fingertip is not None
