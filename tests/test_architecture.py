@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "src" / "gaitbounce"
 
 FOUNDATION = {"errors", "files", "limits", "settings", "_version"}
-WINGS = ("model", "collision", "sensing", "evolution", "viewer")
+WINGS = ("model", "collision", "sensing", "evolution", "viewer", "physics")
 # What each part may import (besides itself). `plots` and `reference` are top-level helpers:
 # figures (matplotlib only, model types for annotations) and the naive reference evaluator.
 ALLOWED = {
@@ -22,6 +22,7 @@ ALLOWED = {
     "sensing": {"foundation", "model", "plots"},
     "evolution": {"foundation", "model", "collision", "sensing", "plots"},
     "viewer": {"foundation", "model", "collision"},
+    "physics": {"foundation", "model", "plots"},
     "plots": {"foundation"},
     "reference": {"foundation", "model", "collision"},
 }

@@ -32,7 +32,16 @@ class _Parser(argparse.ArgumentParser):
 
 
 # Modules under gaitbounce.commands, in the order their commands appear in --help.
-MODULES = ("robot", "model", "culling", "evolution", "viewing", "classification", "sweeping")
+MODULES = (
+    "robot",
+    "model",
+    "culling",
+    "evolution",
+    "physics",
+    "viewing",
+    "classification",
+    "sweeping",
+)
 
 
 def commands() -> list[Command]:

@@ -40,3 +40,7 @@ class ConfigError(GaitbounceError):
 
 class ViewerError(GaitbounceError):
     """The viewer cannot start its server, or cannot write the HTML file."""
+
+
+class SimulationError(GaitbounceError):
+    """The physics simulation cannot be built, diverges, or leaves its simulated ground patch."""

@@ -116,7 +116,8 @@ class Robot:
 
     Build with `Robot.from_urdf(path)` or `Robot.default()`. Attributes `model`, `data`,
     `collision_model` (SRDF pairs removed) and `visual_model` are the Pinocchio objects; `params`
-    holds the derived parameters.
+    holds the derived parameters; `urdf_text` and `urdf_dir` the URDF it was built from (for
+    `gaitbounce.physics`).
     """
 
     def __init__(
@@ -126,6 +127,8 @@ class Robot:
         visual_model: pin.GeometryModel,
         params: RobotParams,
         urdf_path: Path | None = None,
+        urdf_text: str | None = None,
+        urdf_dir: Path | None = None,
     ) -> None:
         self.model = model
         self.data = model.createData()
@@ -133,6 +136,8 @@ class Robot:
         self.visual_model = visual_model
         self.params = params
         self.urdf_path = urdf_path
+        self.urdf_text = urdf_text  # the checked URDF (the physics simulator reads it again)
+        self.urdf_dir = urdf_dir  # its folder, where its meshes are (None for text)
         self._chain = LeftArmChain(model)
         ends, radius = _tip_cylinder(model, collision_model)
         self._chain.arrays["contact_ends"] = ends
@@ -223,7 +228,15 @@ class Robot:
             raise RobotModelError(f"{source}: the model does not fit gaitbounce: {err}") from err
         _check_params_finite(params, source)
         path = Path(source) if source != "<string>" else None
-        return cls(model, collision, visual, params, urdf_path=path)
+        return cls(
+            model,
+            collision,
+            visual,
+            params,
+            urdf_path=path,
+            urdf_text=urdf_text,
+            urdf_dir=base_dir,
+        )
 
     @classmethod
     def default(cls) -> Robot:

@@ -20,11 +20,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gaitbounce.model.bounce import base_poses, pitch_transform
 from gaitbounce.model.robot import ARM_JOINTS, SIDES
 
 if TYPE_CHECKING:
-    from numpy.typing import ArrayLike
-
     from gaitbounce.collision.cull import CullResult
     from gaitbounce.model.evaluator import EvaluatorSettings
     from gaitbounce.model.gait import Gait
@@ -32,65 +31,6 @@ if TYPE_CHECKING:
     from gaitbounce.model.soils import Soil
 
 __all__ = ["GaitMotion", "apply_transform", "base_poses", "gait_motion", "pitch_transform"]
-
-
-def pitch_transform(
-    bounce_rad: np.ndarray, body_radius_m: float, body_length_m: float
-) -> np.ndarray:
-    """Transforms (..., 4, 4) of the pitched body: rotation B about x through (0, -l, -r).
-
-    T = Trans(p) Rx(B) Trans(-p), p = (0, -l, -r), the back contact point of Eq. 3. B > 0 lifts
-    the front (the fingertip's side, y > -l).
-
-    Args:
-        bounce_rad: (...) gait bounce B, rad.
-        body_radius_m: r, m.
-        body_length_m: l, m.
-
-    Returns:
-        (..., 4, 4) transforms from the body frame to the world frame.
-
-    """
-    b = np.asarray(bounce_rad, dtype=float)
-    c, s = np.cos(b), np.sin(b)
-    out = np.zeros((*b.shape, 4, 4))
-    out[..., 0, 0] = 1.0
-    out[..., 1, 1] = c
-    out[..., 1, 2] = -s
-    out[..., 2, 1] = s
-    out[..., 2, 2] = c
-    out[..., 3, 3] = 1.0
-    pivot = np.array([0.0, -body_length_m, -body_radius_m])
-    # translation = p - R p
-    out[..., :3, 3] = pivot - np.einsum("...ij,j->...i", out[..., :3, :3], pivot)
-    return out
-
-
-def base_poses(
-    bounce_rad: ArrayLike,
-    body_radius_m: float,
-    body_length_m: float,
-    offset_m: ArrayLike = (0.0, 0.0, 0.0),
-) -> np.ndarray:
-    """Free-flyer poses [x, y, z, qx, qy, qz, qw] of the pitched body, (..., 7).
-
-    Args:
-        bounce_rad: (...) gait bounce B, rad.
-        body_radius_m: r, m.
-        body_length_m: l, m.
-        offset_m: (3,) world offset of the whole robot, m (gaits side by side).
-
-    Returns:
-        (..., 7) Pinocchio free-flyer configurations (position m, unit quaternion).
-
-    """
-    b = np.asarray(bounce_rad, dtype=float)
-    transform = pitch_transform(b, body_radius_m, body_length_m)
-    pose = np.zeros((*b.shape, 7))
-    pose[..., :3] = transform[..., :3, 3] + np.asarray(offset_m, dtype=float)
-    pose[..., 3] = np.sin(0.5 * b)
-    pose[..., 6] = np.cos(0.5 * b)
-    return pose
 
 
 def apply_transform(transform: np.ndarray, points: np.ndarray) -> np.ndarray:

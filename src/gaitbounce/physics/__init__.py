@@ -1,0 +1,1 @@
+"""The physics referee: TerminatorBot in MuJoCo on rigid ground or Bekker soil (docs/physics.md)."""
