@@ -385,3 +385,40 @@ def test_reproduce_resume_reuses_finished_runs_and_rejects_other_settings(tmp_pa
     assert "settings differ" in capsys.readouterr().err
     assert main([*argv, "--seed", "1", "--no-progress"]) == 1
     assert "not both" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ Baldwinian outputs
+def test_baldwinian_runs_write_the_culled_gaits_they_scored(tmp_path, monkeypatch):
+    # Every initial genome needs culling, so the bred genomes the Baldwinian GA keeps differ
+    # from the ones it evaluated: what the run writes must be the evaluated (culled) ones.
+    import gaitbounce.evolution.runner as runner
+    from gaitbounce.collision.cull import cull_genomes
+    from gaitbounce.evolution.config import RunConfig
+    from gaitbounce.model.gait import random_genomes
+
+    robot = Robot.default()
+    pool = random_genomes(robot, 600, np.random.default_rng(0))
+    needs = pool[(cull_genomes(robot, pool).genomes != pool).any(axis=1)]
+    assert len(needs) >= 16
+    monkeypatch.setattr(
+        runner, "random_genomes", lambda robot, count, rng, pose_is_free=None: needs[:count]
+    )
+    config = RunConfig.from_dict(
+        {"objective": "pareto", "population": 16, "generations": 0, "ga": {"lamarckian": False}}
+    )
+    runner.run_evolution(config, tmp_path / "run", progress=False, figures=False)
+    evaluator = Evaluator(robot, default_soils())
+    best = Gait.from_json(tmp_path / "run" / "best_gait.json")
+    assert any((best.genome == g).all() for g in cull_genomes(robot, needs[:16]).genomes)
+    _assert_closed(evaluator, best, "pareto")
+    values = evaluator.evaluate(best.genome)
+    assert best.metadata["objectives"] == values.row(0)
+    names = [s.name for s in default_soils()]
+    recorded = best.metadata["eq1_out_of_range_samples"]
+    assert recorded == dict(zip(names, values.invalid_samples[:, 0].tolist(), strict=True))
+    front = json.loads((tmp_path / "run" / "pareto.json").read_text())["front"]
+    genomes = np.array([row["genome"] for row in front])
+    np.testing.assert_array_equal(cull_genomes(robot, genomes).genomes, genomes)
+    evaluation = evaluator.evaluate(genomes)
+    for k, row in enumerate(front):
+        assert row["objectives"] == evaluation.row(k)

@@ -11,7 +11,8 @@ atomically,
   `history.csv` so that history stays byte-identical between runs and across a resume);
 - `best_gait.json` (loadable by `gaitbounce evaluate`, `check`, `view`), `pareto.json` in the
   Pareto mode, and figures: `convergence.png`, `best_bounce.png`, `best_spectra.png`,
-  `pareto.png`;
+  `pareto.png`; the gaits written and drawn are the genomes as evaluated (culled and clipped,
+  `evaluated_genomes`), also in Baldwinian runs, whose population keeps them as bred;
 - the checkpoint (`gaitbounce.evolution.checkpoint`) every `checkpoint_every` generations and
   at the end. A kill mid-write can leave a hidden `.NAME.XXXXXXXX.tmp`; the next run or resume in
   the folder removes it.
@@ -64,6 +65,7 @@ __all__ = [
     "RunResult",
     "RunSetup",
     "config_document",
+    "evaluated_genomes",
     "prepare_out_dir",
     "run_evolution",
     "setup_run",
@@ -442,6 +444,22 @@ def _postfix(ga: GeneticAlgorithm, entry: EvolveObjective, rate: float) -> str:
     return f"gen={ga.generation} evals/s={rate:.0f} {best}"
 
 
+def evaluated_genomes(setup: RunSetup, ga: GeneticAlgorithm, rows: np.ndarray) -> np.ndarray:
+    """The population's genomes `rows` as they were evaluated (and scored in `ga.info`), (N, 27).
+
+    Lamarckian runs keep them in the population; Baldwinian runs keep the genomes as bred, so
+    they are culled with the run's agents (deterministic, as in `GeneticAlgorithm.ask`) and
+    clipped to the joint limits again, as the evaluator did.
+    """
+    assert ga.population is not None
+    genomes = ga.population[rows]
+    if ga.settings.lamarckian:
+        return genomes
+    if setup.cull is not None:
+        genomes = setup.cull(genomes)
+    return setup.evaluator.clip_to_limits(genomes)
+
+
 def _write_outputs(
     out: Path,
     config: RunConfig,
@@ -457,9 +475,9 @@ def _write_outputs(
     assert ga.population is not None and ga.fitness is not None
     best = ga.best_index()
     values = {k: float(ga.info[k][best]) for k in obj.OBJECTIVE_KEYS}
-    # The gait as evaluated: culled (so its cycle closes) and clipped, also when the GA keeps
+    # The gait as evaluated (culled, so its cycle closes, and clipped), also when the GA keeps
     # the bred genomes (Baldwinian); the evaluation is deterministic, so it scores `values`.
-    evaluation = setup.evaluator.evaluate(ga.population[best])
+    evaluation = setup.evaluator.evaluate(evaluated_genomes(setup, ga, np.array([best])))
     gait = Gait(
         evaluation.genomes[0],
         name=f"evolved-{config.objective}",
@@ -485,15 +503,16 @@ def _write_outputs(
     if entry.pareto:
         idx = ga.front()
         order = idx[np.lexsort((idx, -ga.info["discriminability"][idx]))]
+        genomes = evaluated_genomes(setup, ga, order)
         seen: set[bytes] = set()
-        for i in order:
-            key = ga.population[i].tobytes()
+        for i, genome in zip(order, genomes, strict=True):
+            key = genome.tobytes()
             if key in seen:
                 continue
             seen.add(key)
             front_rows.append(
                 {
-                    "genome": [int(v) for v in ga.population[i]],
+                    "genome": [int(v) for v in genome],
                     "objectives": {k: float(ga.info[k][i]) for k in obj.OBJECTIVE_KEYS},
                     "fitness": [float(v) for v in ga.fitness[i]],
                 }
