@@ -422,3 +422,64 @@ def test_baldwinian_runs_write_the_culled_gaits_they_scored(tmp_path, monkeypatc
     evaluation = evaluator.evaluate(genomes)
     for k, row in enumerate(front):
         assert row["objectives"] == evaluation.row(k)
+
+
+# ------------------------------------------------------------------ model versions
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def _set_model_version(run: Path, version) -> None:
+    doc = json.loads((run / "config.json").read_text())
+    if version is None:
+        doc.pop("model_version")
+    else:
+        doc["model_version"] = version
+    (run / "config.json").write_text(json.dumps(doc))
+
+
+@pytest.mark.parametrize("version", [None, 2])
+def test_resume_refuses_a_run_of_another_model_version_and_keeps_its_files(
+    tmp_path, capsys, reference, version
+):
+    import shutil
+
+    from gaitbounce.model.evaluator import MODEL_VERSION
+
+    assert json.loads((reference / "config.json").read_text())["model_version"] == MODEL_VERSION
+    assert Gait.from_json(reference / "best_gait.json").metadata["model_version"] == MODEL_VERSION
+    finished = tmp_path / "finished"
+    shutil.copytree(reference, finished)
+    _set_model_version(finished, version)
+    unfinished = tmp_path / "unfinished"  # its checkpoint at generation 4 of 10
+    args = ["evolve", "--out", str(unfinished), "--seed", "3", *SMALL[:2]]
+    assert main([*args, "--generations", "4", "--no-progress", "--no-figures"]) == 0
+    doc = json.loads((unfinished / "config.json").read_text())
+    doc["settings"]["generations"] = 10
+    (unfinished / "config.json").write_text(json.dumps(doc))
+    _set_model_version(unfinished, version)
+    for run in (finished, unfinished):
+        before = _snapshot(run)
+        assert main(["evolve", "--resume", str(run), "--no-progress"]) == 1
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"error: cannot resume {run}: ")
+        what = "records no model version" if version is None else "model version 2"
+        assert what in err[0] and "start a new run in another folder" in err[0]
+        assert _snapshot(run) == before
+
+
+def test_reproduce_resume_refuses_runs_of_another_model_version(tmp_path, capsys):
+    out = tmp_path / "fig6"
+    argv = ["reproduce", "--out", str(out), "--seeds", "0", *QUICK, "--no-figures"]
+    assert main([*argv, "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    from gaitbounce.model.evaluator import MODEL_VERSION
+
+    assert summary["model_version"] == MODEL_VERSION
+    _set_model_version(out / "runs" / "disc_distance" / "seed-0", None)
+    before = _snapshot(out)
+    assert main([*argv, "--resume", "--no-progress"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "records no model version" in err[0], err
+    assert str(out / "runs" / "disc_distance" / "seed-0") in err[0]
+    assert _snapshot(out) == before

@@ -289,3 +289,22 @@ seed = [0, 1, 2]
     assert done["objectives"] == alone.objectives
     rows = {r["id"]: r for r in _read_csv(out / "summary.csv")}
     assert [rows[r.id]["status"] for r in spec.runs] == [status[r.id].status for r in spec.runs]
+
+
+def test_a_run_folder_of_another_model_version_is_kept_and_recorded_as_failed(tmp_path):
+    fixed = {"population": 12, "generations": 1}
+    run = parse_sweep({"fixed": fixed, "grid": {"seed": [3]}}, base_dir=REPO).runs[0]
+    folder = tmp_path / run.id
+    record = execute_run(run.id, run.settings, run.settings_sha256, str(folder))
+    assert record["status"] == "done" and finished(run, folder) == record
+    for name in ("config.json", "done.json"):  # as a run before model versions wrote them
+        doc = json.loads((folder / name).read_text())
+        doc.pop("model_version")
+        (folder / name).write_text(json.dumps(doc))
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    assert finished(run, folder) is None
+    record = execute_run(run.id, run.settings, run.settings_sha256, str(folder))
+    assert record["status"] == "failed"
+    assert "records no model version" in record["error"]
+    after = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    assert {k: v for k, v in after.items() if k != "error.txt"} == before

@@ -40,3 +40,7 @@ class ConfigError(GaitbounceError):
 
 class ViewerError(GaitbounceError):
     """The viewer cannot start its server, or cannot write the HTML file."""
+
+
+class ModelVersionError(ConfigError):
+    """A run folder was written by another version of the model and cannot be continued."""

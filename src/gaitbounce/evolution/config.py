@@ -20,16 +20,17 @@ from typing import Any
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError, SoilError
+from gaitbounce.errors import ConfigError, ModelVersionError, SoilError
 from gaitbounce.evolution.ga import GASettings
 from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES
 from gaitbounce.limits import read_text
-from gaitbounce.model.evaluator import EvaluatorSettings
+from gaitbounce.model.evaluator import MODEL_VERSION, EvaluatorSettings
 from gaitbounce.model.soils import soil_names
 
 __all__ = [
     "CULL_CHOICES",
     "RunConfig",
+    "check_model_version",
     "load_run_config",
     "resolve_config",
     "with_overrides",
@@ -218,6 +219,7 @@ def load_run_config(out: Path) -> RunConfig:
 
     Raises:
         ConfigError: no or malformed config.json.
+        ModelVersionError: the run was written by another model version (`check_model_version`).
 
     """
     path = out / "config.json"
@@ -228,8 +230,34 @@ def load_run_config(out: Path) -> RunConfig:
         raise ConfigError(f"nothing to resume in {out}: no config.json") from err
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as err:
         raise ConfigError(f"{path}: malformed run config: {err}") from err
+    check_model_version(doc, out)
     settings = {k: v for k, v in settings.items() if v is not None}
     return RunConfig.from_dict(settings, where=str(path))
+
+
+def check_model_version(doc: Mapping[str, Any], out: Path) -> None:
+    """Refuse to continue the run in `out` unless its config.json `doc` is of `MODEL_VERSION`.
+
+    A run of another model would go on breeding a population scored by other rules, and its
+    files lack what this version writes, so it is refused; its files are left as they are.
+
+    Raises:
+        ModelVersionError: no `model_version` recorded (a run of gaitbounce before closed cycles
+            and the fingertip-shape contact), or another one.
+
+    """
+    found = doc.get("model_version")
+    if found == MODEL_VERSION and not isinstance(found, bool):
+        return
+    what = (
+        "it records no model version (written before closed cycles and the fingertip-shape contact)"
+        if found is None
+        else f"it was written by model version {found!r}"
+    )
+    raise ModelVersionError(
+        f"cannot resume {out}: {what}, and this gaitbounce evaluates gaits as model version "
+        f"{MODEL_VERSION}; start a new run in another folder (the old run's files are kept)"
+    )
 
 
 def with_overrides(config: RunConfig, **changes: Any) -> RunConfig:

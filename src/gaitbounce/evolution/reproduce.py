@@ -40,7 +40,7 @@ from gaitbounce.errors import ConfigError
 from gaitbounce.evolution.config import RunConfig, load_run_config, with_overrides
 from gaitbounce.evolution.runner import prepare_out_dir, run_evolution, setup_run
 from gaitbounce.files import csv_text, json_text, number_text
-from gaitbounce.model.evaluator import Evaluation
+from gaitbounce.model.evaluator import MODEL_VERSION, Evaluation
 from gaitbounce.model.gait import Gait
 
 __all__ = [
@@ -229,6 +229,7 @@ def _compare(
         json_text(
             _no_nan(
                 {
+                    "model_version": MODEL_VERSION,
                     "soils": list(names),
                     "seeds": list(seeds),
                     "settings": base.to_dict(),

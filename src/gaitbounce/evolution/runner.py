@@ -4,7 +4,8 @@
 (`gaitbounce.collision.cull.make_culler`) and the GA (`GeneticAlgorithm`) together and writes,
 atomically,
 
-- `config.json`: every setting after resolution, the seed, package versions, the URDF's SHA-256;
+- `config.json`: the model version (`MODEL_VERSION`; `--resume` refuses a run of another one),
+  every setting after resolution, the seed, package versions, the URDF's SHA-256;
 - `history.csv`: per generation the evaluations so far, best / mean / std of the fitness and of
   each objective of the population (deterministic: same seed, same bytes);
 - `timings.csv`: wall time and evaluations per second per generation (kept out of
@@ -53,7 +54,7 @@ from gaitbounce.evolution.operators import StartMutation
 from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES, OBJECTIVE_SENSES, EvolveObjective
 from gaitbounce.files import csv_text, file_sha256, json_text
 from gaitbounce.model import objectives as obj
-from gaitbounce.model.evaluator import Evaluator
+from gaitbounce.model.evaluator import MODEL_VERSION, Evaluator
 from gaitbounce.model.gait import Gait, random_genomes
 
 if TYPE_CHECKING:
@@ -182,6 +183,7 @@ def config_document(config: RunConfig, setup: RunSetup) -> dict[str, Any]:
     from dataclasses import asdict
 
     return {
+        "model_version": MODEL_VERSION,
         "settings": config.to_dict(),
         "objective_columns": list(setup.entry.columns),
         "soils": [asdict(s) for s in setup.soils],
@@ -487,6 +489,7 @@ def _write_outputs(
             "generation": ga.generation,
             "evaluations": ga.evaluations,
             "cycle": config.evaluator.cycle,
+            "model_version": MODEL_VERSION,
             "objectives": values,
             "fitness": [float(v) for v in ga.fitness[best]],
             "soils": [s.name for s in setup.soils],
@@ -521,6 +524,7 @@ def _write_outputs(
             out / "pareto.json",
             json_text(
                 {
+                    "model_version": MODEL_VERSION,
                     "columns": list(entry.columns),
                     "generation": ga.generation,
                     "front": front_rows,

@@ -26,7 +26,8 @@ Resume works at run granularity and is safe at any instant:
   sweep was interrupted) is continued with `run_evolution(resume=True)` from its last
   checkpoint; its history and best gait equal an uninterrupted run's byte for byte. A run whose
   folder holds other settings is restarted (`force=True`); one whose resume fails (say, an
-  unreadable checkpoint) is recorded as failed and its folder kept, to be fixed or deleted;
+  unreadable checkpoint) or that another model version wrote (`MODEL_VERSION`, recorded in
+  config.json and done.json) is recorded as failed and its folder kept, to be fixed or deleted;
 - a failed run writes `runs/<id>/error.txt` (message and traceback) and is retried by the next
   sweep. Dask itself retries a task whose worker died (`distributed.scheduler.allowed-failures`,
   3 by default), and the retry resumes from the checkpoint.
@@ -61,12 +62,13 @@ from typing import Any
 import numpy as np
 
 from gaitbounce import files
-from gaitbounce.errors import ConfigError, GaitbounceError
+from gaitbounce.errors import ConfigError, GaitbounceError, ModelVersionError
 from gaitbounce.evolution.config import RunConfig, load_run_config
 from gaitbounce.evolution.registry import OBJECTIVE_SENSES
 from gaitbounce.evolution.runner import run_evolution
 from gaitbounce.files import csv_text, json_text
 from gaitbounce.model import objectives as obj
+from gaitbounce.model.evaluator import MODEL_VERSION
 
 __all__ = [
     "MAX_RUNS",
@@ -356,16 +358,18 @@ def execute_run(
     restarted = None
     try:
         config = RunConfig.from_dict(settings, where=f"run {run_id}")
-        (out / ERROR_FILE).unlink(missing_ok=True)
-        (out / DONE_FILE).unlink(missing_ok=True)
         resume = False
         if (out / "config.json").is_file():
             try:
                 resume = load_run_config(out) == config
+            except ModelVersionError:
+                raise  # a run of another model is kept as it is, never overwritten
             except ConfigError as err:
                 restarted = f"unreadable config.json: {err}"
             if not resume and restarted is None:
                 restarted = "its config.json holds other settings"
+        (out / ERROR_FILE).unlink(missing_ok=True)
+        (out / DONE_FILE).unlink(missing_ok=True)
         try:
             result = run_evolution(
                 config, out, resume=resume, force=not resume, progress=False, figures=figures
@@ -380,6 +384,7 @@ def execute_run(
         doc = {
             "id": run_id,
             "status": "done",
+            "model_version": MODEL_VERSION,
             "settings_sha256": settings_sha256,
             "objectives": dict(result.objectives),
             "generation": result.generation,
@@ -434,6 +439,8 @@ def finished(run: SweepRun, run_dir: Path) -> dict[str, Any] | None:
     if not isinstance(doc, dict) or doc.get("settings_sha256") != run.settings_sha256:
         return None
     if doc.get("status") != "done" or not (run_dir / "best_gait.json").is_file():
+        return None
+    if doc.get("model_version") != MODEL_VERSION:  # a run of another model is not reused
         return None
     return doc
 

@@ -41,7 +41,24 @@ from gaitbounce.model.trajectory import (
 )
 from gaitbounce.settings import from_mapping as table_to_settings
 
-__all__ = ["CONTACTS", "Evaluation", "Evaluator", "EvaluatorSettings", "kernel_constants"]
+__all__ = [
+    "CONTACTS",
+    "MODEL_VERSION",
+    "Evaluation",
+    "Evaluator",
+    "EvaluatorSettings",
+    "kernel_constants",
+]
+
+MODEL_VERSION = 3
+"""Version of what a genome evaluates to (culling, trajectory, Eq. 1-8), recorded by every run.
+
+Runs write it into config.json, best_gait.json, pareto.json and reproduce's summary.json, and
+`--resume` refuses a run of another version (`gaitbounce.evolution.config.load_run_config`).
+Bump it with every change that alters a genome's culled form or its numbers at the same
+settings. 3: closed cycles (04dccc5) with contact at the fingertip's shape (a1d1b27), the first
+version recorded; runs written before carry none (open cycles, then closed cycles with the
+paper's point contact)."""
 
 CONTACTS = ("tip_shape", "point")
 """Where the fingertip meets the ground (`EvaluatorSettings.contact`)."""
