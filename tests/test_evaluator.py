@@ -270,3 +270,57 @@ def test_the_open_form_keeps_the_paper_literal_via_list(robot, soils):
     closed = Evaluator(robot, soils).evaluate_gait(Gait(genome))
     assert np.abs(open_.joint_trajectory_rad[-1] - open_.joint_trajectory_rad[0]).max() > 0.1
     np.testing.assert_array_equal(closed.joint_trajectory_rad[-1], closed.joint_trajectory_rad[0])
+
+
+def test_cli_commands_evaluate_a_gait_file_as_the_cycle_it_records(robot, soils, tmp_path, capsys):
+    # A gait that does not end at its start: open and closed evaluations differ.
+    genome = random_genomes(robot, 1, np.random.default_rng(5))[0]
+    path = tmp_path / "best_gait.json"
+    Gait(genome, name="evolved", metadata={"cycle": "open"}).to_json(path)
+    values = {
+        cycle: Evaluator(robot, soils, EvaluatorSettings(cycle=cycle)).evaluate(genome).row(0)
+        for cycle in ("open", "closed")
+    }
+    assert (
+        f"{values['open']['discriminability']:.4e}" != f"{values['closed']['discriminability']:.4e}"
+    )
+
+    def header_and_eq5(argv):
+        assert main(argv) == 0
+        lines = capsys.readouterr().out.splitlines()
+        eq5 = next(line for line in lines if line.startswith("discriminability (Eq. 5)"))
+        return lines[0], eq5.split()[-2]
+
+    head, eq5 = header_and_eq5(["evaluate", str(path)])
+    assert "(open via list, no return to the start (recorded in the gait file)," in head
+    assert eq5 == f"{values['open']['discriminability']:.4e}"
+    head, eq5 = header_and_eq5(["evaluate", str(path), "--cycle", "closed"])
+    assert "(closed cycle (--cycle)," in head
+    assert eq5 == f"{values['closed']['discriminability']:.4e}"
+    head, _ = header_and_eq5(["evaluate", "swimming"])
+    assert "(closed cycle (default)," in head
+    # plot, check, classify and view say which cycle and use it
+    assert main(["plot", str(path), "--out", str(tmp_path / "plots")]) == 0
+    assert "(open via list" in capsys.readouterr().out.splitlines()[0]
+    assert main(["check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "recorded in the gait file" in out and "ret " not in out
+    assert "poses + swept):" in out  # no return to the start culled
+    assert main(["check", str(path), "--cycle", "closed"]) == 0
+    assert "ret " in capsys.readouterr().out
+    assert main(["classify", str(path), "--trials", "4"]) == 0
+    assert "(open via list" in capsys.readouterr().out.splitlines()[0]
+    assert main(["view", str(path), "--html", str(tmp_path / "v.html")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "cycle: open via list, no return to the start (recorded in the gait file)"
+    frames = int(lines[1].split(" frames")[0].rsplit(" ", 1)[1])
+    open_traj = Evaluator(robot, soils, EvaluatorSettings(cycle="open")).evaluate_gait(Gait(genome))
+    assert frames == open_traj.trajectory.lengths[0]  # an open gait shows every sample
+
+
+def test_cli_refuses_a_gait_file_recording_an_unknown_cycle(tmp_path, capsys):
+    path = tmp_path / "gait.json"
+    Gait(Gait.preset("swimming").genome, metadata={"cycle": "spiral"}).to_json(path)
+    assert main(["evaluate", str(path)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "records cycle 'spiral'" in err[0]

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from gaitbounce.model.evaluator import Evaluation
+    from gaitbounce.model.gait import Gait
     from gaitbounce.model.robot import Robot
     from gaitbounce.model.soils import Soil
 
@@ -84,16 +85,72 @@ def load_robot(args: argparse.Namespace) -> Robot:
     return Robot.from_urdf(args.urdf, allow_outside_meshes=allow)
 
 
+def add_cycle_option(parser: argparse.ArgumentParser) -> None:
+    """Add `--cycle closed|open` (default: the cycle a gait file records, else closed)."""
+    parser.add_argument(
+        "--cycle",
+        choices=("closed", "open"),
+        default=None,
+        help="evaluate as a closed cycle (back to the start) or the open via list (default: the "
+        "cycle the gait file records, as a run's best_gait.json does; closed for presets)",
+    )
+
+
+def gait_cycle(args: argparse.Namespace, gaits: Sequence[Gait]) -> tuple[str, str]:
+    """The cycle to evaluate gaits as, and where it comes from.
+
+    `--cycle` when given, else the cycle the gait files record (`metadata["cycle"]`, as a run's
+    best_gait.json does), else "closed" (presets and files that record none).
+
+    Raises:
+        GaitError: a gait file records a cycle other than "closed" / "open", or the gaits of
+            one command record different cycles (then `--cycle` must choose).
+
+    """
+    from gaitbounce.errors import GaitError
+    from gaitbounce.model.trajectory import CYCLES
+
+    if getattr(args, "cycle", None):
+        return args.cycle, "--cycle"
+    recorded = {}
+    for gait in gaits:
+        cycle = gait.metadata.get("cycle")
+        if cycle is None:
+            continue
+        if cycle not in CYCLES:
+            raise GaitError(
+                f"gait {gait.name!r} records cycle {cycle!r}; allowed: {', '.join(CYCLES)}"
+            )
+        recorded[gait.name] = cycle
+    if len(set(recorded.values())) > 1:
+        listed = ", ".join(f"{name}: {cycle}" for name, cycle in recorded.items())
+        raise GaitError(f"the gaits record different cycles ({listed}); choose one with --cycle")
+    if recorded:
+        return next(iter(recorded.values())), "recorded in the gait file"
+    return "closed", "default"
+
+
+def cycle_text(cycle: str, source: str) -> str:
+    """'closed cycle (default)', 'open via list, no return to the start (--cycle)', ..."""
+    kind = "closed cycle" if cycle == "closed" else "open via list, no return to the start"
+    return f"{kind} ({source})"
+
+
 def evaluate_gait_args(args: argparse.Namespace) -> tuple:
-    """(robot, gait, soils, evaluation) for a command's GAIT, --soils and --urdf arguments."""
-    from gaitbounce.model.evaluator import Evaluator
+    """(robot, gait, soils, evaluation, cycle text) of a command's GAIT and its options.
+
+    The gait is evaluated on `--soils` as the cycle `gait_cycle` picks (`cycle_text` says which).
+    """
+    from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
     from gaitbounce.model.gait import resolve_gait
 
     robot = load_robot(args)
     gait = resolve_gait(args.gait, robot)
     gait.check_limits(robot)
     soils = load_soils_arg(args, robot)
-    return robot, gait, soils, Evaluator(robot, soils).evaluate_gait(gait)
+    cycle, source = gait_cycle(args, [gait])
+    evaluator = Evaluator(robot, soils, EvaluatorSettings(cycle=cycle))
+    return robot, gait, soils, evaluator.evaluate_gait(gait), cycle_text(cycle, source)
 
 
 def out_of_range_lines(evaluation: Evaluation, soils: Sequence[Soil], index: int = 0) -> list[str]:

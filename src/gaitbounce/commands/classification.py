@@ -14,9 +14,12 @@ from typing import TYPE_CHECKING
 
 from gaitbounce.commands import (
     Command,
+    add_cycle_option,
     add_soils_option,
     add_urdf_option,
+    cycle_text,
     finite_number,
+    gait_cycle,
     int_at_least,
     load_robot,
     load_soils_arg,
@@ -69,6 +72,7 @@ def _add_noise_options(parser: argparse.ArgumentParser, sensor: bool = True) -> 
         "--seed", type=int_at_least(None), default=0, help="random seed (default 0)"
     )
     add_soils_option(parser)
+    add_cycle_option(parser)
     add_urdf_option(parser)
 
 
@@ -100,7 +104,7 @@ def _add_classify(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_classify(args: argparse.Namespace) -> int:
-    from gaitbounce.model.evaluator import Evaluator
+    from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
     from gaitbounce.model.gait import resolve_gait
     from gaitbounce.plots import plot_confusion
     from gaitbounce.sensing.classify import classify_gait
@@ -111,9 +115,10 @@ def _run_classify(args: argparse.Namespace) -> int:
     gait = resolve_gait(args.gait, robot)
     gait.check_limits(robot)
     soils = load_soils_arg(args, robot)
-    evaluator = Evaluator(robot, soils)
+    cycle, source = gait_cycle(args, [gait])
+    evaluator = Evaluator(robot, soils, EvaluatorSettings(cycle=cycle))
     result = classify_gait(evaluator, gait.genome, noise, args.trials, args.seed)
-    print(f"gait: {gait.name}")
+    print(f"gait: {gait.name}  ({cycle_text(cycle, source)})")
     print(
         f"noise: sensor {noise.sensor_noise_deg:g} deg, soil +-{noise.soil_variability:.0%}, "
         f"jitter {noise.timing_jitter_s * 1000:g} ms; {args.trials} training + {args.trials} "
@@ -128,6 +133,7 @@ def _run_classify(args: argparse.Namespace) -> int:
         out = Path(args.out)
         report = {
             "gait": gait.name,
+            "cycle": cycle,
             **result.to_dict(),
             "noise_deg": noise.sensor_noise_deg,
             "soil_variability": noise.soil_variability,
@@ -208,7 +214,7 @@ def _study_gaits(args: argparse.Namespace, robot) -> list[tuple[str, Gait]]:
 
 
 def _run_study(args: argparse.Namespace) -> int:
-    from gaitbounce.model.evaluator import Evaluator
+    from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
     from gaitbounce.sensing.study import run_study, write_study
 
     _check_trials(args.trials)
@@ -220,10 +226,13 @@ def _run_study(args: argparse.Namespace) -> int:
     for level in levels:  # every level is a valid noise setting
         _noise(args, level)
     robot = load_robot(args)
-    evaluator = Evaluator(robot, load_soils_arg(args, robot))
+    gaits = _study_gaits(args, robot)
+    cycle, source = gait_cycle(args, [gait for _, gait in gaits])
+    print(f"cycle: {cycle_text(cycle, source)}")
+    evaluator = Evaluator(robot, load_soils_arg(args, robot), EvaluatorSettings(cycle=cycle))
     summary = run_study(
         evaluator,
-        _study_gaits(args, robot),
+        gaits,
         levels,
         args.default_noise_deg,
         args.soil_var,

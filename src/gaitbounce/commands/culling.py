@@ -6,8 +6,11 @@ import argparse
 
 from gaitbounce.commands import (
     Command,
+    add_cycle_option,
     add_urdf_option,
+    cycle_text,
     finite_number,
+    gait_cycle,
     int_at_least,
     load_robot,
 )
@@ -22,6 +25,7 @@ def _add_check(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="swept-check sampling step, deg (default: 1)",
     )
+    add_cycle_option(parser)
     add_urdf_option(parser)
 
 
@@ -34,12 +38,16 @@ def _run_check(args: argparse.Namespace) -> int:
     robot = load_robot(args)
     gait = resolve_gait(args.gait, robot)
     step = exact.DEFAULT_STEP_DEG if args.step_deg is None else args.step_deg
+    cycle, source = gait_cycle(args, [gait])
+    closed = cycle == "closed"
     genome = gait.genome[None, :]
     vias = np.cumsum(genome.reshape(1, N_VIAS + 1, 3), axis=1)[0]
     q = np.radians(vias.astype(float))
     verdicts = {name: agents.AGENT_FUNCTIONS[name](robot, q) for name in agents.AGENTS}
-    motion = _motion_verdicts(robot, np.vstack([vias, vias[:1]]), step)  # the return included
-    print(f"gait: {gait.name}  (poses as encoded, before culling; 'x' = the agent flags it)")
+    path = np.vstack([vias, vias[:1]]) if closed else vias  # a closed cycle's return included
+    motion = _motion_verdicts(robot, path, step)
+    print(f"gait: {gait.name}  ({cycle_text(cycle, source)})")
+    print("poses as encoded, before culling; 'x' = the agent flags it")
     header = f"{'via':>3}  {'roll':>5} {'pitch':>5} {'elbow':>5}  " + "  ".join(
         f"{name:>14}" for name in agents.AGENTS
     )
@@ -48,14 +56,17 @@ def _run_check(args: argparse.Namespace) -> int:
         cells = "  ".join(f"{'x' if verdicts[n][k] else '.':>14}" for n in agents.AGENTS)
         moving = "" if k == 0 else ("x" if motion[k - 1] else ".")
         print(f"{k:>3}  {vias[k, 0]:>5} {vias[k, 1]:>5} {vias[k, 2]:>5}  {cells}  {moving:>11}")
-    blank = "  ".join(f"{'':>14}" for _ in agents.AGENTS)
-    back = "x" if motion[-1] else "."
-    print(f"ret  {'(back to via 0)':>17}  {blank}  {back:>11}")
+    if closed:
+        blank = "  ".join(f"{'':>14}" for _ in agents.AGENTS)
+        back = "x" if motion[-1] else "."
+        print(f"ret  {'(back to via 0)':>17}  {blank}  {back:>11}")
     for label, names in (("exact", agents.DEFAULT_AGENTS), ("paper", agents.PAPER_AGENTS)):
-        res = cull.cull_genomes(robot, genome, names, swept=label == "exact", step_deg=step)
+        swept = label == "exact"
+        res = cull.cull_genomes(robot, genome, names, swept=swept, step_deg=step, closed=closed)
         kept = N_VIAS - int(res.culled.sum())
         defined = int(genome[0, 3:].reshape(N_VIAS, 3).any(axis=1).sum())
-        mode = "poses + swept + the return to the start" if label == "exact" else "poses"
+        mode = "poses" if not swept else "poses + swept"
+        mode += " + the return to the start" if swept and closed else ""
         print(
             f"culling with {label} agents ({mode}): "
             f"{int(res.culled.sum())} of {defined} defined vias culled"

@@ -6,6 +6,7 @@ import argparse
 
 from gaitbounce.commands import (
     Command,
+    add_cycle_option,
     add_soils_option,
     add_urdf_option,
     evaluate_gait_args,
@@ -55,6 +56,7 @@ def _run_soils(args: argparse.Namespace) -> int:
 def _add_evaluate(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("gait", metavar="GAIT", help="gait JSON file or preset (swimming, probe)")
     add_soils_option(parser)
+    add_cycle_option(parser)
     parser.add_argument(
         "--plot", metavar="DIR", default=None, help="write bounce, spectrum and tip-path PNGs here"
     )
@@ -62,11 +64,10 @@ def _add_evaluate(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_evaluate(args: argparse.Namespace) -> int:
-    robot, gait, soils, evaluation = evaluate_gait_args(args)
+    robot, gait, soils, evaluation, kind = evaluate_gait_args(args)
     values = evaluation.row(0)
     traj = evaluation.trajectory
     assert traj is not None  # evaluate_gait keeps the intermediates
-    kind = "closed cycle" if traj.closed else "open (no return to the start)"
     print(f"gait: {gait.name}  ({kind}, {traj.duration_s[0]:.2f} s, {traj.lengths[0]} samples)")
     print("soils: " + ", ".join(soil.name for soil in soils))
     print(f"discriminability (Eq. 5)  {values['discriminability']:.4e} rad^2")

@@ -9,10 +9,13 @@ from typing import TYPE_CHECKING
 
 from gaitbounce.commands import (
     Command,
+    add_cycle_option,
     add_soils_option,
     add_urdf_option,
+    cycle_text,
     evaluate_gait_args,
     finite_number,
+    gait_cycle,
     load_robot,
 )
 
@@ -31,6 +34,7 @@ def _add_view(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_VIEW_SOIL,
         help=f"soil key or name the bounce is computed on (default {DEFAULT_VIEW_SOIL})",
     )
+    add_cycle_option(parser)
     add_urdf_option(parser)
     parser.add_argument(
         "--speed", type=finite_number, default=1.0, help="playback speed, 1 = real time (default 1)"
@@ -61,6 +65,7 @@ def _add_view(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_view(args: argparse.Namespace) -> int:
+    from gaitbounce.model.evaluator import EvaluatorSettings
     from gaitbounce.model.gait import resolve_gait
     from gaitbounce.model.soils import get_soil
     from gaitbounce.viewer.html import export_html
@@ -79,9 +84,17 @@ def _run_view(args: argparse.Namespace) -> int:
     for gait in gaits:
         if agents is None:
             gait.check_limits(robot)
+    cycle, source = gait_cycle(args, gaits)
+    print(f"cycle: {cycle_text(cycle, source)}")
+    settings = EvaluatorSettings(cycle=cycle)
     motions = [
         gait_motion(
-            robot, gait, soil, offset_m=(i * COMPARE_SPACING_M, 0.0, 0.0), cull_agents=agents
+            robot,
+            gait,
+            soil,
+            settings=settings,
+            offset_m=(i * COMPARE_SPACING_M, 0.0, 0.0),
+            cull_agents=agents,
         )
         for i, gait in enumerate(gaits)
     ]
@@ -150,6 +163,7 @@ def _describe(motion: GaitMotion) -> None:
 def _add_plot(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("gait", metavar="GAIT", help="gait JSON file or preset (swimming, probe)")
     add_soils_option(parser)
+    add_cycle_option(parser)
     add_urdf_option(parser)
     parser.add_argument("--out", metavar="DIR", required=True, help="folder for the PNG figures")
 
@@ -157,7 +171,8 @@ def _add_plot(parser: argparse.ArgumentParser) -> None:
 def _run_plot(args: argparse.Namespace) -> int:
     from gaitbounce.plots import plot_gait
 
-    robot, gait, soils, evaluation = evaluate_gait_args(args)
+    robot, gait, soils, evaluation, kind = evaluate_gait_args(args)
+    print(f"gait: {gait.name}  ({kind})")
     for path in plot_gait(evaluation, robot, soils, gait.name, args.out):
         print(f"wrote {path}")
     return 0
