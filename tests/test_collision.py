@@ -552,10 +552,12 @@ def test_swept_bound_never_clears_a_motion_whose_samples_collide(robot):
 
 def _walk(robot, genomes, names, closed=True):
     """Reference culling: one genome and one via at a time, every swept sample checked; then,
-    for a closed cycle, the last kept via dropped while the return to the start collides."""
+    for a closed cycle, the last kept via dropped while the return to the start collides.
+    Also returns the pose tested when each via was rejected."""
     lower, upper = joint_limits_deg(robot)
     out = genomes.copy()
     culled_by = np.full((len(out), N_VIAS), "", dtype="<U32")
+    rejected = np.zeros((len(out), N_VIAS, 3), dtype=out.dtype)
     start_bad = np.zeros(len(out), dtype=bool)
 
     def first_agent(q_deg):
@@ -589,15 +591,17 @@ def _walk(robot, genomes, names, closed=True):
             if reason:
                 genome[3 + 3 * k : 6 + 3 * k] = 0
                 culled_by[g, k] = reason
+                rejected[g, k] = cand
             else:
                 last = cand
                 kept.append(k)
         while closed and kept and (hit := motion_agent(last, genome[:3])):
             k = kept.pop()
+            rejected[g, k] = last
             last = last - genome[3 + 3 * k : 6 + 3 * k]
             genome[3 + 3 * k : 6 + 3 * k] = 0
             culled_by[g, k] = hit + cull.RETURN_SUFFIX
-    return out, culled_by, start_bad
+    return out, culled_by, start_bad, rejected
 
 
 @pytest.mark.parametrize("closed", [True, False])
@@ -609,8 +613,40 @@ def test_optimistic_passes_match_a_walk_via_by_via(robot, names, closed):
     res = cull.cull_genomes(robot, genomes, names, closed=closed)
     returns = np.char.endswith(res.culled_by, cull.RETURN_SUFFIX).sum()
     assert (returns > 0) == closed  # the batch exercises the return to the start
-    out, culled_by, start_bad = _walk(robot, genomes, names, closed)
+    out, culled_by, start_bad, rejected = _walk(robot, genomes, names, closed)
     np.testing.assert_array_equal(res.genomes, out)
     np.testing.assert_array_equal(res.culled_by, culled_by)
     np.testing.assert_array_equal(res.start_collides, start_bad)
+    np.testing.assert_array_equal(res.rejected_poses, rejected)
     assert res.culled.sum() >= 10  # the batch exercises culling
+
+
+def test_rejected_poses_are_the_poses_tested_also_after_return_drops(robot):
+    # Consecutive return drops, and vias culled walking out after a via later dropped at the
+    # return: there the rejected pose does not follow from the culled genome (the ghosts of
+    # `view --show-culling` were drawn from it).
+    from gaitbounce.viewer.scene import culled_poses
+
+    rng = np.random.default_rng(46)
+    genomes = random_genomes(robot, 80, rng)
+    genomes[:, 3:] = rng.integers(-60, 61, size=(80, 24))  # big moves: many return drops
+    res = cull.cull_genomes(robot, genomes)
+    _, _, _, rejected = _walk(robot, genomes, ("exact",))
+    np.testing.assert_array_equal(res.rejected_poses, rejected)
+    returns = np.char.endswith(res.culled_by, cull.RETURN_SUFFIX)
+    consecutive = (returns.sum(axis=1) >= 2).sum()
+    out_after = [
+        g
+        for g in np.flatnonzero(returns.any(axis=1))
+        if (res.culled[g] & ~returns[g])[np.argmax(returns[g]) :].any()
+    ]
+    assert consecutive >= 1 and len(out_after) >= 1
+    naive_wrong = 0
+    for g in np.flatnonzero(returns.any(axis=1)):
+        one = cull.cull_genomes(robot, genomes[g])
+        kept_poses = np.cumsum(one.genomes[0].reshape(-1, 3), axis=0)
+        deltas = genomes[g, 3:].reshape(-1, 3)
+        for via, pose, _links in culled_poses(robot, one):
+            np.testing.assert_array_equal(pose, rejected[g, via - 1])
+            naive_wrong += not np.array_equal(kept_poses[via - 1] + deltas[via - 1], pose)
+    assert naive_wrong >= 1

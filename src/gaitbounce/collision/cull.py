@@ -66,6 +66,11 @@ class CullResult:
         start_collides: (P,) bool, the start pose leaves the joint limits or an agent flags it
             (reported, never culled).
         agents: the agents that culled, in the order they were asked.
+        rejected_poses: (P, 8, 3) int deg, the pose tested when each culled via was rejected:
+            the last kept pose at that moment plus the via's delta (walking out), or the via's
+            pose whose return to the start collided (" (return)"); 0 where kept. It need not
+            follow from the culled genome: vias dropped later from the end were kept when an
+            earlier via was tested.
 
     """
 
@@ -75,6 +80,7 @@ class CullResult:
     culled_by: np.ndarray
     start_collides: np.ndarray
     agents: tuple[str, ...]
+    rejected_poses: np.ndarray
 
     def population(self, lamarckian: bool) -> np.ndarray:
         """The genomes the GA keeps: the culled ones (Lamarckian) or the originals (Baldwinian).
@@ -266,6 +272,7 @@ def cull_genomes(
     lower, upper = joint_limits_deg(robot)
     culled = np.zeros((pop, N_VIAS), dtype=bool)
     culled_by = np.full((pop, N_VIAS), "", dtype="<U32")
+    rejected = np.zeros((pop, N_VIAS, 3), dtype=out.dtype)
     checker = exact_checker(robot) if "exact" in names else None
     # reason codes: 0 limits, 1 + a agent a on the pose, 1 + len(names) + a agent a on the motion
     labels = np.array([LIMITS, *names, *(n + SWEPT_SUFFIX for n in names)], dtype="<U32")
@@ -343,6 +350,7 @@ def cull_genomes(
         genomes_cut = active[fail_rows]
         culled[genomes_cut, via[cut]] = True
         culled_by[genomes_cut, via[cut]] = labels[code[cut]]
+        rejected[genomes_cut, via[cut]] = poses[cut]
         deltas[genomes_cut, via[cut]] = 0
         next_via[genomes_cut] = via[cut] + 1
         remaining = defined[genomes_cut] & (via_index >= next_via[genomes_cut, None])
@@ -366,13 +374,14 @@ def cull_genomes(
             kept[bad, drop] = False
             culled[bad, drop] = True
             culled_by[bad, drop] = [names[a] + RETURN_SUFFIX for a in hit[hit >= 0]]
+            rejected[bad, drop] = last[bad]  # the via's pose, from which the return collides
             deltas[bad, drop] = 0
             last[bad] = out[bad, :3] + deltas[bad].sum(axis=1)
             if checker is not None:
                 assert state is not None
                 state[:, bad] = _first_flags(robot, names, last[bad], checker)[1]
             todo = bad[kept[bad].any(axis=1)]
-    return CullResult(out, original, culled, culled_by, start_bad, names)
+    return CullResult(out, original, culled, culled_by, start_bad, names, rejected)
 
 
 def make_culler(

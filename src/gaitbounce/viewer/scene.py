@@ -337,14 +337,16 @@ _FALLBACK_LINKS = {
 def culled_poses(robot: Robot, cull: CullResult) -> list[tuple[int, np.ndarray, set[str]]]:
     """The poses a culling agent rejected and the links to colour red in them.
 
-    For each culled via k (1..8): the rejected pose is the last kept pose plus the original
-    delta k (deg). Its red links are those whose collision geometry Coal finds touching another
-    link (Pinocchio's `computeCollisions` on the exact agent's geometry, forearms as capsules,
-    SRDF pairs removed). Where nothing touches in the pose itself (a pose beyond the joint
-    limits, a paper point-check agent, a collision only along the swept motion), the links the
-    culling reason watches are coloured on both arms: the forearm and fingertip for "arm_arm" and
-    "in_body" (the elbow and fingertip points), the upper arm and forearm for "self_collision"
-    (the elbow), the whole arm for "limits" and for a swept collision.
+    For each culled via k (1..8): the pose tested when it was rejected
+    (`CullResult.rejected_poses`: the last kept pose at that moment plus delta k, or, for a via
+    dropped because the return to the start collided, its pose). Its red links are those whose
+    collision geometry Coal finds touching another link (Pinocchio's `computeCollisions` on the
+    exact agent's geometry, forearms as capsules, SRDF pairs removed). Where nothing touches in
+    the pose itself (a pose beyond the joint limits, a paper point-check agent, a collision only
+    along the swept motion or the return to the start), the links the culling reason watches
+    are coloured on both arms: the forearm and fingertip for "arm_arm" and "in_body" (the elbow
+    and fingertip points), the upper arm and forearm for "self_collision" (the elbow), the whole
+    arm for "limits" and for a motion's collision.
 
     Args:
         robot: the robot.
@@ -356,23 +358,20 @@ def culled_poses(robot: Robot, cull: CullResult) -> list[tuple[int, np.ndarray, 
     """
     import pinocchio as pin
 
-    from gaitbounce.collision.cull import SWEPT_SUFFIX
+    from gaitbounce.collision.cull import RETURN_SUFFIX, SWEPT_SUFFIX
     from gaitbounce.collision.exact import capsule_geometry_model
 
-    original = cull.original[0]
-    kept = cull.genomes[0]
-    deltas = original[3:].reshape(-1, 3)
-    kept_poses = np.cumsum(kept.reshape(-1, 3), axis=0)  # pose after each via, start first
     model = robot.model
     data = model.createData()
     geom = capsule_geometry_model(robot)
     geom_data = geom.createData()
     out = []
     for k in np.flatnonzero(cull.culled[0]):
-        pose = kept_poses[k] + deltas[k]
+        pose = cull.rejected_poses[0, k]
         reason = str(cull.culled_by[0, k])
         links: set[str] = set()
-        if not reason.endswith(SWEPT_SUFFIX):
+        moving = reason.endswith((SWEPT_SUFFIX, RETURN_SUFFIX))  # the motion, not the pose
+        if not moving:
             q = robot.full_configuration(np.radians(pose.astype(float)))
             pin.computeCollisions(model, data, geom, geom_data, q, False)
             for pair, result in zip(geom.collisionPairs, geom_data.collisionResults, strict=True):
@@ -380,10 +379,8 @@ def culled_poses(robot: Robot, cull: CullResult) -> list[tuple[int, np.ndarray, 
                     for gid in (pair.first, pair.second):
                         links.add(geom.geometryObjects[gid].name.rsplit("_", 1)[0])
         if not links:
-            parts = _FALLBACK_LINKS.get(
-                reason.removesuffix(SWEPT_SUFFIX), _FALLBACK_LINKS["limits"]
-            )
-            if reason.endswith(SWEPT_SUFFIX):
+            parts = _FALLBACK_LINKS.get(reason, _FALLBACK_LINKS["limits"])
+            if moving:
                 parts = _FALLBACK_LINKS["limits"]
             links = {f"{side}_{part}" for side in ("left", "right") for part in parts}
         out.append((int(k) + 1, pose, links))
