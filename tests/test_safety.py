@@ -284,8 +284,45 @@ def test_batch_sample_limits_refuse_before_allocating(robot, soils, population, 
     genomes = np.tile(one_delta_genome(15), (population, 1))
     rss = peak_rss_mb()
     with pytest.raises(ConfigError, match=limit):
-        Evaluator(robot, soils, settings).evaluate(genomes)
+        Evaluator(robot, soils, settings).evaluate(genomes, keep_intermediates=True)
     assert peak_rss_mb() - rss < 100.0  # the padded arrays would take several GB
+
+
+def test_batch_limits_apply_only_to_the_padded_arrays_of_the_intermediates(robot, soils):
+    # One gait of 41,889 samples (8 x 30 deg out and back at 5 kHz) and 799 motionless ones:
+    # 6 soils x 800 x 41,889 padded samples exceed MAX_SOIL_BATCH_SAMPLES, but without the
+    # intermediates nothing of that size is allocated (the loop works gait by gait), so a GA's
+    # batch is evaluated, each gait as when alone.
+    long_gait = np.zeros(27, dtype=np.int64)
+    long_gait[:3] = (0, -130, -80)
+    long_gait[3:] = np.tile([30, 30, 30], 8)
+    genomes = np.zeros((800, 27), dtype=np.int64)
+    genomes[:, :3] = (45, 0, 60)
+    genomes[400] = long_gait
+    evaluator = Evaluator(robot, soils, EvaluatorSettings(sample_rate_hz=5000.0))
+    assert evaluator.evaluate_gait(Gait(long_gait)).trajectory.lengths[0] == 41_889
+    assert 6 * 800 * 41_889 > limits.MAX_SOIL_BATCH_SAMPLES
+    batch = evaluator.evaluate(genomes)
+    alone = evaluator.evaluate(long_gait)
+    assert batch.row(400) == alone.row(0)
+    assert alone.row(0)["energy"] > 0 and batch.row(0)["energy"] == 0.0
+    with pytest.raises(ConfigError, match="MAX_SOIL_BATCH_SAMPLES"):
+        evaluator.evaluate(genomes, keep_intermediates=True)
+
+
+def test_the_spectra_of_a_batch_are_bounded_before_allocating(robot):
+    # (T, P, 128) spectra are allocated for every batch: 16 soils x 100,000 gaits x 128 bins.
+    base = default_soils()[1]
+    many = [
+        Soil(f"s{i}", base.n, base.k_c * (1 + i), base.k_phi, base.cohesion_pa, 0.1, "test")
+        for i in range(16)
+    ]
+    genomes = np.zeros((limits.MAX_POPULATION, 27), dtype=np.int64)
+    genomes[:, :3] = (45, 0, 60)
+    rss = peak_rss_mb()
+    with pytest.raises(ConfigError, match=r"spectra .*MAX_SOIL_BATCH_SAMPLES"):
+        Evaluator(robot, many).evaluate(genomes)
+    assert peak_rss_mb() - rss < 500.0  # the spectra would take 1.6 GB
 
 
 def test_the_soil_count_is_limited(robot, tmp_path):

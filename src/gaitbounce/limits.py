@@ -12,15 +12,18 @@ limit                      value          checked in
 `MAX_FILE_BYTES`           10 MiB         URDF, SRDF, gait JSON, soil TOML/CSV (`read_text`)
 `MAX_POPULATION`           100,000        `Evaluator.evaluate` (gaits per call)
 `MAX_SAMPLES_PER_GAIT`     100,000        `Evaluator.evaluate` (f x cycle duration + 1)
-`MAX_BATCH_SAMPLES`        50,000,000     `Evaluator.evaluate` (P x S, padded)
-`MAX_SOIL_BATCH_SAMPLES`   200,000,000    `Evaluator.evaluate` (T x P x S)
+`MAX_BATCH_SAMPLES`        50,000,000     `Evaluator.evaluate` (P x S, padded; intermediates)
+`MAX_SOIL_BATCH_SAMPLES`   200,000,000    `Evaluator.evaluate` (T x P x S with intermediates;
+                                          T x P x 128 spectra always)
 `MAX_SOILS`                256            `Evaluator` (T), `load_soils` (soils in one file)
 `MAX_GENE_ABS_DEG`         3,600          `validate_genomes`, `Gait.from_dict` (|gene|, deg)
 `MAX_URDF_NUMBER`          1e6            `Robot.from_urdf_string` (|number| in the URDF, SI)
 =========================  =============  ===================================================
 
-At the batch limits the evaluator's largest arrays are (P x S x 3) float64 joint angles,
-1.2 GB, and one (T x P x S) float64 bounce array, 1.6 GB.
+At the batch limits the evaluator's largest arrays, made only when it keeps the intermediates,
+are (P x S x 3) float64 joint angles, 1.2 GB, and one (T x P x S) float64 bounce array, 1.6 GB;
+without them the compiled loop works gait by gait (buffers of one gait's samples per soil) and
+the largest array is the (T x P x 128) spectra.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ __all__ = [
     "MAX_SOIL_BATCH_SAMPLES",
     "MAX_URDF_NUMBER",
     "check_population",
+    "check_soil_batch",
     "check_soil_count",
     "read_text",
 ]
@@ -55,10 +59,12 @@ MAX_SAMPLES_PER_GAIT = 100_000
 """Most samples in one gait cycle, floor(T f) + 1: 2000 s at the default 50 Hz."""
 
 MAX_BATCH_SAMPLES = 50_000_000
-"""Most samples in one evaluated batch, P x S (S = the longest gait's samples; rows are padded)."""
+"""Most samples in one batch evaluated with its intermediates, P x S (S = the longest gait's
+samples; rows are padded)."""
 
 MAX_SOIL_BATCH_SAMPLES = 200_000_000
-"""Most soil samples in one evaluated batch, T x P x S (the bounce and sinkage arrays)."""
+"""Most soil values of one evaluated batch: T x P x S with the intermediates (the padded bounce
+and sinkage arrays), and T x P x 128 (the spectra) always."""
 
 MAX_SOILS = 256
 """Most soils an evaluator compares (T), and most soils in one user soil file."""
@@ -132,6 +138,15 @@ def check_population(count: int) -> None:
         raise ConfigError(
             f"{count} gaits in one batch exceed the limit of {MAX_POPULATION} "
             f"(gaitbounce.limits.MAX_POPULATION); evaluate them in smaller batches"
+        )
+
+
+def check_soil_batch(count: int, what: str) -> None:
+    """Raise `ConfigError` when `count` values of a soil batch (`what`) exceed the limit."""
+    if count > MAX_SOIL_BATCH_SAMPLES:
+        raise ConfigError(
+            f"{what}: {count} values exceed the limit of {MAX_SOIL_BATCH_SAMPLES} "
+            f"(gaitbounce.limits.MAX_SOIL_BATCH_SAMPLES); evaluate smaller batches or fewer soils"
         )
 
 

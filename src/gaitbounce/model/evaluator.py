@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaitbounce.errors import ConfigError, GaitError
-from gaitbounce.limits import check_population, check_soil_count
+from gaitbounce.limits import check_population, check_soil_batch, check_soil_count
 from gaitbounce.model import objectives as obj
 from gaitbounce.model.bounce import BOUNCE_MODELS, bounce, contact
 from gaitbounce.model.gait import (
@@ -280,7 +280,8 @@ class Evaluator:
         Raises:
             GaitError: malformed or empty genomes, or a cull function that returns a wrong shape.
             ConfigError: the batch exceeds a limit of `gaitbounce.limits` (gaits per call,
-                samples per gait, samples per batch), checked before any array is allocated.
+                samples per gait, the (T, P, 128) spectra and, with `keep_intermediates`, the
+                padded (P, S) and (T, P, S) arrays), checked before any array is allocated.
 
         """
         g = validate_genomes(genomes)
@@ -297,8 +298,14 @@ class Evaluator:
         vias = decode_genomes(g)
         path = close_vias(vias) if s.closed else vias
         check_trajectory_size(
-            path, s.joint_speed_rad_s, s.sample_rate_hz, len(self.soils), closed=s.closed
+            path,
+            s.joint_speed_rad_s,
+            s.sample_rate_hz,
+            len(self.soils),
+            closed=s.closed,
+            padded=keep_intermediates,
         )
+        check_soil_batch(len(self.soils) * len(g) * SPECTRUM_BINS, "spectra (T x P x 128)")
         # The compiled loop (gaitbounce.model.kernel) in chunks that stay in cache: trajectory,
         # kinematics, Eq. 1-4 and 6-8 per sample, then each soil's cycle resampled and
         # transformed (Eq. 5's F).

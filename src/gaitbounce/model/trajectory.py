@@ -223,10 +223,14 @@ def check_trajectory_size(
     sample_rate_hz: float,
     n_soils: int,
     closed: bool = False,
+    padded: bool = True,
 ) -> None:
     """Check the samples a population of gaits would need before any array is allocated.
 
-    Uses the sample count of `sample_trajectory` (`trajectory_sampling`).
+    Uses the sample count of `sample_trajectory` (`trajectory_sampling`). The padded (P, S)
+    and (T, P, S) arrays exist only when the intermediates are kept (`padded`); the compiled
+    loop alone works gait by gait in buffers of one gait's (S, T) samples, which the per-gait
+    limit bounds (at most `MAX_SAMPLES_PER_GAIT` x `MAX_SOILS`).
 
     Args:
         vias_rad: (P, V, 3) absolute via joint angles, rad (for a closed cycle, with the start
@@ -235,11 +239,12 @@ def check_trajectory_size(
         sample_rate_hz: f, Hz, > 0.
         n_soils: T, the number of soils.
         closed: the gaits are closed cycles.
+        padded: the padded batch arrays will be allocated (`keep_intermediates`).
 
     Raises:
-        ConfigError: a gait's samples exceed `gaitbounce.limits.MAX_SAMPLES_PER_GAIT`, or the
-            padded batch exceeds `MAX_BATCH_SAMPLES` (P x S) or `MAX_SOIL_BATCH_SAMPLES`
-            (T x P x S).
+        ConfigError: a gait's samples exceed `gaitbounce.limits.MAX_SAMPLES_PER_GAIT`, or, with
+            `padded`, the padded batch exceeds `MAX_BATCH_SAMPLES` (P x S) or
+            `MAX_SOIL_BATCH_SAMPLES` (T x P x S).
 
     """
     vias = np.asarray(vias_rad, dtype=float)
@@ -257,6 +262,8 @@ def check_trajectory_size(
             f"limit is {MAX_SAMPLES_PER_GAIT} (gaitbounce.limits.MAX_SAMPLES_PER_GAIT): raise "
             f"the joint speed or lower the sample rate"
         )
+    if not padded:
+        return
     longest = int(np.max(trajectory_sampling(totals, float(sample_rate_hz), closed)[0]))
     batch = n_pop * longest
     if batch > MAX_BATCH_SAMPLES:
