@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import signal
 import subprocess
@@ -483,3 +484,85 @@ def test_reproduce_resume_refuses_runs_of_another_model_version(tmp_path, capsys
     assert len(err) == 1 and "records no model version" in err[0], err
     assert str(out / "runs" / "disc_distance" / "seed-0") in err[0]
     assert _snapshot(out) == before
+
+
+# ------------------------------------------------------------------ claim statistics
+def _rows(values):
+    """rows[seed][kind] from {kind: [(f_dB, distance_mm) per seed]}."""
+    seeds = range(len(next(iter(values.values()))))
+    return {
+        s: {
+            kind: {"f_dB": v[s][0], "distance_mm": v[s][1], "probe_mm2": 25.0}
+            for kind, v in values.items()
+        }
+        for s in seeds
+    }
+
+
+def test_claims_tie_values_within_the_tolerance_and_test_with_scipy_otherwise():
+    import scipy.stats
+
+    from gaitbounce.evolution.reproduce import paired_comparison, paper_claims
+
+    # disc+distance and discriminability: f_dB 1e-14 apart, distances +-1e-14 mm (rounding
+    # noise of two planted gaits); efficiency: clearly lower f_dB, walks 50-70 mm.
+    rows = _rows(
+        {
+            "efficiency": [(1e-5, 50.0), (2e-5, 60.0), (1.5e-5, 70.0)],
+            "disc+distance": [(3e-4, 1e-14), (3.1e-4, -1e-14), (2.9e-4, 1e-14)],
+            "discriminability": [(3e-4 + 1e-14, 0.0), (3.1e-4 + 1e-14, 0.0), (2.9e-4 - 1e-14, 0.0)],
+        }
+    )
+    seeds = (0, 1, 2)
+    test = paired_comparison(rows, seeds, "f_dB", "discriminability", "disc+distance")
+    assert (test["seeds_in_order"], test["seeds_tied"], test["mean_difference"]) == (0, 3, 0.0)
+    assert math.isnan(test["p_value"])
+    test = paired_comparison(rows, seeds, "distance_mm", "disc+distance", "discriminability")
+    assert (test["seeds_in_order"], test["seeds_tied"]) == (0, 3)
+    test = paired_comparison(rows, seeds, "f_dB", "discriminability", "efficiency")
+    a = [rows[s]["discriminability"]["f_dB"] for s in seeds]
+    b = [rows[s]["efficiency"]["f_dB"] for s in seeds]
+    assert (test["seeds_in_order"], test["seeds_tied"]) == (3, 0)
+    assert test["p_value"] == pytest.approx(scipy.stats.ttest_rel(a, b).pvalue, rel=1e-12)
+    # stars - circles: 2.9e-4, 2.9e-4, 2.75e-4 rad^2 (t = 57, p = 3e-4); efficiency - stars
+    # distance: 50, 60, 70 mm (t = 10.4, p = 0.009)
+    assert test["p_value"] == pytest.approx(3.1e-4, rel=0.05)
+    claims = paper_claims(rows, seeds)
+    assert claims[5]["test"]["p_value"] == pytest.approx(0.00913, rel=0.01)
+    assert [c["status"] for c in claims] == [
+        "holds",  # stars > circles
+        "holds",  # triangles > circles
+        "does not hold",  # stars > triangles: every seed ties
+        "holds",  # no forward progress
+        "holds",  # sqrt(Eq. 7) = 5 mm <= 10 mm
+        "holds",  # the efficiency gait locomotes
+        "does not hold",  # the disc+distance gait does not move (its +-1e-14 mm are ties)
+    ]
+
+
+def test_with_one_seed_a_claim_resting_on_a_paired_test_is_untested(tmp_path):
+    from gaitbounce.evolution.config import RunConfig
+    from gaitbounce.evolution.reproduce import UNTESTED, paper_claims
+
+    rows = _rows(
+        {
+            "efficiency": [(1e-5, 50.0)],
+            "disc+distance": [(3e-4, 0.0)],
+            "discriminability": [(3.2e-4, 0.0)],
+        }
+    )
+    claims = paper_claims(rows, (0,))
+    assert [(c["holds"], c["status"]) for c in claims] == [
+        (None, UNTESTED),
+        (None, UNTESTED),
+        (None, UNTESTED),
+        (True, "holds"),
+        (True, "holds"),
+        (None, UNTESTED),  # it moves on its one seed; the ordering is not tested
+        (False, "does not hold"),  # it does not move: no test can change that
+    ]
+    base = RunConfig.from_dict({"population": 12, "generations": 1})
+    reproduce(tmp_path / "one", base, seeds=(0,), progress=False, figures=False)
+    table = (tmp_path / "one" / "table.md").read_text()
+    assert table.count(f"- {UNTESTED}: ") >= 3
+    assert "p = n/a" not in table and "no paired t-test (it needs two or more seeds)" in table

@@ -15,7 +15,8 @@ budget and the settings):
   distance per cycle (mm), energy (J), efficiency (mm/J), Eq. 7 (mm^2), and the mean and minimum
   Euclidean distance between the spectra of any two soils within Eq. 1's range for that gait
   (rad); then each claim, whether it holds, and its evidence (paired t-test over the seeds,
-  `scipy.stats.ttest_rel`, two-sided, and how many seeds show the ordering);
+  two-sided, and how many seeds show the ordering, values within `TIE_TOLERANCE` counting as
+  ties); a claim that rests on the paired test is "untested (one seed)" with a single seed;
 - `table.csv`: one row per gait kind and seed; `summary.json`: every number above, the settings
   and the gaits;
 - `fig6_spectra.png` and `bounce_curves.png` for the first seed: its 18 bounce spectra
@@ -47,8 +48,12 @@ __all__ = [
     "DEFAULT_SEEDS",
     "GAIT_KINDS",
     "METRICS",
+    "TIE_TOLERANCE",
+    "UNTESTED",
     "ReproduceResult",
+    "paired_comparison",
     "pairwise_spectral_distances",
+    "paper_claims",
     "reproduce",
 ]
 
@@ -79,6 +84,11 @@ MOVES_MM = 1.0
 PROBE_TRAVEL_MM = 10.0
 """A probe's planted tip travels at most this along y per contact phase, mm (sqrt of Eq. 7 for
 one phase); the probe preset's is about 5 mm."""
+
+TIE_TOLERANCE = 1e-9
+"""Two values of a paired comparison tie when they differ by at most this times max(1, |a|, |b|)
+(in the metric's units: rad^2, mm, ...): rounding noise such as +-1e-14 mm between two gaits
+that do not move orders nothing."""
 
 OUTPUTS = ("fig6_spectra.png", "bounce_curves.png", "table.md", "table.csv", "summary.json")
 
@@ -222,7 +232,7 @@ def _compare(
         label: {key: _mean_sd([rows[seed][label][key] for seed in seeds]) for key, _, _ in METRICS}
         for label, _, _ in GAIT_KINDS
     }
-    claims = _claims(rows, seeds)
+    claims = paper_claims(rows, seeds)
     _write_tables(out, seeds, rows, stats, claims)
     files.write_text(
         out / "summary.json",
@@ -296,20 +306,28 @@ def _mean_sd(values: Sequence[float]) -> dict[str, float]:
     return {"mean": float(np.mean(v)), "sd": sd}
 
 
-def _paired(
+def paired_comparison(
     rows: dict[int, dict[str, dict[str, Any]]],
     seeds: tuple[int, ...],
     key: str,
     greater: str,
     lesser: str,
 ) -> dict[str, Any]:
-    """Paired comparison over the seeds of `key`: gait `greater` against gait `lesser`."""
+    """Paired comparison over the seeds of `key`: gait `greater` against gait `lesser`.
+
+    Differences within `TIE_TOLERANCE` count as ties (0) for the ordering and the paired t-test
+    (`scipy.stats.ttest_1samp` of the differences, the same as `ttest_rel`); the p-value is NaN
+    with fewer than two seeds or when every difference is a tie.
+    """
     a = np.array([rows[s][greater][key] for s in seeds], dtype=float)
     b = np.array([rows[s][lesser][key] for s in seeds], dtype=float)
     diff = a - b
+    scale = np.maximum(1.0, np.maximum(np.abs(a), np.abs(b)))
+    tied = np.abs(diff) <= TIE_TOLERANCE * scale
+    diff = np.where(tied, 0.0, diff)
     p = math.nan
     if len(seeds) >= 2 and np.ptp(diff) > 0:
-        p = float(scipy.stats.ttest_rel(a, b).pvalue)
+        p = float(scipy.stats.ttest_1samp(diff, 0.0).pvalue)
     elif len(seeds) >= 2 and diff[0] != 0:  # every seed gives the same nonzero difference
         p = 0.0
     return {
@@ -318,20 +336,40 @@ def _paired(
         "lesser": lesser,
         "mean_difference": float(np.mean(diff)),
         "seeds_in_order": int(np.sum(diff > 0)),
+        "seeds_tied": int(np.sum(tied)),
         "seeds": len(seeds),
         "p_value": p,
     }
 
 
-def _claims(rows: dict[int, dict[str, dict[str, Any]]], seeds: tuple[int, ...]) -> list[dict]:
-    """The paper's claims of section V, each tested across the seeds (see the module docstring)."""
-    n = len(seeds)
+UNTESTED = "untested (one seed)"
+"""A claim's status when it rests on a paired test and the experiment has one seed."""
 
-    def ordered(test: dict[str, Any]) -> bool:  # every seed in order, and p < 0.05 (n >= 2)
-        significant = n < 2 or (not math.isnan(test["p_value"]) and test["p_value"] < 0.05)
-        return test["seeds_in_order"] == n and significant
 
-    claims = []
+def _status(test: dict[str, Any] | None, facts: bool = True) -> tuple[bool | None, str]:
+    """(holds: True / False / None when untested, status text) of a claim.
+
+    `facts` are the claim's per-seed conditions (True when it has none); `test` its paired
+    comparison, which must put every seed in order with p < 0.05, or None.
+    """
+    if not facts:
+        return False, "does not hold"
+    if test is None:
+        return True, "holds"
+    if test["seeds"] < 2:
+        return None, UNTESTED
+    p = test["p_value"]
+    holds = test["seeds_in_order"] == test["seeds"] and not math.isnan(p) and p < 0.05
+    return holds, "holds" if holds else "does not hold"
+
+
+def paper_claims(rows: dict[int, dict[str, dict[str, Any]]], seeds: tuple[int, ...]) -> list[dict]:
+    """The paper's claims of section V, each tested across the seeds (see the module docstring).
+
+    Each claim has "status" ("holds", "does not hold", or `UNTESTED` when it needs a paired
+    test and there is one seed) and "holds" (True, False or None for untested).
+    """
+    claims: list[dict[str, Any]] = []
     for greater, lesser, text in (
         (
             "discriminability",
@@ -351,15 +389,16 @@ def _claims(rows: dict[int, dict[str, dict[str, Any]]], seeds: tuple[int, ...]) 
             "the discriminability-only gait spreads them more than the disc+distance gait",
         ),
     ):
-        test = _paired(rows, seeds, "f_dB", greater, lesser)
-        claims.append({"claim": text, "holds": ordered(test), "test": test})
+        test = paired_comparison(rows, seeds, "f_dB", greater, lesser)
+        holds, status = _status(test)
+        claims.append({"claim": text, "holds": holds, "status": status, "test": test})
     distance = [rows[s]["discriminability"]["distance_mm"] for s in seeds]
     probe = [rows[s]["discriminability"]["probe_mm2"] for s in seeds]
     claims.append(
         {
             "claim": "the discriminability-only gait is a probing gait, in the paper's sense: no "
             "forward progress",
-            "holds": bool(np.all(np.abs(distance) <= MOVES_MM)),
+            **_facts(bool(np.all(np.abs(distance) <= MOVES_MM))),
             "distance_mm": distance,
         }
     )
@@ -367,7 +406,7 @@ def _claims(rows: dict[int, dict[str, dict[str, Any]]], seeds: tuple[int, ...]) 
         {
             "claim": "the discriminability-only gait probes in Eq. 7's sense too: its planted "
             f"tip travels at most {PROBE_TRAVEL_MM:g} mm along y per contact phase",
-            "holds": bool(np.all(np.sqrt(probe) <= PROBE_TRAVEL_MM)),
+            **_facts(bool(np.all(np.sqrt(probe) <= PROBE_TRAVEL_MM))),
             "probe_mm2": probe,
         }
     )
@@ -378,17 +417,24 @@ def _claims(rows: dict[int, dict[str, dict[str, Any]]], seeds: tuple[int, ...]) 
         ),
         ("disc+distance", "the disc+distance gait locomotes"),
     ):
-        test = _paired(rows, seeds, "distance_mm", label, "discriminability")
+        test = paired_comparison(rows, seeds, "distance_mm", label, "discriminability")
         moving = [rows[s][label]["distance_mm"] for s in seeds]
+        holds, status = _status(test, bool(np.all(np.asarray(moving) > MOVES_MM)))
         claims.append(
             {
                 "claim": text,
-                "holds": bool(np.all(np.asarray(moving) > MOVES_MM)) and ordered(test),
+                "holds": holds,
+                "status": status,
                 "distance_mm": moving,
                 "test": test,
             }
         )
     return claims
+
+
+def _facts(holds: bool) -> dict[str, Any]:
+    """The `holds` and `status` entries of a claim checked on every seed, without a test."""
+    return {"holds": holds, "status": "holds" if holds else "does not hold"}
 
 
 def _write_tables(
@@ -423,10 +469,7 @@ def _write_tables(
         lines.append("| " + " | ".join([label, *cells_md]) + " |")
     lines += ["", "The paper's claims (section V), tested across the seeds:", ""]
     for claim in claims:
-        lines.append(
-            f"- {'holds' if claim['holds'] else 'does not hold'}: {claim['claim']}; "
-            f"{_evidence(claim)}"
-        )
+        lines.append(f"- {claim['status']}: {claim['claim']}; {_evidence(claim)}")
     files.write_text(out / "table.md", "\n".join(lines) + "\n")
 
 
@@ -441,11 +484,19 @@ def _evidence(claim: dict[str, Any]) -> str:
     test = claim.get("test")
     if test is not None:
         p = test["p_value"]
-        p_text = "n/a" if math.isnan(p) else f"{p:.2g}"
+        if test["seeds"] < 2:
+            p_text = "no paired t-test (it needs two or more seeds)"
+        else:
+            p_text = "paired t-test p = " + (
+                "n/a (every seed ties)" if math.isnan(p) else f"{p:.2g}"
+            )
+        ties = (
+            f" ({test['seeds_tied']} tied within {TIE_TOLERANCE:g})" if test["seeds_tied"] else ""
+        )
         parts.append(
             f"{test['metric']} {test['greater']} - {test['lesser']}: mean difference "
             f"{test['mean_difference']:.3g}, in order on {test['seeds_in_order']} of "
-            f"{test['seeds']} seeds, paired t-test p = {p_text}"
+            f"{test['seeds']} seeds{ties}, {p_text}"
         )
     if "distance_mm" in claim:
         d = ", ".join(number_text("{:.1f}", v) for v in claim["distance_mm"])
