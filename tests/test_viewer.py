@@ -256,6 +256,50 @@ def test_view_cli_writes_html_and_plot_cli_writes_three_figures(tmp_path, capsys
     assert "unknown soil 'no_such_soil'" in capsys.readouterr().err
 
 
+def _phases_by_rotation(contact: np.ndarray) -> int:
+    """Contact phases of a cycle, counted on the cycle rotated to start out of contact."""
+    if contact.all():
+        return 1
+    start = int(np.argmin(contact))  # a sample out of contact
+    ring = np.roll(contact, -start)
+    return sum(1 for k in range(1, len(ring)) if ring[k] and not ring[k - 1])
+
+
+def test_view_summary_counts_a_phase_across_the_cycle_end_once_and_prints_the_cycle(
+    robot, tmp_path, capsys
+):
+    from gaitbounce.cli import main
+    from gaitbounce.model.evaluator import Evaluator
+    from gaitbounce.model.gait import random_genomes
+
+    genome = random_genomes(robot, 60, np.random.default_rng(7))[8]
+    soil = get_soil("north_gower_clayey_loam")
+    motion = gait_motion(robot, Gait(genome), soil)
+    c = motion.contact
+    assert c[0] and c[-1] and not c.all()  # in contact across the end of the cycle
+    assert motion.contact_phases == _phases_by_rotation(c) == 2
+    assert np.count_nonzero(np.diff(c.astype(int)) == 1) + 1 == 3  # counted twice before
+    traj = Evaluator(robot, [soil, soil]).evaluate_gait(Gait(genome)).trajectory
+    assert motion.cycle_s == traj.duration_s[0] > motion.duration_s
+    path = tmp_path / "gait.json"
+    Gait(genome, name="wrap").to_json(path)
+    assert main(["view", str(path), "--html", str(tmp_path / "w.html")]) == 0
+    line = capsys.readouterr().out.splitlines()[1]
+    assert line.startswith(f"wrap on {soil.name}: {traj.duration_s[0]:.2f} s per cycle, ")
+    assert ", 2 contact phase(s), " in line
+    opened = gait_motion(robot, Gait(genome), soil, settings=_open_settings())
+    assert not opened.closed
+    ring = opened.contact
+    expected = int(ring[0]) + sum(1 for k in range(1, len(ring)) if ring[k] and not ring[k - 1])
+    assert opened.contact_phases == expected  # an open via list is not a ring
+
+
+def _open_settings():
+    from gaitbounce.model.evaluator import EvaluatorSettings
+
+    return EvaluatorSettings(cycle="open")
+
+
 # ----------------------------------------------------------------------------- browser
 def _screenshot(url: str, out: Path) -> np.ndarray:
     """Render `url` in headless Chromium (SwiftShader WebGL) and return the RGB picture (0..1)."""

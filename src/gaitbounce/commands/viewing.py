@@ -147,11 +147,10 @@ def _describe(motion: GaitMotion) -> None:
     import numpy as np
 
     m = motion
-    phases = int(np.count_nonzero(np.diff(m.contact.astype(int)) == 1) + int(m.contact[0]))
     print(
-        f"{m.gait.name} on {m.soil.name}: {m.duration_s:.2f} s, {len(m.time_s)} frames, "
-        f"peak bounce {np.degrees(m.bounce_rad.max()):.1f} deg, {phases} contact phase(s), "
-        f"{100 * m.contact.mean():.0f} % of the cycle in contact"
+        f"{m.gait.name} on {m.soil.name}: {m.cycle_s:.2f} s per cycle, {len(m.time_s)} frames, "
+        f"peak bounce {np.degrees(m.bounce_rad.max()):.1f} deg, {m.contact_phases} contact "
+        f"phase(s), {100 * m.contact.mean():.0f} % of the cycle in contact"
     )
     if m.cull is not None:
         reasons = m.cull.culled_by[0]

@@ -120,6 +120,10 @@ class GaitMotion:
         offset_m: (3,) world offset of this robot, m.
         sample_rate_hz: rate of the samples, Hz (1 / `Trajectory.sample_interval_s`).
         cull: the `CullResult` when the gait was culled for display, else None.
+        closed: the gait is shown as a closed cycle (the sample after the last is the first).
+        cycle_s: length of one cycle, s (`Trajectory.duration_s`: for a closed cycle the time
+            from the start back to it, which the last sample shown falls one interval short
+            of).
 
     """
 
@@ -136,11 +140,26 @@ class GaitMotion:
     offset_m: np.ndarray
     sample_rate_hz: float
     cull: CullResult | None = None
+    closed: bool = False
+    cycle_s: float = 0.0
 
     @property
     def duration_s(self) -> float:
-        """Time of the last sample, s (the animation's length)."""
+        """Time of the last sample, s (the animation's length; see `cycle_s` for the cycle's)."""
         return float(self.time_s[-1])
+
+    @property
+    def contact_phases(self) -> int:
+        """Contact phases in one cycle: runs of contact samples, read circularly when closed.
+
+        In a closed cycle a phase that spans the end of the cycle and its start is one phase
+        (contact through the whole cycle is one phase too).
+        """
+        c = np.asarray(self.contact, dtype=bool)
+        if not c.any():
+            return 0
+        before = np.roll(c, 1) if self.closed else np.concatenate([[False], c[:-1]])
+        return max(int(np.count_nonzero(c & ~before)), 1)
 
     @property
     def tip_world_right_m(self) -> np.ndarray:
@@ -228,6 +247,8 @@ def gait_motion(
         offset_m=offset,
         sample_rate_hz=float(1.0 / traj.sample_interval_s[0]),
         cull=cull,
+        closed=bool(traj.closed),
+        cycle_s=float(traj.duration_s[0]),
     )
 
 
