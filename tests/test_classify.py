@@ -121,15 +121,55 @@ def test_timing_jitter_reads_the_signal_at_the_jittered_times(evaluator, genomes
     assert traj.closed
     offsets = trials.draws.time_offsets_s
     assert np.std(offsets) == pytest.approx(0.004, rel=0.1)
+    _assert_read_at_jittered_times(clean, trials, 2)
+
+
+def _assert_read_at_jittered_times(clean, trials, n_trials):
+    """Each trial's sample k is the ideal bounce at t_k + delta_k: np.interp over one period
+    (`period=T`) for a closed cycle, clipped to the ends for an open gait."""
+    traj = clean.trajectory
+    offsets = trials.draws.time_offsets_s
     for p, length in enumerate(traj.lengths):
-        k = np.arange(length)
-        rate = 1.0 / traj.sample_interval_s[p]  # closed cycles: N intervals of T / N
-        for r in range(2):
-            for t in range(6):
-                when = np.clip(k + offsets[r, t, :length] * rate, 0, length - 1)
-                expected = np.interp(when, k, clean.bounce[t, p, :length])
-                expected[-1] = expected[0]  # the end of the cycle is the next one's first sample
-                np.testing.assert_allclose(trials.bounce[r, t, p, :length], expected, atol=1e-15)
+        times = traj.time_s[p, :length]
+        for r in range(n_trials):
+            for t in range(clean.bounce.shape[0]):
+                when = times + offsets[r, t, :length]
+                signal = clean.bounce[t, p, :length]
+                if traj.closed:
+                    period = traj.duration_s[p]
+                    expected = np.interp(when, times[:-1], signal[:-1], period=period)
+                    expected[-1] = expected[0]  # the end of the cycle is the next one's start
+                else:
+                    expected = np.interp(np.clip(when, times[0], times[-1]), times, signal)
+                np.testing.assert_allclose(
+                    trials.bounce[r, t, p, :length], expected, rtol=0, atol=1e-12
+                )
+
+
+@pytest.mark.parametrize("cycle", ["closed", "open"])
+def test_jitter_wraps_around_a_closed_cycle_and_is_clipped_on_an_open_gait(robot, cycle):
+    # Random gaits start (and end) in contact, where the bounce is not zero: reading sample 0
+    # before the start must read the end of the previous cycle, not sample 0 again.
+    from gaitbounce.model.evaluator import EvaluatorSettings
+    from gaitbounce.model.gait import random_genomes
+
+    evaluator = Evaluator(robot, default_soils()[2:5], EvaluatorSettings(cycle=cycle))
+    genomes = random_genomes(robot, 60, np.random.default_rng(7))[[0, 8, 25]]
+    noise = NoiseSettings(sensor_noise_deg=0.0, soil_variability=0.0, timing_jitter_s=0.01)
+    clean = evaluator.evaluate(genomes, keep_intermediates=True)
+    assert np.all(clean.contact[:, 0]) and np.all(clean.bounce[:, :, 0] != clean.bounce[:, :, 1])
+    trials = simulate_trials(evaluator, genomes, noise, 3, _rng(4))
+    assert (trials.draws.time_offsets_s[..., 0] < 0).any()
+    _assert_read_at_jittered_times(clean, trials, 3)
+
+
+def test_a_motionless_closed_gait_has_its_samples_one_sensor_period_apart(robot, evaluator):
+    still = np.zeros(27, dtype=np.int64)
+    still[:3] = (45, 0, 60)
+    traj = evaluator.evaluate(still, keep_intermediates=True).trajectory
+    assert traj.closed and traj.lengths[0] == 2
+    np.testing.assert_array_equal(traj.time_s[0], [0.0, 1 / 50.0])
+    assert traj.sample_interval_s[0] == 1 / 50.0 and traj.duration_s[0] == 0.0
 
 
 def test_same_seed_gives_identical_trials_and_another_seed_does_not(evaluator, genomes):

@@ -47,7 +47,8 @@ class Trajectory:
         duration_s: (P,) cycle duration T, s (sum of segment durations).
         segment_duration_s: (P, V-1) duration of each via-to-via segment, s (for a closed cycle
             the last one is the return to the start).
-        time_s: (P, S) sample times, s (padding continues the grid).
+        time_s: (P, S) sample times, s (padding continues the grid); always k x
+            `sample_interval_s` up to rounding (a motionless closed gait: 0 and 1/f).
         sample_interval_s: (P,) time between samples, s: 1/f for an open gait, T/N for a closed
             cycle of N intervals.
         sample_rate_hz: the sensor rate f asked for, Hz.
@@ -139,6 +140,8 @@ def sample_trajectory(
     if closed:
         periods = (lengths - 1)[:, None]
         time = total[:, None] * (k[None, :] / periods)  # (P, S), as the compiled loop
+        # a motionless gait: its two samples one sensor period apart, as `sample_interval_s`
+        time = np.where((total > 0)[:, None], time, k[None, :] / sample_rate_hz)
     else:
         time = np.broadcast_to(k / sample_rate_hz, (n_pop, n_samples))
     if delta.shape[1] == 0:

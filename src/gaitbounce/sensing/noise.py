@@ -11,8 +11,11 @@ ways, each drawn independently per trial from a seeded `numpy.random.Generator`:
    Default 0.10 (+-10 %): Wong's tables quote one value per soil, and repeated plate-sinkage
    tests on one site scatter by about that much. Eq. 1 is steep in n: +10 % on n of dry sand
    (n = 1.1) raises the sinkage under a 2 N fingertip by about a third.
-2. **Timing jitter** (`timing_jitter_s`, sigma_t in s): sample k is labelled t_k = k / f but
-   taken at t_k + delta_k, delta_k ~ N(0, sigma_t^2) (clipped to the cycle). The spectrum F
+2. **Timing jitter** (`timing_jitter_s`, sigma_t in s): sample k is labelled at its nominal
+   time t_k (`Trajectory.time_s`: k / f for an open gait, k T / N for a closed cycle of N
+   intervals) but taken at t_k + delta_k, delta_k ~ N(0, sigma_t^2): clipped to the ends of an
+   open gait, wrapped around a closed cycle (the cycle repeats, so a sample taken before the
+   start reads the end of the previous cycle). The spectrum F
    (`gaitbounce.model.spectrum`) assumes uniform samples, so jitter distorts it. The bounce at the
    jittered time is read off the ideal per-trial signal by linear interpolation between its
    samples, the same piecewise-linear reading that F itself uses to resample a cycle.
@@ -343,7 +346,7 @@ def simulate_trials(
     measured = ideal
     if noise.timing_jitter_s > 0:
         measured = _read_at_jittered_times(
-            ideal, lengths, draws.time_offsets_s, traj.sample_interval_s
+            ideal, lengths, draws.time_offsets_s, traj.sample_interval_s, traj.closed
         )
     if noise.sensor_noise_deg > 0:
         measured = measured + draws.sensor_noise_rad[:, :, None, :]
@@ -366,18 +369,27 @@ def simulate_trials(
 
 
 def _read_at_jittered_times(
-    signal: np.ndarray, lengths: np.ndarray, offsets_s: np.ndarray, interval_s: np.ndarray
+    signal: np.ndarray,
+    lengths: np.ndarray,
+    offsets_s: np.ndarray,
+    interval_s: np.ndarray,
+    closed: bool,
 ) -> np.ndarray:
-    """Linear reading of (R, T, P, S) signals at sample k + delta_k / dt, clipped to the cycle.
+    """Linear reading of (R, T, P, S) signals at sample k + delta_k / dt.
 
     `interval_s` (P,) is each gait's time between samples, dt (`Trajectory.sample_interval_s`).
+    An open gait's readings are clipped to its first and last samples; a closed cycle's wrap
+    around its N = lengths - 1 intervals (sample N is sample 0 of the next cycle).
     """
     n_samples = signal.shape[-1]
     last = (np.maximum(lengths, 1) - 1)[None, None, :, None]  # (1, 1, P, 1)
     rate = (1.0 / np.asarray(interval_s))[None, None, :, None]
     position = np.arange(n_samples) + offsets_s[:, :, None, :] * rate  # (R, T, P, S)
-    position = np.clip(position, 0.0, last)  # (R, T, P, S)
-    lower = np.floor(position).astype(np.intp)
+    if closed:
+        position = np.mod(position, np.maximum(last, 1))  # in [0, N): periodic
+    else:
+        position = np.clip(position, 0.0, last)
+    lower = np.minimum(np.floor(position).astype(np.intp), last)
     upper = np.minimum(lower + 1, last)
     weight = position - lower
     y_lower = np.take_along_axis(signal, lower, axis=-1)
