@@ -650,3 +650,43 @@ def test_rejected_poses_are_the_poses_tested_also_after_return_drops(robot):
             np.testing.assert_array_equal(pose, rejected[g, via - 1])
             naive_wrong += not np.array_equal(kept_poses[via - 1] + deltas[via - 1], pose)
     assert naive_wrong >= 1
+
+
+# A gait culled with poses only (cull_swept = false): its vias are free, its return collides.
+RETURN_COLLIDES = [55, -9, 71, 0, 0, 0, -57, 52, -19, -14, -51, -58, -56, 26, 18, -49, 31, -20]
+RETURN_COLLIDES += [-25, -57, -7, 0, 0, 0, 0, 0, 0]
+RETURN_FREE = RETURN_COLLIDES[:18] + [0] * 9  # the same, culled with the return (default)
+
+
+def _return_hits_densely(robot, genome) -> bool:
+    """The return sampled every 0.25 deg, each pose checked with Coal."""
+    vias = np.cumsum(np.reshape(genome, (9, 3)), axis=0).astype(float)
+    n = int(np.ceil(np.max(np.abs(vias[0] - vias[-1])) / 0.25))
+    frac = np.arange(1, n)[:, None] / n
+    return bool(
+        exact.collides_exact(robot, np.radians(vias[-1] + frac * (vias[0] - vias[-1]))).any()
+    )
+
+
+def test_evaluate_and_check_warn_when_the_return_to_the_start_collides(robot, tmp_path, capsys):
+    from gaitbounce.cli import main
+
+    assert _return_hits_densely(robot, RETURN_COLLIDES) and not _return_hits_densely(
+        robot, RETURN_FREE
+    )
+    culled = cull.cull_genomes(robot, np.array(RETURN_COLLIDES))
+    np.testing.assert_array_equal(culled.genomes[0], RETURN_FREE)
+    assert not cull.cull_genomes(robot, np.array(RETURN_COLLIDES), swept=False).culled.any()
+    np.testing.assert_array_equal(
+        cull.return_collides(robot, np.array([RETURN_COLLIDES, RETURN_FREE])), [True, False]
+    )
+    warning = "warning: the return from the last via to the start collides (exact agent)"
+    for genome, warned in ((RETURN_COLLIDES, True), (RETURN_FREE, False)):
+        path = tmp_path / "gait.json"
+        path.write_text(json.dumps({"genome": genome}))
+        for command in (["evaluate", str(path)], ["check", str(path)]):
+            assert main(command) == 0
+            lines = capsys.readouterr().out.splitlines()
+            assert any(line.startswith(warning) for line in lines) == warned, command
+        assert main(["evaluate", str(path), "--cycle", "open"]) == 0  # no return: no warning
+        assert warning not in capsys.readouterr().out

@@ -41,6 +41,7 @@ __all__ = [
     "cull_genomes",
     "cull_statistics",
     "make_culler",
+    "return_collides",
     "swept_poses",
     "via_poses",
 ]
@@ -382,6 +383,30 @@ def cull_genomes(
                 state[:, bad] = _first_flags(robot, names, last[bad], checker)[1]
             todo = bad[kept[bad].any(axis=1)]
     return CullResult(out, original, culled, culled_by, start_bad, names, rejected)
+
+
+def return_collides(
+    robot: Robot, genomes: np.ndarray, step_deg: float = DEFAULT_STEP_DEG
+) -> np.ndarray:
+    """(P,) True where the exact agent flags the return of a closed cycle, as encoded.
+
+    The return is the straight joint-space motion from the last via (the start plus every
+    delta) back to the start, sampled as `swept_poses` samples it (its end points are the
+    vias', checked as poses). A genome culled with `closed` and `swept` always returns free.
+
+    Raises:
+        GaitError: malformed genomes.
+        ConfigError: a bad step.
+
+    """
+    if not (0.0 < step_deg <= 15.0):
+        raise ConfigError(f"step_deg must lie in (0, 15] deg, got {step_deg}")
+    poses, _ = via_poses(genomes)
+    samples, owner = swept_poses(poses[:, -1].astype(float), poses[:, 0].astype(float), step_deg)
+    hit = np.zeros(len(poses), dtype=bool)
+    if len(samples):
+        hit[np.unique(owner[collides_exact(robot, np.radians(samples))])] = True
+    return hit
 
 
 def make_culler(

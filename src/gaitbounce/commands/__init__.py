@@ -13,6 +13,8 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from gaitbounce.model.evaluator import Evaluation
     from gaitbounce.model.gait import Gait
     from gaitbounce.model.robot import Robot
@@ -167,3 +169,22 @@ def out_of_range_lines(evaluation: Evaluation, soils: Sequence[Soil], index: int
                 f"its pairs add 0 to Eq. 5"
             )
     return lines
+
+
+def return_warning(robot: Robot, genome: np.ndarray, step_deg: float | None = None) -> str | None:
+    """A warning line when the return of a closed cycle collides (exact agent), else None.
+
+    `evaluate` and `check` score and show a gait file as it is, without culling; a run's gaits
+    are culled so that their return is free (`cull_swept = true`, `cull` not "none").
+    """
+    from gaitbounce.collision.cull import return_collides
+    from gaitbounce.collision.exact import DEFAULT_STEP_DEG
+
+    step = DEFAULT_STEP_DEG if step_deg is None else step_deg
+    if not return_collides(robot, genome, step)[0]:
+        return None
+    return (
+        "warning: the return from the last via to the start collides (exact agent): this "
+        "closed cycle cannot be run as scored; `gaitbounce check GAIT` shows the motions, and "
+        "culling (evolve's default) drops vias from the end until the return is free"
+    )

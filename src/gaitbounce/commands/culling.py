@@ -13,6 +13,7 @@ from gaitbounce.commands import (
     gait_cycle,
     int_at_least,
     load_robot,
+    return_warning,
 )
 
 
@@ -77,6 +78,9 @@ def _run_check(args: argparse.Namespace) -> int:
             print(f"  culled genome: {res.genomes[0].tolist()}")
     if verdicts["exact"][0]:
         print("warning: the start pose itself collides (starts are reported, never culled)")
+    warning = return_warning(robot, genome, step) if closed else None
+    if warning:
+        print(warning)
     return 0
 
 

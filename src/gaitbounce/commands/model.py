@@ -11,6 +11,7 @@ from gaitbounce.commands import (
     add_urdf_option,
     evaluate_gait_args,
     out_of_range_lines,
+    return_warning,
 )
 from gaitbounce.files import number_text
 
@@ -79,6 +80,9 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     print(f"efficiency                {efficiency} mm per J")
     for line in out_of_range_lines(evaluation, soils):
         print(line)
+    warning = return_warning(robot, evaluation.genomes[0]) if traj.closed else None
+    if warning:
+        print(warning)
     if args.plot:
         from gaitbounce.plots import plot_gait
 
