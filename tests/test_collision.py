@@ -690,3 +690,44 @@ def test_evaluate_and_check_warn_when_the_return_to_the_start_collides(robot, tm
             assert any(line.startswith(warning) for line in lines) == warned, command
         assert main(["evaluate", str(path), "--cycle", "open"]) == 0  # no return: no warning
         assert warning not in capsys.readouterr().out
+
+
+def test_cull_stats_count_motions_between_free_poses_and_free_poses_the_paper_culls(robot):
+    genomes = random_genomes(robot, 300, np.random.default_rng(0))
+    stats = cull.cull_statistics(robot, genomes)
+    lower, upper = joint_limits_deg(robot)
+    free_culled = dict.fromkeys(agents.PAPER_AGENTS, 0)
+    swept_free = swept_from_colliding = 0
+
+    def hits(q_deg):
+        return bool(exact.collides_exact(robot, np.radians(np.atleast_2d(q_deg).astype(float)))[0])
+
+    for genome in genomes:  # the paper's culling (poses only), one via at a time
+        last = genome[:3].copy()
+        for k in range(N_VIAS):
+            delta = genome[3 + 3 * k : 6 + 3 * k]
+            if not delta.any():
+                continue
+            cand = last + delta
+            if not np.all((cand >= lower) & (cand <= upper)):
+                continue
+            q = np.radians(cand[None].astype(float))
+            flagged = [n for n in agents.PAPER_AGENTS if agents.AGENT_FUNCTIONS[n](robot, q)[0]]
+            if flagged:
+                free_culled[flagged[0]] += not hits(cand)
+                continue
+            if not hits(cand):
+                samples, _ = cull.swept_poses(last[None].astype(float), cand[None].astype(float))
+                moved = bool(exact.collides_exact(robot, np.radians(samples)).any())
+                if hits(last):
+                    swept_from_colliding += moved
+                else:
+                    swept_free += moved
+            last = cand
+    assert swept_from_colliding >= 1  # such motions exist here and are left out
+    assert stats["paper_free_exact_collides_swept"] == swept_free
+    for name in agents.PAPER_AGENTS:
+        assert stats[f"paper_culled_exact_free[{name}]"] == free_culled[name]
+    assert free_culled["self_collision"] >= 10
+    share = stats["paper_culled_exact_free_share[self_collision]"]
+    assert share == free_culled["self_collision"] / stats["defined_vias"]

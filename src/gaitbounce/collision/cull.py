@@ -456,9 +456,14 @@ def cull_statistics(
         dict of counts and shares (of the defined vias): `pose_flagged_share[agent]`, each
         agent's verdict on its own on every defined via pose as encoded (no culling), and
         `pose_paper_free_exact_collides`, those poses no paper agent flags but the exact agent
-        does; culled by limits and by each agent in each culling run; and
-        `paper_free_exact_collides` / `..._swept`: vias the paper's agents keep whose pose (or
-        motion from the previous kept via) the exact agent finds colliding.
+        does; culled by limits and by each agent in each culling run;
+        `paper_culled_exact_free[agent]` (and `..._share`, of the defined vias): vias a paper
+        agent culls although the exact agent finds the pose it rejected free;
+        `paper_free_exact_collides`: vias the paper's agents keep whose pose the exact agent
+        finds colliding; and `paper_free_exact_collides_swept`: kept vias whose motion from
+        the previous kept pose collides while both its poses are free
+        (`paper_kept_motions_from_colliding_pose` counts the kept motions left out because
+        they start at a colliding pose).
 
     """
     g = validate_genomes(genomes)
@@ -478,12 +483,21 @@ def cull_statistics(
         stats[f"{label}_culled_share"] = float(res.culled.sum()) / max(defined, 1)
         for name, share in res.share_culled_by().items():
             stats[f"{label}_culled_by[{name}]"] = share
+    rows, vias = np.nonzero(paper.culled)
+    free = ~np.asarray(
+        collides_exact(robot, np.radians(paper.rejected_poses[rows, vias].astype(float))), bool
+    )
+    for name in paper.agents:
+        count = int((free & (paper.culled_by[rows, vias] == name)).sum())
+        stats[f"paper_culled_exact_free[{name}]"] = count
+        stats[f"paper_culled_exact_free_share[{name}]"] = count / max(defined, 1)
     poses, kept = via_poses(paper.genomes)
     kept_rows, kept_vias = np.nonzero(kept)
     pose_hit = collides_exact(robot, np.radians(poses[kept_rows, kept_vias + 1]))
     # previous kept pose: the start or the latest kept via before it (kept genomes are cumulative)
     prev = poses[kept_rows, kept_vias]
-    moving = ~pose_hit
+    prev_hit = collides_exact(robot, np.radians(prev.astype(float)))
+    moving = ~pose_hit & ~prev_hit  # a motion between two free poses
     samples, owner = swept_poses(prev[moving], poses[kept_rows, kept_vias + 1][moving], step_deg)
     swept_hit = np.zeros(int(moving.sum()), dtype=bool)
     if len(samples):
@@ -494,5 +508,6 @@ def cull_statistics(
     stats["paper_free_exact_collides_share"] = float(pose_hit.sum()) / n_kept
     stats["paper_free_exact_collides_swept"] = int(swept_hit.sum())
     stats["paper_free_exact_collides_swept_share"] = float(swept_hit.sum()) / n_kept
+    stats["paper_kept_motions_from_colliding_pose"] = int((~pose_hit & prev_hit).sum())
     stats["start_collides_exact"] = int(exact.start_collides.sum())
     return stats

@@ -152,13 +152,23 @@ def _run_stats(args: argparse.Namespace) -> int:
             f"  {label} agents ({mode}): {100 * stats[f'{label}_culled_share']:.2f} % culled"
             + (f"  ({', '.join(parts)})" if parts else "")
         )
+    for name in agents.PAPER_AGENTS:
+        count = stats[f"paper_culled_exact_free[{name}]"]
+        if stats.get(f"paper_culled_by[{name}]", 0.0) > 0:
+            share = 100 * stats[f"paper_culled_exact_free_share[{name}]"]
+            print(
+                f"  {name} culls {count} vias ({share:.2f} % of the defined vias) whose "
+                "rejected pose the exact agent finds free"
+            )
     kept = stats["paper_kept_vias"]
     print(
         f"vias the paper's agents keep: {kept}; of these the exact agent finds "
         f"{stats['paper_free_exact_collides']} colliding "
         f"({100 * stats['paper_free_exact_collides_share']:.2f} %) and "
-        f"{stats['paper_free_exact_collides_swept']} more whose motion collides "
-        f"({100 * stats['paper_free_exact_collides_swept_share']:.2f} %)"
+        f"{stats['paper_free_exact_collides_swept']} more whose motion from a free pose to a "
+        f"free pose collides ({100 * stats['paper_free_exact_collides_swept_share']:.2f} %; "
+        f"{stats['paper_kept_motions_from_colliding_pose']} motions from a colliding pose left "
+        "out)"
     )
     if args.plot:
         print(f"wrote {args.plot}")
