@@ -449,3 +449,72 @@ def test_non_positive_fingertip_size_is_rejected(width, diameter):
 def test_something_other_than_a_soil_is_rejected():
     with pytest.raises(SoilError, match="sequence of Soil"):
         sinkage_table(W_N, B_M, D_M, ["snow_us"])
+
+
+# --- --soil-file on the commands that take --soils ------------------------------------------
+TWO_SOILS = GOOD_TOML + GOOD_TOML.replace("garden_loam", "stiff_clay").replace(
+    "Garden loam", "Stiff clay"
+).replace("k_phi_kN = 1500.0", "k_phi_kN = 4000.0")
+
+
+def test_soil_file_option_adds_soils_to_evaluate_classify_evolve_and_reproduce(tmp_path, capsys):
+    import json
+
+    from gaitbounce.cli import main
+    from gaitbounce.model.evaluator import Evaluator
+    from gaitbounce.model.gait import Gait
+    from gaitbounce.model.robot import Robot
+
+    path = write(tmp_path, TWO_SOILS)
+    chosen = ["--soils", "garden_loam,stiff_clay,dry_sand_lll", "--soil-file", str(path)]
+    library = load_soils(path)
+    soils = [library["garden_loam"], library["stiff_clay"], library["dry_sand_lll"]]
+    assert soils[1].k_phi == 4000.0e3
+    expected = Evaluator(Robot.default(), soils).evaluate(Gait.preset("swimming").genome).row(0)
+    assert main(["evaluate", "swimming", *chosen]) == 0
+    out = capsys.readouterr().out
+    assert "soils: Garden loam, Stiff clay, Dry sand (LLL)" in out
+    assert f"{expected['discriminability']:.4e} rad^2" in out
+    assert main(["classify", "swimming", *chosen, "--trials", "3"]) == 0
+    assert "  Stiff clay" in capsys.readouterr().out
+    run = tmp_path / "run"
+    small = ["--population", "12", "--generations", "1", "--no-progress", "--no-figures"]
+    assert main(["evolve", "--out", str(run), *chosen, *small]) == 0
+    doc = json.loads((run / "config.json").read_text())
+    assert doc["settings"]["soil_file"] == str(path)
+    assert [s["name"] for s in doc["soils"]] == ["Garden loam", "Stiff clay", "Dry sand (LLL)"]
+    assert doc["soils"][1]["k_phi"] == 4000.0e3
+    assert main(["evolve", "--resume", str(run), "--no-progress"]) == 0
+    capsys.readouterr()
+    path.write_text(TWO_SOILS.replace("k_phi_kN = 4000.0", "k_phi_kN = 4100.0"))
+    assert main(["evolve", "--resume", str(run), "--no-progress"]) == 1
+    assert "the soils' parameters differ" in capsys.readouterr().err
+    path.write_text(TWO_SOILS)
+    fig6 = tmp_path / "fig6"
+    argv = ["reproduce", "--out", str(fig6), "--seeds", "0", *chosen, *small]
+    assert main(argv) == 0
+    summary = json.loads((fig6 / "summary.json").read_text())
+    assert summary["soils"] == ["Garden loam", "Stiff clay", "Dry sand (LLL)"]
+    assert summary["settings"]["soil_file"] == str(path)
+    capsys.readouterr()
+    assert main(["evaluate", "swimming", "--soil-file", str(path)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        "error: --soil-file adds soils to the library; name the ones to compare with --soils"
+    ]
+    assert (
+        main(
+            [
+                "view",
+                "swimming",
+                "--soil",
+                "stiff_clay",
+                "--soil-file",
+                str(path),
+                "--html",
+                str(tmp_path / "v.html"),
+            ]
+        )
+        == 0
+    )
+    assert "swimming on Stiff clay: " in capsys.readouterr().out

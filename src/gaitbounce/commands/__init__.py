@@ -50,19 +50,44 @@ def finite_number(text: str) -> float:
 
 
 def add_soils_option(parser: argparse.ArgumentParser) -> None:
-    """Add `--soils KEYS` (comma-separated keys or names, in Eq. 5 order)."""
+    """Add `--soils KEYS` (comma-separated keys or names, in Eq. 5 order) and `--soil-file`."""
     parser.add_argument(
         "--soils",
         default=None,
         help="comma-separated soil keys or names, in Eq. 5 order (default: the six of the paper)",
     )
+    add_soil_file_option(parser, "--soils")
+
+
+def add_soil_file_option(parser: argparse.ArgumentParser, chooser: str) -> None:
+    """Add `--soil-file PATH`: a TOML or CSV soil file whose soils `chooser` may name."""
+    parser.add_argument(
+        "--soil-file",
+        metavar="PATH",
+        default=None,
+        help=f"soil file (TOML or CSV, the format of `gaitbounce soils --file`) whose soils join "
+        f"the library, to name with {chooser}",
+    )
 
 
 def load_soils_arg(args: argparse.Namespace, robot: Robot) -> list:
-    """Soils named by `--soils`, or the six default soils ordered for this robot."""
+    """Soils named by `--soils` (from the library and `--soil-file`), or the six defaults.
+
+    Raises:
+        ConfigError: `--soil-file` without `--soils`.
+        SoilError: an unreadable soil file, an unknown or repeated soil.
+
+    """
+    from gaitbounce.errors import ConfigError
     from gaitbounce.model.soils import soils_for
 
-    return soils_for(robot, getattr(args, "soils", None) or None)
+    names = getattr(args, "soils", None) or None
+    soil_file = getattr(args, "soil_file", None)
+    if soil_file and names is None:
+        raise ConfigError(
+            "--soil-file adds soils to the library; name the ones to compare with --soils"
+        )
+    return soils_for(robot, names, soil_file)
 
 
 def add_urdf_option(parser: argparse.ArgumentParser) -> None:

@@ -39,6 +39,7 @@ def _overrides(args: argparse.Namespace) -> dict:
     return {
         "objective": getattr(args, "objective", None),
         "soils": args.soils,
+        "soil_file": args.soil_file,
         "population": args.population,
         "generations": args.generations,
         "seed": args.seed,

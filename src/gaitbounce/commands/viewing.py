@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from gaitbounce.commands import (
     Command,
     add_cycle_option,
+    add_soil_file_option,
     add_soils_option,
     add_urdf_option,
     cycle_text,
@@ -34,6 +35,7 @@ def _add_view(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_VIEW_SOIL,
         help=f"soil key or name the bounce is computed on (default {DEFAULT_VIEW_SOIL})",
     )
+    add_soil_file_option(parser, "--soil")
     add_cycle_option(parser)
     add_urdf_option(parser)
     parser.add_argument(
@@ -67,7 +69,7 @@ def _add_view(parser: argparse.ArgumentParser) -> None:
 def _run_view(args: argparse.Namespace) -> int:
     from gaitbounce.model.evaluator import EvaluatorSettings
     from gaitbounce.model.gait import resolve_gait
-    from gaitbounce.model.soils import get_soil
+    from gaitbounce.model.soils import get_soil, load_soils
     from gaitbounce.viewer.html import export_html
     from gaitbounce.viewer.motion import gait_motion
     from gaitbounce.viewer.scene import COMPARE_SPACING_M, GaitScene, check_speed
@@ -75,7 +77,7 @@ def _run_view(args: argparse.Namespace) -> int:
 
     check_speed(args.speed)
     robot = load_robot(args)
-    soil = get_soil(args.soil)
+    soil = get_soil(args.soil, load_soils(args.soil_file))
     agents = None
     if args.show_culling is not None:
         agents = [a.strip() for a in args.show_culling.split(",") if a.strip()]

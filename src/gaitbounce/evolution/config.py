@@ -2,6 +2,7 @@
 
 Configuration is resolved as defaults < `--config FILE.toml` < command-line flags. TOML keys
 (all optional): objective, soils (list of keys or names, or a comma-separated string),
+soil_file (a TOML or CSV soil file whose soils join the library, for `soils` to name),
 population, generations, seed, max_evaluations, stall_generations, checkpoint_every, cull
 ("exact", "paper" or "none"), cull_swept, urdf, allow_outside_meshes, and the tables
 [weights] (objective key -> weight of the chosen scalar set), [ga] (`GASettings` except
@@ -47,6 +48,8 @@ class RunConfig:
     Attributes:
         objective: a key of `EVOLVE_OBJECTIVES`.
         soils: soil keys or names in Eq. 5 order; None = the six default soils.
+        soil_file: optional TOML or CSV soil file whose soils join the shipped library (needs
+            `soils`, which names the ones compared).
         generations: generations bred after the initial population, >= 0.
         seed: seed of the run's one `numpy.random.Generator`, >= 0.
         max_evaluations: optional cap on fitness evaluations.
@@ -64,6 +67,7 @@ class RunConfig:
 
     objective: str = "disc+distance"
     soils: tuple[str, ...] | None = None
+    soil_file: str | None = None
     generations: int = 60
     seed: int = 0
     max_evaluations: int | None = None
@@ -98,6 +102,14 @@ class RunConfig:
                 object.__setattr__(self, "soils", soil_names(self.soils))
             except SoilError as err:
                 raise ConfigError(str(err)) from err
+        if self.soil_file is not None:
+            if not isinstance(self.soil_file, str):
+                raise ConfigError(f"soil_file must be a path string, got {self.soil_file!r}")
+            if self.soils is None:
+                raise ConfigError(
+                    "soil_file adds soils to the library; name the ones to compare with soils "
+                    "(--soils)"
+                )
         if self.urdf is not None and not isinstance(self.urdf, str):
             raise ConfigError(f"urdf must be a path string, got {self.urdf!r}")
         if not isinstance(self.allow_outside_meshes, bool):
@@ -134,6 +146,7 @@ class RunConfig:
         return {
             "objective": self.objective,
             "soils": None if self.soils is None else list(self.soils),
+            "soil_file": self.soil_file,
             "population": self.population,
             "generations": self.generations,
             "seed": self.seed,
@@ -162,7 +175,8 @@ class RunConfig:
         if not isinstance(data, Mapping):
             raise ConfigError(f"{where}: expected a table, got {type(data).__name__}")
         known = (
-            "objective soils population generations seed max_evaluations stall_generations "
+            "objective soils soil_file population generations seed max_evaluations "
+            "stall_generations "
             "checkpoint_every cull cull_swept urdf allow_outside_meshes weights ga evaluator"
         ).split()
         unknown = sorted(set(data) - set(known))

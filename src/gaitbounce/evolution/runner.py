@@ -137,7 +137,7 @@ def setup_run(config: RunConfig) -> RunSetup:
 
     Raises:
         RobotModelError: the URDF cannot be loaded.
-        SoilError: an unknown soil.
+        SoilError: an unknown soil, or an unreadable soil file.
 
     """
     from gaitbounce.collision.cull import make_culler
@@ -150,7 +150,7 @@ def setup_run(config: RunConfig) -> RunSetup:
     else:
         robot = Robot.default()
     urdf_path = Path(config.urdf) if config.urdf else default_urdf_path()
-    soils = soils_for(robot, config.soils)
+    soils = soils_for(robot, config.soils, config.soil_file)
     evaluator = Evaluator(robot, soils, config.evaluator)
     pose_is_free = None
     cull = None
@@ -353,6 +353,11 @@ def run_evolution(
             raise ConfigError(
                 f"cannot resume {out}: the URDF changed since the run started (SHA-256 "
                 f"{recorded.get('urdf_sha256')} recorded, {doc['urdf_sha256']} now)"
+            )
+        if recorded.get("soils") != json.loads(json_text(doc["soils"])):
+            raise ConfigError(
+                f"cannot resume {out}: the soils' parameters differ from those config.json "
+                "records (a soil file changed since the run started)"
             )
     else:
         out.mkdir(parents=True, exist_ok=True)

@@ -4,8 +4,8 @@ A sweep file (TOML) has two tables:
 
 - `[fixed]`: settings shared by every run, in the TOML form of `gaitbounce evolve --config`
   (`runner.RunConfig`: objective, soils, population, generations, seed, max_evaluations,
-  stall_generations, checkpoint_every, cull, cull_swept, urdf and the tables [ga], [evaluator],
-  [weights]);
+  stall_generations, checkpoint_every, cull, cull_swept, urdf, soil_file and the tables [ga],
+  [evaluator], [weights]);
 - `[grid]`: the axes, each a non-empty list of values for one of those keys (`seed = [0, 1]`,
   `objective = ["distance", "energy"]`, `soils = [["snow_us", "lete_sand"], "dry_sand_lll,
   hard_floor"]` (each element is one soil set), `urdf = [...]`), or of a key of a sub-table
@@ -89,6 +89,7 @@ MAX_RUNS = 1000
 TOP_KEYS = (
     "objective",
     "soils",
+    "soil_file",
     "urdf",
     "population",
     "generations",
@@ -225,9 +226,10 @@ def parse_sweep(
         sha = hashlib.sha256(_canonical(written).encode("utf-8")).hexdigest()
         run_id = _run_id(point, sha)
         settings = dict(written)
-        if settings.get("urdf") is not None and isinstance(settings["urdf"], str):
-            urdf = Path(settings["urdf"]).expanduser()
-            settings["urdf"] = str(urdf if urdf.is_absolute() else (base / urdf).resolve())
+        for key in ("urdf", "soil_file"):  # paths relative to the sweep file
+            if isinstance(settings.get(key), str):
+                path = Path(settings[key]).expanduser()
+                settings[key] = str(path if path.is_absolute() else (base / path).resolve())
         try:
             config = RunConfig.from_dict(settings, where=f"{source}: run {run_id}")
         except ConfigError as err:
