@@ -27,9 +27,9 @@ Objective values (`OBJECTIVE_KEYS`):
   summed over both arms.
 - "efficiency", m/J, maximised: distance per energy, the paper's "locomotion efficiency
   (measured either as distance traveled per time or distance per energy)" (section III); 0 for a
-  gait that uses no energy. As a ratio it has no trivial optimum: a difference such as
-  distance/scale - energy/scale is best for the motionless gait (0, 0) whenever a cycle's
-  energy costs more than its distance gains, which holds for every closed cycle of this robot.
+  gait that uses no energy. Distance per energy uses the model's energy (Eq. 8), and a ratio
+  needs no exchange rate between the two (a difference such as distance/scale - energy/scale
+  ranks gaits by the scales chosen).
 """
 
 from __future__ import annotations

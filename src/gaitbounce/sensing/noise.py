@@ -24,7 +24,7 @@ ways, each drawn independently per trial from a seeded `numpy.random.Generator`:
 3. **Sensor noise** (`sensor_noise_deg`, sigma in deg): white Gaussian noise added to every
    valid pitch sample (tiltmeter or visual estimate). Default 0.5 deg: a MEMS inclinometer is
    good to about 0.1-0.5 deg, a pitch estimated from video to about 1 deg; the default soils'
-   bounce peaks are 3.8 to 13.6 deg on the swimming gait.
+   bounce peaks are 4.0 to 13.6 deg on the swimming gait.
 
 Common random numbers: the draws do not depend on the gaits. Every gait of a population sees
 the same soil factors, jitter and sensor noise (broadcast over the population axis), and a
