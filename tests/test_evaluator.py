@@ -272,6 +272,7 @@ def test_the_open_form_keeps_the_paper_literal_via_list(robot, soils):
     np.testing.assert_array_equal(closed.joint_trajectory_rad[-1], closed.joint_trajectory_rad[0])
 
 
+@pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated")  # meshcat
 def test_cli_commands_evaluate_a_gait_file_as_the_cycle_it_records(robot, soils, tmp_path, capsys):
     # A gait that does not end at its start: open and closed evaluations differ.
     genome = random_genomes(robot, 1, np.random.default_rng(5))[0]

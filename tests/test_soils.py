@@ -457,6 +457,7 @@ TWO_SOILS = GOOD_TOML + GOOD_TOML.replace("garden_loam", "stiff_clay").replace(
 ).replace("k_phi_kN = 1500.0", "k_phi_kN = 4000.0")
 
 
+@pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated")  # meshcat
 def test_soil_file_option_adds_soils_to_evaluate_classify_evolve_and_reproduce(tmp_path, capsys):
     import json
 
