@@ -552,10 +552,12 @@ def test_swept_bound_never_clears_a_motion_whose_samples_collide(robot):
 
 def _walk(robot, genomes, names, closed=True):
     """Reference culling: one genome and one via at a time, every swept sample checked; then,
-    for a closed cycle, the last kept via dropped while the return to the start collides."""
+    for a closed cycle, the last kept via dropped while the return to the start collides.
+    Also returns the pose tested when each via was rejected."""
     lower, upper = joint_limits_deg(robot)
     out = genomes.copy()
     culled_by = np.full((len(out), N_VIAS), "", dtype="<U32")
+    rejected = np.zeros((len(out), N_VIAS, 3), dtype=out.dtype)
     start_bad = np.zeros(len(out), dtype=bool)
 
     def first_agent(q_deg):
@@ -589,15 +591,17 @@ def _walk(robot, genomes, names, closed=True):
             if reason:
                 genome[3 + 3 * k : 6 + 3 * k] = 0
                 culled_by[g, k] = reason
+                rejected[g, k] = cand
             else:
                 last = cand
                 kept.append(k)
         while closed and kept and (hit := motion_agent(last, genome[:3])):
             k = kept.pop()
+            rejected[g, k] = last
             last = last - genome[3 + 3 * k : 6 + 3 * k]
             genome[3 + 3 * k : 6 + 3 * k] = 0
             culled_by[g, k] = hit + cull.RETURN_SUFFIX
-    return out, culled_by, start_bad
+    return out, culled_by, start_bad, rejected
 
 
 @pytest.mark.parametrize("closed", [True, False])
@@ -609,8 +613,121 @@ def test_optimistic_passes_match_a_walk_via_by_via(robot, names, closed):
     res = cull.cull_genomes(robot, genomes, names, closed=closed)
     returns = np.char.endswith(res.culled_by, cull.RETURN_SUFFIX).sum()
     assert (returns > 0) == closed  # the batch exercises the return to the start
-    out, culled_by, start_bad = _walk(robot, genomes, names, closed)
+    out, culled_by, start_bad, rejected = _walk(robot, genomes, names, closed)
     np.testing.assert_array_equal(res.genomes, out)
     np.testing.assert_array_equal(res.culled_by, culled_by)
     np.testing.assert_array_equal(res.start_collides, start_bad)
+    np.testing.assert_array_equal(res.rejected_poses, rejected)
     assert res.culled.sum() >= 10  # the batch exercises culling
+
+
+def test_rejected_poses_are_the_poses_tested_also_after_return_drops(robot):
+    # Consecutive return drops, and vias culled walking out after a via later dropped at the
+    # return: there the rejected pose does not follow from the culled genome (the ghosts of
+    # `view --show-culling` were drawn from it).
+    from gaitbounce.viewer.scene import culled_poses
+
+    rng = np.random.default_rng(46)
+    genomes = random_genomes(robot, 80, rng)
+    genomes[:, 3:] = rng.integers(-60, 61, size=(80, 24))  # big moves: many return drops
+    res = cull.cull_genomes(robot, genomes)
+    _, _, _, rejected = _walk(robot, genomes, ("exact",))
+    np.testing.assert_array_equal(res.rejected_poses, rejected)
+    returns = np.char.endswith(res.culled_by, cull.RETURN_SUFFIX)
+    consecutive = (returns.sum(axis=1) >= 2).sum()
+    out_after = [
+        g
+        for g in np.flatnonzero(returns.any(axis=1))
+        if (res.culled[g] & ~returns[g])[np.argmax(returns[g]) :].any()
+    ]
+    assert consecutive >= 1 and len(out_after) >= 1
+    naive_wrong = 0
+    for g in np.flatnonzero(returns.any(axis=1)):
+        one = cull.cull_genomes(robot, genomes[g])
+        kept_poses = np.cumsum(one.genomes[0].reshape(-1, 3), axis=0)
+        deltas = genomes[g, 3:].reshape(-1, 3)
+        for via, pose, _links in culled_poses(robot, one):
+            np.testing.assert_array_equal(pose, rejected[g, via - 1])
+            naive_wrong += not np.array_equal(kept_poses[via - 1] + deltas[via - 1], pose)
+    assert naive_wrong >= 1
+
+
+# A gait culled with poses only (cull_swept = false): its vias are free, its return collides.
+RETURN_COLLIDES = [55, -9, 71, 0, 0, 0, -57, 52, -19, -14, -51, -58, -56, 26, 18, -49, 31, -20]
+RETURN_COLLIDES += [-25, -57, -7, 0, 0, 0, 0, 0, 0]
+RETURN_FREE = RETURN_COLLIDES[:18] + [0] * 9  # the same, culled with the return (default)
+
+
+def _return_hits_densely(robot, genome) -> bool:
+    """The return sampled every 0.25 deg, each pose checked with Coal."""
+    vias = np.cumsum(np.reshape(genome, (9, 3)), axis=0).astype(float)
+    n = int(np.ceil(np.max(np.abs(vias[0] - vias[-1])) / 0.25))
+    frac = np.arange(1, n)[:, None] / n
+    return bool(
+        exact.collides_exact(robot, np.radians(vias[-1] + frac * (vias[0] - vias[-1]))).any()
+    )
+
+
+def test_evaluate_and_check_warn_when_the_return_to_the_start_collides(robot, tmp_path, capsys):
+    from gaitbounce.cli import main
+
+    assert _return_hits_densely(robot, RETURN_COLLIDES) and not _return_hits_densely(
+        robot, RETURN_FREE
+    )
+    culled = cull.cull_genomes(robot, np.array(RETURN_COLLIDES))
+    np.testing.assert_array_equal(culled.genomes[0], RETURN_FREE)
+    assert not cull.cull_genomes(robot, np.array(RETURN_COLLIDES), swept=False).culled.any()
+    np.testing.assert_array_equal(
+        cull.return_collides(robot, np.array([RETURN_COLLIDES, RETURN_FREE])), [True, False]
+    )
+    warning = "warning: the return from the last via to the start collides (exact agent)"
+    for genome, warned in ((RETURN_COLLIDES, True), (RETURN_FREE, False)):
+        path = tmp_path / "gait.json"
+        path.write_text(json.dumps({"genome": genome}))
+        for command in (["evaluate", str(path)], ["check", str(path)]):
+            assert main(command) == 0
+            lines = capsys.readouterr().out.splitlines()
+            assert any(line.startswith(warning) for line in lines) == warned, command
+        assert main(["evaluate", str(path), "--cycle", "open"]) == 0  # no return: no warning
+        assert warning not in capsys.readouterr().out
+
+
+def test_cull_stats_count_motions_between_free_poses_and_free_poses_the_paper_culls(robot):
+    genomes = random_genomes(robot, 300, np.random.default_rng(0))
+    stats = cull.cull_statistics(robot, genomes)
+    lower, upper = joint_limits_deg(robot)
+    free_culled = dict.fromkeys(agents.PAPER_AGENTS, 0)
+    swept_free = swept_from_colliding = 0
+
+    def hits(q_deg):
+        return bool(exact.collides_exact(robot, np.radians(np.atleast_2d(q_deg).astype(float)))[0])
+
+    for genome in genomes:  # the paper's culling (poses only), one via at a time
+        last = genome[:3].copy()
+        for k in range(N_VIAS):
+            delta = genome[3 + 3 * k : 6 + 3 * k]
+            if not delta.any():
+                continue
+            cand = last + delta
+            if not np.all((cand >= lower) & (cand <= upper)):
+                continue
+            q = np.radians(cand[None].astype(float))
+            flagged = [n for n in agents.PAPER_AGENTS if agents.AGENT_FUNCTIONS[n](robot, q)[0]]
+            if flagged:
+                free_culled[flagged[0]] += not hits(cand)
+                continue
+            if not hits(cand):
+                samples, _ = cull.swept_poses(last[None].astype(float), cand[None].astype(float))
+                moved = bool(exact.collides_exact(robot, np.radians(samples)).any())
+                if hits(last):
+                    swept_from_colliding += moved
+                else:
+                    swept_free += moved
+            last = cand
+    assert swept_from_colliding >= 1  # such motions exist here and are left out
+    assert stats["paper_free_exact_collides_swept"] == swept_free
+    for name in agents.PAPER_AGENTS:
+        assert stats[f"paper_culled_exact_free[{name}]"] == free_culled[name]
+    assert free_culled["self_collision"] >= 10
+    share = stats["paper_culled_exact_free_share[self_collision]"]
+    assert share == free_culled["self_collision"] / stats["defined_vias"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import signal
 import subprocess
@@ -385,3 +386,183 @@ def test_reproduce_resume_reuses_finished_runs_and_rejects_other_settings(tmp_pa
     assert "settings differ" in capsys.readouterr().err
     assert main([*argv, "--seed", "1", "--no-progress"]) == 1
     assert "not both" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ Baldwinian outputs
+def test_baldwinian_runs_write_the_culled_gaits_they_scored(tmp_path, monkeypatch):
+    # Every initial genome needs culling, so the bred genomes the Baldwinian GA keeps differ
+    # from the ones it evaluated: what the run writes must be the evaluated (culled) ones.
+    import gaitbounce.evolution.runner as runner
+    from gaitbounce.collision.cull import cull_genomes
+    from gaitbounce.evolution.config import RunConfig
+    from gaitbounce.model.gait import random_genomes
+
+    robot = Robot.default()
+    pool = random_genomes(robot, 600, np.random.default_rng(0))
+    needs = pool[(cull_genomes(robot, pool).genomes != pool).any(axis=1)]
+    assert len(needs) >= 16
+    monkeypatch.setattr(
+        runner, "random_genomes", lambda robot, count, rng, pose_is_free=None: needs[:count]
+    )
+    config = RunConfig.from_dict(
+        {"objective": "pareto", "population": 16, "generations": 0, "ga": {"lamarckian": False}}
+    )
+    runner.run_evolution(config, tmp_path / "run", progress=False, figures=False)
+    evaluator = Evaluator(robot, default_soils())
+    best = Gait.from_json(tmp_path / "run" / "best_gait.json")
+    assert any((best.genome == g).all() for g in cull_genomes(robot, needs[:16]).genomes)
+    _assert_closed(evaluator, best, "pareto")
+    values = evaluator.evaluate(best.genome)
+    assert best.metadata["objectives"] == values.row(0)
+    names = [s.name for s in default_soils()]
+    recorded = best.metadata["eq1_out_of_range_samples"]
+    assert recorded == dict(zip(names, values.invalid_samples[:, 0].tolist(), strict=True))
+    front = json.loads((tmp_path / "run" / "pareto.json").read_text())["front"]
+    genomes = np.array([row["genome"] for row in front])
+    np.testing.assert_array_equal(cull_genomes(robot, genomes).genomes, genomes)
+    evaluation = evaluator.evaluate(genomes)
+    for k, row in enumerate(front):
+        assert row["objectives"] == evaluation.row(k)
+
+
+# ------------------------------------------------------------------ model versions
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def _set_model_version(run: Path, version) -> None:
+    doc = json.loads((run / "config.json").read_text())
+    if version is None:
+        doc.pop("model_version")
+    else:
+        doc["model_version"] = version
+    (run / "config.json").write_text(json.dumps(doc))
+
+
+@pytest.mark.parametrize("version", [None, 2])
+def test_resume_refuses_a_run_of_another_model_version_and_keeps_its_files(
+    tmp_path, capsys, reference, version
+):
+    import shutil
+
+    from gaitbounce.model.evaluator import MODEL_VERSION
+
+    assert json.loads((reference / "config.json").read_text())["model_version"] == MODEL_VERSION
+    assert Gait.from_json(reference / "best_gait.json").metadata["model_version"] == MODEL_VERSION
+    finished = tmp_path / "finished"
+    shutil.copytree(reference, finished)
+    _set_model_version(finished, version)
+    unfinished = tmp_path / "unfinished"  # its checkpoint at generation 4 of 10
+    args = ["evolve", "--out", str(unfinished), "--seed", "3", *SMALL[:2]]
+    assert main([*args, "--generations", "4", "--no-progress", "--no-figures"]) == 0
+    doc = json.loads((unfinished / "config.json").read_text())
+    doc["settings"]["generations"] = 10
+    (unfinished / "config.json").write_text(json.dumps(doc))
+    _set_model_version(unfinished, version)
+    for run in (finished, unfinished):
+        before = _snapshot(run)
+        assert main(["evolve", "--resume", str(run), "--no-progress"]) == 1
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"error: cannot resume {run}: ")
+        what = "records no model version" if version is None else "model version 2"
+        assert what in err[0] and "start a new run in another folder" in err[0]
+        assert _snapshot(run) == before
+
+
+def test_reproduce_resume_refuses_runs_of_another_model_version(tmp_path, capsys):
+    out = tmp_path / "fig6"
+    argv = ["reproduce", "--out", str(out), "--seeds", "0", *QUICK, "--no-figures"]
+    assert main([*argv, "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    from gaitbounce.model.evaluator import MODEL_VERSION
+
+    assert summary["model_version"] == MODEL_VERSION
+    _set_model_version(out / "runs" / "disc_distance" / "seed-0", None)
+    before = _snapshot(out)
+    assert main([*argv, "--resume", "--no-progress"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "records no model version" in err[0], err
+    assert str(out / "runs" / "disc_distance" / "seed-0") in err[0]
+    assert _snapshot(out) == before
+
+
+# ------------------------------------------------------------------ claim statistics
+def _rows(values):
+    """rows[seed][kind] from {kind: [(f_dB, distance_mm) per seed]}."""
+    seeds = range(len(next(iter(values.values()))))
+    return {
+        s: {
+            kind: {"f_dB": v[s][0], "distance_mm": v[s][1], "probe_mm2": 25.0}
+            for kind, v in values.items()
+        }
+        for s in seeds
+    }
+
+
+def test_claims_tie_values_within_the_tolerance_and_test_with_scipy_otherwise():
+    import scipy.stats
+
+    from gaitbounce.evolution.reproduce import paired_comparison, paper_claims
+
+    # disc+distance and discriminability: f_dB 1e-14 apart, distances +-1e-14 mm (rounding
+    # noise of two planted gaits); efficiency: clearly lower f_dB, walks 50-70 mm.
+    rows = _rows(
+        {
+            "efficiency": [(1e-5, 50.0), (2e-5, 60.0), (1.5e-5, 70.0)],
+            "disc+distance": [(3e-4, 1e-14), (3.1e-4, -1e-14), (2.9e-4, 1e-14)],
+            "discriminability": [(3e-4 + 1e-14, 0.0), (3.1e-4 + 1e-14, 0.0), (2.9e-4 - 1e-14, 0.0)],
+        }
+    )
+    seeds = (0, 1, 2)
+    test = paired_comparison(rows, seeds, "f_dB", "discriminability", "disc+distance")
+    assert (test["seeds_in_order"], test["seeds_tied"], test["mean_difference"]) == (0, 3, 0.0)
+    assert math.isnan(test["p_value"])
+    test = paired_comparison(rows, seeds, "distance_mm", "disc+distance", "discriminability")
+    assert (test["seeds_in_order"], test["seeds_tied"]) == (0, 3)
+    test = paired_comparison(rows, seeds, "f_dB", "discriminability", "efficiency")
+    a = [rows[s]["discriminability"]["f_dB"] for s in seeds]
+    b = [rows[s]["efficiency"]["f_dB"] for s in seeds]
+    assert (test["seeds_in_order"], test["seeds_tied"]) == (3, 0)
+    assert test["p_value"] == pytest.approx(scipy.stats.ttest_rel(a, b).pvalue, rel=1e-12)
+    # stars - circles: 2.9e-4, 2.9e-4, 2.75e-4 rad^2 (t = 57, p = 3e-4); efficiency - stars
+    # distance: 50, 60, 70 mm (t = 10.4, p = 0.009)
+    assert test["p_value"] == pytest.approx(3.1e-4, rel=0.05)
+    claims = paper_claims(rows, seeds)
+    assert claims[5]["test"]["p_value"] == pytest.approx(0.00913, rel=0.01)
+    assert [c["status"] for c in claims] == [
+        "holds",  # stars > circles
+        "holds",  # triangles > circles
+        "does not hold",  # stars > triangles: every seed ties
+        "holds",  # no forward progress
+        "holds",  # sqrt(Eq. 7) = 5 mm <= 10 mm
+        "holds",  # the efficiency gait locomotes
+        "does not hold",  # the disc+distance gait does not move (its +-1e-14 mm are ties)
+    ]
+
+
+def test_with_one_seed_a_claim_resting_on_a_paired_test_is_untested(tmp_path):
+    from gaitbounce.evolution.config import RunConfig
+    from gaitbounce.evolution.reproduce import UNTESTED, paper_claims
+
+    rows = _rows(
+        {
+            "efficiency": [(1e-5, 50.0)],
+            "disc+distance": [(3e-4, 0.0)],
+            "discriminability": [(3.2e-4, 0.0)],
+        }
+    )
+    claims = paper_claims(rows, (0,))
+    assert [(c["holds"], c["status"]) for c in claims] == [
+        (None, UNTESTED),
+        (None, UNTESTED),
+        (None, UNTESTED),
+        (True, "holds"),
+        (True, "holds"),
+        (None, UNTESTED),  # it moves on its one seed; the ordering is not tested
+        (False, "does not hold"),  # it does not move: no test can change that
+    ]
+    base = RunConfig.from_dict({"population": 12, "generations": 1})
+    reproduce(tmp_path / "one", base, seeds=(0,), progress=False, figures=False)
+    table = (tmp_path / "one" / "table.md").read_text()
+    assert table.count(f"- {UNTESTED}: ") >= 3
+    assert "p = n/a" not in table and "no paired t-test (it needs two or more seeds)" in table

@@ -42,5 +42,9 @@ class ViewerError(GaitbounceError):
     """The viewer cannot start its server, or cannot write the HTML file."""
 
 
+class ModelVersionError(ConfigError):
+    """A run folder was written by another version of the model and cannot be continued."""
+
+
 class SimulationError(GaitbounceError):
     """The physics simulation cannot be built, diverges, or leaves its simulated ground patch."""

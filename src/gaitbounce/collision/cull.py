@@ -41,6 +41,7 @@ __all__ = [
     "cull_genomes",
     "cull_statistics",
     "make_culler",
+    "return_collides",
     "swept_poses",
     "via_poses",
 ]
@@ -66,6 +67,11 @@ class CullResult:
         start_collides: (P,) bool, the start pose leaves the joint limits or an agent flags it
             (reported, never culled).
         agents: the agents that culled, in the order they were asked.
+        rejected_poses: (P, 8, 3) int deg, the pose tested when each culled via was rejected:
+            the last kept pose at that moment plus the via's delta (walking out), or the via's
+            pose whose return to the start collided (" (return)"); 0 where kept. It need not
+            follow from the culled genome: vias dropped later from the end were kept when an
+            earlier via was tested.
 
     """
 
@@ -75,6 +81,7 @@ class CullResult:
     culled_by: np.ndarray
     start_collides: np.ndarray
     agents: tuple[str, ...]
+    rejected_poses: np.ndarray
 
     def population(self, lamarckian: bool) -> np.ndarray:
         """The genomes the GA keeps: the culled ones (Lamarckian) or the originals (Baldwinian).
@@ -266,6 +273,7 @@ def cull_genomes(
     lower, upper = joint_limits_deg(robot)
     culled = np.zeros((pop, N_VIAS), dtype=bool)
     culled_by = np.full((pop, N_VIAS), "", dtype="<U32")
+    rejected = np.zeros((pop, N_VIAS, 3), dtype=out.dtype)
     checker = exact_checker(robot) if "exact" in names else None
     # reason codes: 0 limits, 1 + a agent a on the pose, 1 + len(names) + a agent a on the motion
     labels = np.array([LIMITS, *names, *(n + SWEPT_SUFFIX for n in names)], dtype="<U32")
@@ -343,6 +351,7 @@ def cull_genomes(
         genomes_cut = active[fail_rows]
         culled[genomes_cut, via[cut]] = True
         culled_by[genomes_cut, via[cut]] = labels[code[cut]]
+        rejected[genomes_cut, via[cut]] = poses[cut]
         deltas[genomes_cut, via[cut]] = 0
         next_via[genomes_cut] = via[cut] + 1
         remaining = defined[genomes_cut] & (via_index >= next_via[genomes_cut, None])
@@ -366,13 +375,38 @@ def cull_genomes(
             kept[bad, drop] = False
             culled[bad, drop] = True
             culled_by[bad, drop] = [names[a] + RETURN_SUFFIX for a in hit[hit >= 0]]
+            rejected[bad, drop] = last[bad]  # the via's pose, from which the return collides
             deltas[bad, drop] = 0
             last[bad] = out[bad, :3] + deltas[bad].sum(axis=1)
             if checker is not None:
                 assert state is not None
                 state[:, bad] = _first_flags(robot, names, last[bad], checker)[1]
             todo = bad[kept[bad].any(axis=1)]
-    return CullResult(out, original, culled, culled_by, start_bad, names)
+    return CullResult(out, original, culled, culled_by, start_bad, names, rejected)
+
+
+def return_collides(
+    robot: Robot, genomes: np.ndarray, step_deg: float = DEFAULT_STEP_DEG
+) -> np.ndarray:
+    """(P,) True where the exact agent flags the return of a closed cycle, as encoded.
+
+    The return is the straight joint-space motion from the last via (the start plus every
+    delta) back to the start, sampled as `swept_poses` samples it (its end points are the
+    vias', checked as poses). A genome culled with `closed` and `swept` always returns free.
+
+    Raises:
+        GaitError: malformed genomes.
+        ConfigError: a bad step.
+
+    """
+    if not (0.0 < step_deg <= 15.0):
+        raise ConfigError(f"step_deg must lie in (0, 15] deg, got {step_deg}")
+    poses, _ = via_poses(genomes)
+    samples, owner = swept_poses(poses[:, -1].astype(float), poses[:, 0].astype(float), step_deg)
+    hit = np.zeros(len(poses), dtype=bool)
+    if len(samples):
+        hit[np.unique(owner[collides_exact(robot, np.radians(samples))])] = True
+    return hit
 
 
 def make_culler(
@@ -422,9 +456,14 @@ def cull_statistics(
         dict of counts and shares (of the defined vias): `pose_flagged_share[agent]`, each
         agent's verdict on its own on every defined via pose as encoded (no culling), and
         `pose_paper_free_exact_collides`, those poses no paper agent flags but the exact agent
-        does; culled by limits and by each agent in each culling run; and
-        `paper_free_exact_collides` / `..._swept`: vias the paper's agents keep whose pose (or
-        motion from the previous kept via) the exact agent finds colliding.
+        does; culled by limits and by each agent in each culling run;
+        `paper_culled_exact_free[agent]` (and `..._share`, of the defined vias): vias a paper
+        agent culls although the exact agent finds the pose it rejected free;
+        `paper_free_exact_collides`: vias the paper's agents keep whose pose the exact agent
+        finds colliding; and `paper_free_exact_collides_swept`: kept vias whose motion from
+        the previous kept pose collides while both its poses are free
+        (`paper_kept_motions_from_colliding_pose` counts the kept motions left out because
+        they start at a colliding pose).
 
     """
     g = validate_genomes(genomes)
@@ -444,12 +483,21 @@ def cull_statistics(
         stats[f"{label}_culled_share"] = float(res.culled.sum()) / max(defined, 1)
         for name, share in res.share_culled_by().items():
             stats[f"{label}_culled_by[{name}]"] = share
+    rows, vias = np.nonzero(paper.culled)
+    free = ~np.asarray(
+        collides_exact(robot, np.radians(paper.rejected_poses[rows, vias].astype(float))), bool
+    )
+    for name in paper.agents:
+        count = int((free & (paper.culled_by[rows, vias] == name)).sum())
+        stats[f"paper_culled_exact_free[{name}]"] = count
+        stats[f"paper_culled_exact_free_share[{name}]"] = count / max(defined, 1)
     poses, kept = via_poses(paper.genomes)
     kept_rows, kept_vias = np.nonzero(kept)
     pose_hit = collides_exact(robot, np.radians(poses[kept_rows, kept_vias + 1]))
     # previous kept pose: the start or the latest kept via before it (kept genomes are cumulative)
     prev = poses[kept_rows, kept_vias]
-    moving = ~pose_hit
+    prev_hit = collides_exact(robot, np.radians(prev.astype(float)))
+    moving = ~pose_hit & ~prev_hit  # a motion between two free poses
     samples, owner = swept_poses(prev[moving], poses[kept_rows, kept_vias + 1][moving], step_deg)
     swept_hit = np.zeros(int(moving.sum()), dtype=bool)
     if len(samples):
@@ -460,5 +508,6 @@ def cull_statistics(
     stats["paper_free_exact_collides_share"] = float(pose_hit.sum()) / n_kept
     stats["paper_free_exact_collides_swept"] = int(swept_hit.sum())
     stats["paper_free_exact_collides_swept_share"] = float(swept_hit.sum()) / n_kept
+    stats["paper_kept_motions_from_colliding_pose"] = int((~pose_hit & prev_hit).sum())
     stats["start_collides_exact"] = int(exact.start_collides.sum())
     return stats

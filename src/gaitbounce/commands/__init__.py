@@ -13,7 +13,10 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from gaitbounce.model.evaluator import Evaluation
+    from gaitbounce.model.gait import Gait
     from gaitbounce.model.robot import Robot
     from gaitbounce.model.soils import Soil
 
@@ -47,19 +50,44 @@ def finite_number(text: str) -> float:
 
 
 def add_soils_option(parser: argparse.ArgumentParser) -> None:
-    """Add `--soils KEYS` (comma-separated keys or names, in Eq. 5 order)."""
+    """Add `--soils KEYS` (comma-separated keys or names, in Eq. 5 order) and `--soil-file`."""
     parser.add_argument(
         "--soils",
         default=None,
         help="comma-separated soil keys or names, in Eq. 5 order (default: the six of the paper)",
     )
+    add_soil_file_option(parser, "--soils")
+
+
+def add_soil_file_option(parser: argparse.ArgumentParser, chooser: str) -> None:
+    """Add `--soil-file PATH`: a TOML or CSV soil file whose soils `chooser` may name."""
+    parser.add_argument(
+        "--soil-file",
+        metavar="PATH",
+        default=None,
+        help=f"soil file (TOML or CSV, the format of `gaitbounce soils --file`) whose soils join "
+        f"the library, to name with {chooser}",
+    )
 
 
 def load_soils_arg(args: argparse.Namespace, robot: Robot) -> list:
-    """Soils named by `--soils`, or the six default soils ordered for this robot."""
+    """Soils named by `--soils` (from the library and `--soil-file`), or the six defaults.
+
+    Raises:
+        ConfigError: `--soil-file` without `--soils`.
+        SoilError: an unreadable soil file, an unknown or repeated soil.
+
+    """
+    from gaitbounce.errors import ConfigError
     from gaitbounce.model.soils import soils_for
 
-    return soils_for(robot, getattr(args, "soils", None) or None)
+    names = getattr(args, "soils", None) or None
+    soil_file = getattr(args, "soil_file", None)
+    if soil_file and names is None:
+        raise ConfigError(
+            "--soil-file adds soils to the library; name the ones to compare with --soils"
+        )
+    return soils_for(robot, names, soil_file)
 
 
 def add_urdf_option(parser: argparse.ArgumentParser) -> None:
@@ -84,16 +112,72 @@ def load_robot(args: argparse.Namespace) -> Robot:
     return Robot.from_urdf(args.urdf, allow_outside_meshes=allow)
 
 
+def add_cycle_option(parser: argparse.ArgumentParser) -> None:
+    """Add `--cycle closed|open` (default: the cycle a gait file records, else closed)."""
+    parser.add_argument(
+        "--cycle",
+        choices=("closed", "open"),
+        default=None,
+        help="evaluate as a closed cycle (back to the start) or the open via list (default: the "
+        "cycle the gait file records, as a run's best_gait.json does; closed for presets)",
+    )
+
+
+def gait_cycle(args: argparse.Namespace, gaits: Sequence[Gait]) -> tuple[str, str]:
+    """The cycle to evaluate gaits as, and where it comes from.
+
+    `--cycle` when given, else the cycle the gait files record (`metadata["cycle"]`, as a run's
+    best_gait.json does), else "closed" (presets and files that record none).
+
+    Raises:
+        GaitError: a gait file records a cycle other than "closed" / "open", or the gaits of
+            one command record different cycles (then `--cycle` must choose).
+
+    """
+    from gaitbounce.errors import GaitError
+    from gaitbounce.model.trajectory import CYCLES
+
+    if getattr(args, "cycle", None):
+        return args.cycle, "--cycle"
+    recorded = {}
+    for gait in gaits:
+        cycle = gait.metadata.get("cycle")
+        if cycle is None:
+            continue
+        if cycle not in CYCLES:
+            raise GaitError(
+                f"gait {gait.name!r} records cycle {cycle!r}; allowed: {', '.join(CYCLES)}"
+            )
+        recorded[gait.name] = cycle
+    if len(set(recorded.values())) > 1:
+        listed = ", ".join(f"{name}: {cycle}" for name, cycle in recorded.items())
+        raise GaitError(f"the gaits record different cycles ({listed}); choose one with --cycle")
+    if recorded:
+        return next(iter(recorded.values())), "recorded in the gait file"
+    return "closed", "default"
+
+
+def cycle_text(cycle: str, source: str) -> str:
+    """'closed cycle (default)', 'open via list, no return to the start (--cycle)', ..."""
+    kind = "closed cycle" if cycle == "closed" else "open via list, no return to the start"
+    return f"{kind} ({source})"
+
+
 def evaluate_gait_args(args: argparse.Namespace) -> tuple:
-    """(robot, gait, soils, evaluation) for a command's GAIT, --soils and --urdf arguments."""
-    from gaitbounce.model.evaluator import Evaluator
+    """(robot, gait, soils, evaluation, cycle text) of a command's GAIT and its options.
+
+    The gait is evaluated on `--soils` as the cycle `gait_cycle` picks (`cycle_text` says which).
+    """
+    from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
     from gaitbounce.model.gait import resolve_gait
 
     robot = load_robot(args)
     gait = resolve_gait(args.gait, robot)
     gait.check_limits(robot)
     soils = load_soils_arg(args, robot)
-    return robot, gait, soils, Evaluator(robot, soils).evaluate_gait(gait)
+    cycle, source = gait_cycle(args, [gait])
+    evaluator = Evaluator(robot, soils, EvaluatorSettings(cycle=cycle))
+    return robot, gait, soils, evaluator.evaluate_gait(gait), cycle_text(cycle, source)
 
 
 def out_of_range_lines(evaluation: Evaluation, soils: Sequence[Soil], index: int = 0) -> list[str]:
@@ -110,3 +194,22 @@ def out_of_range_lines(evaluation: Evaluation, soils: Sequence[Soil], index: int
                 f"its pairs add 0 to Eq. 5"
             )
     return lines
+
+
+def return_warning(robot: Robot, genome: np.ndarray, step_deg: float | None = None) -> str | None:
+    """A warning line when the return of a closed cycle collides (exact agent), else None.
+
+    `evaluate` and `check` score and show a gait file as it is, without culling; a run's gaits
+    are culled so that their return is free (`cull_swept = true`, `cull` not "none").
+    """
+    from gaitbounce.collision.cull import return_collides
+    from gaitbounce.collision.exact import DEFAULT_STEP_DEG
+
+    step = DEFAULT_STEP_DEG if step_deg is None else step_deg
+    if not return_collides(robot, genome, step)[0]:
+        return None
+    return (
+        "warning: the return from the last via to the start collides (exact agent): this "
+        "closed cycle cannot be run as scored; `gaitbounce check GAIT` shows the motions, and "
+        "culling (evolve's default) drops vias from the end until the return is free"
+    )

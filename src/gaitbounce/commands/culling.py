@@ -6,10 +6,14 @@ import argparse
 
 from gaitbounce.commands import (
     Command,
+    add_cycle_option,
     add_urdf_option,
+    cycle_text,
     finite_number,
+    gait_cycle,
     int_at_least,
     load_robot,
+    return_warning,
 )
 
 
@@ -22,6 +26,7 @@ def _add_check(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="swept-check sampling step, deg (default: 1)",
     )
+    add_cycle_option(parser)
     add_urdf_option(parser)
 
 
@@ -34,12 +39,16 @@ def _run_check(args: argparse.Namespace) -> int:
     robot = load_robot(args)
     gait = resolve_gait(args.gait, robot)
     step = exact.DEFAULT_STEP_DEG if args.step_deg is None else args.step_deg
+    cycle, source = gait_cycle(args, [gait])
+    closed = cycle == "closed"
     genome = gait.genome[None, :]
     vias = np.cumsum(genome.reshape(1, N_VIAS + 1, 3), axis=1)[0]
     q = np.radians(vias.astype(float))
     verdicts = {name: agents.AGENT_FUNCTIONS[name](robot, q) for name in agents.AGENTS}
-    motion = _motion_verdicts(robot, np.vstack([vias, vias[:1]]), step)  # the return included
-    print(f"gait: {gait.name}  (poses as encoded, before culling; 'x' = the agent flags it)")
+    path = np.vstack([vias, vias[:1]]) if closed else vias  # a closed cycle's return included
+    motion = _motion_verdicts(robot, path, step)
+    print(f"gait: {gait.name}  ({cycle_text(cycle, source)})")
+    print("poses as encoded, before culling; 'x' = the agent flags it")
     header = f"{'via':>3}  {'roll':>5} {'pitch':>5} {'elbow':>5}  " + "  ".join(
         f"{name:>14}" for name in agents.AGENTS
     )
@@ -48,14 +57,17 @@ def _run_check(args: argparse.Namespace) -> int:
         cells = "  ".join(f"{'x' if verdicts[n][k] else '.':>14}" for n in agents.AGENTS)
         moving = "" if k == 0 else ("x" if motion[k - 1] else ".")
         print(f"{k:>3}  {vias[k, 0]:>5} {vias[k, 1]:>5} {vias[k, 2]:>5}  {cells}  {moving:>11}")
-    blank = "  ".join(f"{'':>14}" for _ in agents.AGENTS)
-    back = "x" if motion[-1] else "."
-    print(f"ret  {'(back to via 0)':>17}  {blank}  {back:>11}")
+    if closed:
+        blank = "  ".join(f"{'':>14}" for _ in agents.AGENTS)
+        back = "x" if motion[-1] else "."
+        print(f"ret  {'(back to via 0)':>17}  {blank}  {back:>11}")
     for label, names in (("exact", agents.DEFAULT_AGENTS), ("paper", agents.PAPER_AGENTS)):
-        res = cull.cull_genomes(robot, genome, names, swept=label == "exact", step_deg=step)
+        swept = label == "exact"
+        res = cull.cull_genomes(robot, genome, names, swept=swept, step_deg=step, closed=closed)
         kept = N_VIAS - int(res.culled.sum())
         defined = int(genome[0, 3:].reshape(N_VIAS, 3).any(axis=1).sum())
-        mode = "poses + swept + the return to the start" if label == "exact" else "poses"
+        mode = "poses" if not swept else "poses + swept"
+        mode += " + the return to the start" if swept and closed else ""
         print(
             f"culling with {label} agents ({mode}): "
             f"{int(res.culled.sum())} of {defined} defined vias culled"
@@ -66,6 +78,9 @@ def _run_check(args: argparse.Namespace) -> int:
             print(f"  culled genome: {res.genomes[0].tolist()}")
     if verdicts["exact"][0]:
         print("warning: the start pose itself collides (starts are reported, never culled)")
+    warning = return_warning(robot, genome, step) if closed else None
+    if warning:
+        print(warning)
     return 0
 
 
@@ -137,13 +152,23 @@ def _run_stats(args: argparse.Namespace) -> int:
             f"  {label} agents ({mode}): {100 * stats[f'{label}_culled_share']:.2f} % culled"
             + (f"  ({', '.join(parts)})" if parts else "")
         )
+    for name in agents.PAPER_AGENTS:
+        count = stats[f"paper_culled_exact_free[{name}]"]
+        if stats.get(f"paper_culled_by[{name}]", 0.0) > 0:
+            share = 100 * stats[f"paper_culled_exact_free_share[{name}]"]
+            print(
+                f"  {name} culls {count} vias ({share:.2f} % of the defined vias) whose "
+                "rejected pose the exact agent finds free"
+            )
     kept = stats["paper_kept_vias"]
     print(
         f"vias the paper's agents keep: {kept}; of these the exact agent finds "
         f"{stats['paper_free_exact_collides']} colliding "
         f"({100 * stats['paper_free_exact_collides_share']:.2f} %) and "
-        f"{stats['paper_free_exact_collides_swept']} more whose motion collides "
-        f"({100 * stats['paper_free_exact_collides_swept_share']:.2f} %)"
+        f"{stats['paper_free_exact_collides_swept']} more whose motion from a free pose to a "
+        f"free pose collides ({100 * stats['paper_free_exact_collides_swept_share']:.2f} %; "
+        f"{stats['paper_kept_motions_from_colliding_pose']} motions from a colliding pose left "
+        "out)"
     )
     if args.plot:
         print(f"wrote {args.plot}")

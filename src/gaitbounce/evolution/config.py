@@ -2,6 +2,7 @@
 
 Configuration is resolved as defaults < `--config FILE.toml` < command-line flags. TOML keys
 (all optional): objective, soils (list of keys or names, or a comma-separated string),
+soil_file (a TOML or CSV soil file whose soils join the library, for `soils` to name),
 population, generations, seed, max_evaluations, stall_generations, checkpoint_every, cull
 ("exact", "paper" or "none"), cull_swept, urdf, allow_outside_meshes, and the tables
 [weights] (objective key -> weight of the chosen scalar set), [ga] (`GASettings` except
@@ -20,16 +21,17 @@ from typing import Any
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError, SoilError
+from gaitbounce.errors import ConfigError, ModelVersionError, SoilError
 from gaitbounce.evolution.ga import GASettings
 from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES
 from gaitbounce.limits import read_text
-from gaitbounce.model.evaluator import EvaluatorSettings
+from gaitbounce.model.evaluator import MODEL_VERSION, EvaluatorSettings
 from gaitbounce.model.soils import soil_names
 
 __all__ = [
     "CULL_CHOICES",
     "RunConfig",
+    "check_model_version",
     "load_run_config",
     "resolve_config",
     "with_overrides",
@@ -46,6 +48,8 @@ class RunConfig:
     Attributes:
         objective: a key of `EVOLVE_OBJECTIVES`.
         soils: soil keys or names in Eq. 5 order; None = the six default soils.
+        soil_file: optional TOML or CSV soil file whose soils join the shipped library (needs
+            `soils`, which names the ones compared).
         generations: generations bred after the initial population, >= 0.
         seed: seed of the run's one `numpy.random.Generator`, >= 0.
         max_evaluations: optional cap on fitness evaluations.
@@ -63,6 +67,7 @@ class RunConfig:
 
     objective: str = "disc+distance"
     soils: tuple[str, ...] | None = None
+    soil_file: str | None = None
     generations: int = 60
     seed: int = 0
     max_evaluations: int | None = None
@@ -97,6 +102,14 @@ class RunConfig:
                 object.__setattr__(self, "soils", soil_names(self.soils))
             except SoilError as err:
                 raise ConfigError(str(err)) from err
+        if self.soil_file is not None:
+            if not isinstance(self.soil_file, str):
+                raise ConfigError(f"soil_file must be a path string, got {self.soil_file!r}")
+            if self.soils is None:
+                raise ConfigError(
+                    "soil_file adds soils to the library; name the ones to compare with soils "
+                    "(--soils)"
+                )
         if self.urdf is not None and not isinstance(self.urdf, str):
             raise ConfigError(f"urdf must be a path string, got {self.urdf!r}")
         if not isinstance(self.allow_outside_meshes, bool):
@@ -133,6 +146,7 @@ class RunConfig:
         return {
             "objective": self.objective,
             "soils": None if self.soils is None else list(self.soils),
+            "soil_file": self.soil_file,
             "population": self.population,
             "generations": self.generations,
             "seed": self.seed,
@@ -161,7 +175,8 @@ class RunConfig:
         if not isinstance(data, Mapping):
             raise ConfigError(f"{where}: expected a table, got {type(data).__name__}")
         known = (
-            "objective soils population generations seed max_evaluations stall_generations "
+            "objective soils soil_file population generations seed max_evaluations "
+            "stall_generations "
             "checkpoint_every cull cull_swept urdf allow_outside_meshes weights ga evaluator"
         ).split()
         unknown = sorted(set(data) - set(known))
@@ -218,6 +233,7 @@ def load_run_config(out: Path) -> RunConfig:
 
     Raises:
         ConfigError: no or malformed config.json.
+        ModelVersionError: the run was written by another model version (`check_model_version`).
 
     """
     path = out / "config.json"
@@ -228,8 +244,34 @@ def load_run_config(out: Path) -> RunConfig:
         raise ConfigError(f"nothing to resume in {out}: no config.json") from err
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as err:
         raise ConfigError(f"{path}: malformed run config: {err}") from err
+    check_model_version(doc, out)
     settings = {k: v for k, v in settings.items() if v is not None}
     return RunConfig.from_dict(settings, where=str(path))
+
+
+def check_model_version(doc: Mapping[str, Any], out: Path) -> None:
+    """Refuse to continue the run in `out` unless its config.json `doc` is of `MODEL_VERSION`.
+
+    A run of another model would go on breeding a population scored by other rules, and its
+    files lack what this version writes, so it is refused; its files are left as they are.
+
+    Raises:
+        ModelVersionError: no `model_version` recorded (a run of gaitbounce before closed cycles
+            and the fingertip-shape contact), or another one.
+
+    """
+    found = doc.get("model_version")
+    if found == MODEL_VERSION and not isinstance(found, bool):
+        return
+    what = (
+        "it records no model version (written before closed cycles and the fingertip-shape contact)"
+        if found is None
+        else f"it was written by model version {found!r}"
+    )
+    raise ModelVersionError(
+        f"cannot resume {out}: {what}, and this gaitbounce evaluates gaits as model version "
+        f"{MODEL_VERSION}; start a new run in another folder (the old run's files are kept)"
+    )
 
 
 def with_overrides(config: RunConfig, **changes: Any) -> RunConfig:

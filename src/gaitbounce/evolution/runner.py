@@ -4,14 +4,16 @@
 (`gaitbounce.collision.cull.make_culler`) and the GA (`GeneticAlgorithm`) together and writes,
 atomically,
 
-- `config.json`: every setting after resolution, the seed, package versions, the URDF's SHA-256;
+- `config.json`: the model version (`MODEL_VERSION`; `--resume` refuses a run of another one),
+  every setting after resolution, the seed, package versions, the URDF's SHA-256;
 - `history.csv`: per generation the evaluations so far, best / mean / std of the fitness and of
   each objective of the population (deterministic: same seed, same bytes);
 - `timings.csv`: wall time and evaluations per second per generation (kept out of
   `history.csv` so that history stays byte-identical between runs and across a resume);
 - `best_gait.json` (loadable by `gaitbounce evaluate`, `check`, `view`), `pareto.json` in the
   Pareto mode, and figures: `convergence.png`, `best_bounce.png`, `best_spectra.png`,
-  `pareto.png`;
+  `pareto.png`; the gaits written and drawn are the genomes as evaluated (culled and clipped,
+  `evaluated_genomes`), also in Baldwinian runs, whose population keeps them as bred;
 - the checkpoint (`gaitbounce.evolution.checkpoint`) every `checkpoint_every` generations and
   at the end. A kill mid-write can leave a hidden `.NAME.XXXXXXXX.tmp`; the next run or resume in
   the folder removes it.
@@ -52,7 +54,7 @@ from gaitbounce.evolution.operators import StartMutation
 from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES, OBJECTIVE_SENSES, EvolveObjective
 from gaitbounce.files import csv_text, file_sha256, json_text
 from gaitbounce.model import objectives as obj
-from gaitbounce.model.evaluator import Evaluator
+from gaitbounce.model.evaluator import MODEL_VERSION, Evaluator
 from gaitbounce.model.gait import Gait, random_genomes
 
 if TYPE_CHECKING:
@@ -64,6 +66,7 @@ __all__ = [
     "RunResult",
     "RunSetup",
     "config_document",
+    "evaluated_genomes",
     "prepare_out_dir",
     "run_evolution",
     "setup_run",
@@ -134,7 +137,7 @@ def setup_run(config: RunConfig) -> RunSetup:
 
     Raises:
         RobotModelError: the URDF cannot be loaded.
-        SoilError: an unknown soil.
+        SoilError: an unknown soil, or an unreadable soil file.
 
     """
     from gaitbounce.collision.cull import make_culler
@@ -147,7 +150,7 @@ def setup_run(config: RunConfig) -> RunSetup:
     else:
         robot = Robot.default()
     urdf_path = Path(config.urdf) if config.urdf else default_urdf_path()
-    soils = soils_for(robot, config.soils)
+    soils = soils_for(robot, config.soils, config.soil_file)
     evaluator = Evaluator(robot, soils, config.evaluator)
     pose_is_free = None
     cull = None
@@ -180,6 +183,7 @@ def config_document(config: RunConfig, setup: RunSetup) -> dict[str, Any]:
     from dataclasses import asdict
 
     return {
+        "model_version": MODEL_VERSION,
         "settings": config.to_dict(),
         "objective_columns": list(setup.entry.columns),
         "soils": [asdict(s) for s in setup.soils],
@@ -350,6 +354,11 @@ def run_evolution(
                 f"cannot resume {out}: the URDF changed since the run started (SHA-256 "
                 f"{recorded.get('urdf_sha256')} recorded, {doc['urdf_sha256']} now)"
             )
+        if recorded.get("soils") != json.loads(json_text(doc["soils"])):
+            raise ConfigError(
+                f"cannot resume {out}: the soils' parameters differ from those config.json "
+                "records (a soil file changed since the run started)"
+            )
     else:
         out.mkdir(parents=True, exist_ok=True)
         files.write_text(out / "config.json", json_text(doc))
@@ -442,6 +451,22 @@ def _postfix(ga: GeneticAlgorithm, entry: EvolveObjective, rate: float) -> str:
     return f"gen={ga.generation} evals/s={rate:.0f} {best}"
 
 
+def evaluated_genomes(setup: RunSetup, ga: GeneticAlgorithm, rows: np.ndarray) -> np.ndarray:
+    """The population's genomes `rows` as they were evaluated (and scored in `ga.info`), (N, 27).
+
+    Lamarckian runs keep them in the population; Baldwinian runs keep the genomes as bred, so
+    they are culled with the run's agents (deterministic, as in `GeneticAlgorithm.ask`) and
+    clipped to the joint limits again, as the evaluator did.
+    """
+    assert ga.population is not None
+    genomes = ga.population[rows]
+    if ga.settings.lamarckian:
+        return genomes
+    if setup.cull is not None:
+        genomes = setup.cull(genomes)
+    return setup.evaluator.clip_to_limits(genomes)
+
+
 def _write_outputs(
     out: Path,
     config: RunConfig,
@@ -457,9 +482,9 @@ def _write_outputs(
     assert ga.population is not None and ga.fitness is not None
     best = ga.best_index()
     values = {k: float(ga.info[k][best]) for k in obj.OBJECTIVE_KEYS}
-    # The gait as evaluated: culled (so its cycle closes) and clipped, also when the GA keeps
+    # The gait as evaluated (culled, so its cycle closes, and clipped), also when the GA keeps
     # the bred genomes (Baldwinian); the evaluation is deterministic, so it scores `values`.
-    evaluation = setup.evaluator.evaluate(ga.population[best])
+    evaluation = setup.evaluator.evaluate(evaluated_genomes(setup, ga, np.array([best])))
     gait = Gait(
         evaluation.genomes[0],
         name=f"evolved-{config.objective}",
@@ -469,6 +494,7 @@ def _write_outputs(
             "generation": ga.generation,
             "evaluations": ga.evaluations,
             "cycle": config.evaluator.cycle,
+            "model_version": MODEL_VERSION,
             "objectives": values,
             "fitness": [float(v) for v in ga.fitness[best]],
             "soils": [s.name for s in setup.soils],
@@ -485,15 +511,16 @@ def _write_outputs(
     if entry.pareto:
         idx = ga.front()
         order = idx[np.lexsort((idx, -ga.info["discriminability"][idx]))]
+        genomes = evaluated_genomes(setup, ga, order)
         seen: set[bytes] = set()
-        for i in order:
-            key = ga.population[i].tobytes()
+        for i, genome in zip(order, genomes, strict=True):
+            key = genome.tobytes()
             if key in seen:
                 continue
             seen.add(key)
             front_rows.append(
                 {
-                    "genome": [int(v) for v in ga.population[i]],
+                    "genome": [int(v) for v in genome],
                     "objectives": {k: float(ga.info[k][i]) for k in obj.OBJECTIVE_KEYS},
                     "fitness": [float(v) for v in ga.fitness[i]],
                 }
@@ -502,6 +529,7 @@ def _write_outputs(
             out / "pareto.json",
             json_text(
                 {
+                    "model_version": MODEL_VERSION,
                     "columns": list(entry.columns),
                     "generation": ga.generation,
                     "front": front_rows,

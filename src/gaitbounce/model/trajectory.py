@@ -47,7 +47,8 @@ class Trajectory:
         duration_s: (P,) cycle duration T, s (sum of segment durations).
         segment_duration_s: (P, V-1) duration of each via-to-via segment, s (for a closed cycle
             the last one is the return to the start).
-        time_s: (P, S) sample times, s (padding continues the grid).
+        time_s: (P, S) sample times, s (padding continues the grid); always k x
+            `sample_interval_s` up to rounding (a motionless closed gait: 0 and 1/f).
         sample_interval_s: (P,) time between samples, s: 1/f for an open gait, T/N for a closed
             cycle of N intervals.
         sample_rate_hz: the sensor rate f asked for, Hz.
@@ -139,6 +140,8 @@ def sample_trajectory(
     if closed:
         periods = (lengths - 1)[:, None]
         time = total[:, None] * (k[None, :] / periods)  # (P, S), as the compiled loop
+        # a motionless gait: its two samples one sensor period apart, as `sample_interval_s`
+        time = np.where((total > 0)[:, None], time, k[None, :] / sample_rate_hz)
     else:
         time = np.broadcast_to(k / sample_rate_hz, (n_pop, n_samples))
     if delta.shape[1] == 0:
@@ -223,10 +226,14 @@ def check_trajectory_size(
     sample_rate_hz: float,
     n_soils: int,
     closed: bool = False,
+    padded: bool = True,
 ) -> None:
     """Check the samples a population of gaits would need before any array is allocated.
 
-    Uses the sample count of `sample_trajectory` (`trajectory_sampling`).
+    Uses the sample count of `sample_trajectory` (`trajectory_sampling`). The padded (P, S)
+    and (T, P, S) arrays exist only when the intermediates are kept (`padded`); the compiled
+    loop alone works gait by gait in buffers of one gait's (S, T) samples, which the per-gait
+    limit bounds (at most `MAX_SAMPLES_PER_GAIT` x `MAX_SOILS`).
 
     Args:
         vias_rad: (P, V, 3) absolute via joint angles, rad (for a closed cycle, with the start
@@ -235,11 +242,12 @@ def check_trajectory_size(
         sample_rate_hz: f, Hz, > 0.
         n_soils: T, the number of soils.
         closed: the gaits are closed cycles.
+        padded: the padded batch arrays will be allocated (`keep_intermediates`).
 
     Raises:
-        ConfigError: a gait's samples exceed `gaitbounce.limits.MAX_SAMPLES_PER_GAIT`, or the
-            padded batch exceeds `MAX_BATCH_SAMPLES` (P x S) or `MAX_SOIL_BATCH_SAMPLES`
-            (T x P x S).
+        ConfigError: a gait's samples exceed `gaitbounce.limits.MAX_SAMPLES_PER_GAIT`, or, with
+            `padded`, the padded batch exceeds `MAX_BATCH_SAMPLES` (P x S) or
+            `MAX_SOIL_BATCH_SAMPLES` (T x P x S).
 
     """
     vias = np.asarray(vias_rad, dtype=float)
@@ -257,6 +265,8 @@ def check_trajectory_size(
             f"limit is {MAX_SAMPLES_PER_GAIT} (gaitbounce.limits.MAX_SAMPLES_PER_GAIT): raise "
             f"the joint speed or lower the sample rate"
         )
+    if not padded:
+        return
     longest = int(np.max(trajectory_sampling(totals, float(sample_rate_hz), closed)[0]))
     batch = n_pop * longest
     if batch > MAX_BATCH_SAMPLES:
