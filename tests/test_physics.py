@@ -18,8 +18,9 @@ from gaitbounce.model.robot import Robot
 from gaitbounce.model.soils import get_soil
 from gaitbounce.physics.ground import BekkerGround, lowest_surface_point
 from gaitbounce.physics.mjcf import build_mujoco, mujoco_qpos
-from gaitbounce.physics.report import compare, read_simulation_records
+from gaitbounce.physics.report import compare, read_simulation, read_simulation_records
 from gaitbounce.physics.simulate import SimulationSettings, simulate
+from gaitbounce.viewer.motion import recorded_motion
 
 MJ_ARGS = dict(timestep_s=2.5e-4, friction=0.6, contact_timeconst_s=0.002, servo_kp=300, servo_kv=1)
 SAMPLE_S = 1.0 / 50.0  # one sensor sample of the model (50 Hz)
@@ -322,10 +323,55 @@ def test_simulate_command_writes_reproducible_files(tmp_path, capsys):
 
 
 @pytest.fixture(scope="module")
-def probe_csv(tmp_path_factory):
+def probe_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("probe")
     assert main(["simulate", "probe", "--cycles", "1", "--out", str(out), "--no-progress"]) == 0
-    return (out / "simulation.csv").read_text()
+    return out
+
+
+@pytest.fixture(scope="module")
+def probe_csv(probe_run):
+    return (probe_run / "simulation.csv").read_text()
+
+
+def test_a_simulated_run_replays_where_mujoco_put_the_robot(robot, probe_run, tmp_path):
+    run = read_simulation(probe_run)
+    r = run["records"]
+    assert run["gait"].name == "probe" and run["soil"].rigid
+    base = np.stack([r[f"base_{k}"] for k in ("x_m", "y_m", "z_m", "qw", "qx", "qy", "qz")], 1)
+    joints = np.stack(
+        [r[f"{s}_{j}_rad"] for s in ("left", "right") for j in ("roll", "pitch", "elbow")], 1
+    )
+    motion = recorded_motion(
+        robot, run["gait"], run["soil"], r["time_s"], base, joints, r["left_contact"] > 0.5,
+        np.radians(r["pitch_deg"]), r["left_depth_mm"] / 1000,
+    )  # fmt: skip
+    geom, data = robot.collision_model, robot.model.createData()
+    gdata = geom.createData()
+    cylinder = geom.getGeometryId("left_fingertip_link_0")
+    shape = geom.geometryObjects[cylinder].geometry
+    body = robot.model.getJointId("root_joint")
+    for k in range(0, len(r["time_s"]), 97):
+        pin.forwardKinematics(robot.model, data, motion.configurations[k])
+        pin.updateGeometryPlacements(robot.model, data, geom, gdata)
+        rotation = data.oMi[body].rotation
+        assert math.degrees(math.atan2(rotation[2, 1], rotation[1, 1])) == pytest.approx(
+            r["pitch_deg"][k], abs=1e-5
+        )
+        placed = gdata.oMg[cylinder]
+        local = placed.rotation.T @ (motion.tip_world_m[k] - placed.translation)
+        on_cap = abs(abs(local[2]) - shape.halfLength) < 1e-6
+        on_side = abs(math.hypot(local[0], local[1]) - shape.radius) < 1e-6
+        assert on_cap or on_side  # the drawn contact point is on the placed fingertip
+        if r["left_contact"][k]:
+            # In contact it is on the floor, up to the rise rho (1 - cos B) of the body frame's
+            # lowest rim point once the body is pitched by B (another rim point touches then).
+            rise = robot.tip_radius_m * (1 - math.cos(math.radians(r["pitch_deg"][k])))
+            height = motion.tip_world_m[k, 2] + robot.params.body_radius_m
+            assert -1e-4 <= height <= rise + 1e-4
+    html = tmp_path / "replay.html"
+    assert main(["view", str(probe_run), "--html", str(html)]) == 0
+    assert html.stat().st_size > 100_000
 
 
 @pytest.mark.parametrize(

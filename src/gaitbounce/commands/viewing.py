@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+from pathlib import Path
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from gaitbounce.commands import (
     Command,
@@ -21,7 +24,15 @@ from gaitbounce.commands import (
 )
 
 if TYPE_CHECKING:
+    from gaitbounce.model.robot import Robot
     from gaitbounce.viewer.motion import GaitMotion
+
+BASE_COLUMNS = ("x_m", "y_m", "z_m", "qw", "qx", "qy", "qz")
+JOINT_COLUMNS = tuple((side, j) for side in ("left", "right") for j in ("roll", "pitch", "elbow"))
+BASE_COLUMNS = ("x_m", "y_m", "z_m", "qw", "qx", "qy", "qz")
+JOINT_COLUMNS = tuple((side, j) for side in ("left", "right") for j in ("roll", "pitch", "elbow"))
+REPLAY_FRAME_S = 0.02
+"""Frame interval of a replayed simulation, s (the records are 1 ms apart)."""
 
 DEFAULT_VIEW_SOIL = "north_gower_clayey_loam"
 """Soil shown by default: the stiffest of the six defaults, so the lift (Fig. 2/3) is largest."""
@@ -29,7 +40,12 @@ DEFAULT_VIEW_SOIL = "north_gower_clayey_loam"
 
 # ------------------------------------------------------------------------------- view
 def _add_view(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("gait", metavar="GAIT", help="gait JSON file or preset (swimming, probe)")
+    parser.add_argument(
+        "gait",
+        metavar="GAIT",
+        help="gait JSON file or preset (swimming, probe), or a `gaitbounce simulate` output "
+        "folder to replay the simulated run",
+    )
     parser.add_argument(
         "--soil",
         default=DEFAULT_VIEW_SOIL,
@@ -70,13 +86,14 @@ def _run_view(args: argparse.Namespace) -> int:
     from gaitbounce.model.evaluator import EvaluatorSettings
     from gaitbounce.model.gait import resolve_gait
     from gaitbounce.model.soils import get_soil, load_soils
-    from gaitbounce.viewer.html import export_html
     from gaitbounce.viewer.motion import gait_motion
-    from gaitbounce.viewer.scene import COMPARE_SPACING_M, GaitScene, check_speed
-    from gaitbounce.viewer.server import serve_loopback
+    from gaitbounce.viewer.scene import COMPARE_SPACING_M, check_speed
 
     check_speed(args.speed)
     robot = load_robot(args)
+    if Path(args.gait).is_dir():
+        motions = [_replay(robot, args)]
+        return _show(robot, motions, args)
     soil = get_soil(args.soil, load_soils(args.soil_file))
     agents = None
     if args.show_culling is not None:
@@ -102,6 +119,48 @@ def _run_view(args: argparse.Namespace) -> int:
     ]
     for motion in motions:
         _describe(motion)
+    return _show(robot, motions, args)
+
+
+def _replay(robot: Robot, args: argparse.Namespace) -> GaitMotion:
+    """The run of a `gaitbounce simulate` folder as a motion, at about 50 frames per second."""
+    from gaitbounce.errors import ConfigError
+    from gaitbounce.physics.report import read_simulation
+    from gaitbounce.viewer.motion import recorded_motion
+
+    if args.compare or args.show_culling is not None:
+        raise ConfigError("a simulated run is replayed alone (no --compare, no --show-culling)")
+    run = read_simulation(args.gait)
+    r = run["records"]
+    interval = float(np.median(np.diff(r["time_s"])))
+    every = max(round(REPLAY_FRAME_S / interval), 1)
+    rows = slice(None, None, every)
+    motion = recorded_motion(
+        robot,
+        run["gait"],
+        run["soil"],
+        r["time_s"][rows],
+        np.stack([r[f"base_{k}"] for k in BASE_COLUMNS], 1)[rows],
+        np.stack([r[f"{side}_{joint}_rad"] for side, joint in JOINT_COLUMNS], 1)[rows],
+        r["left_contact"][rows] > 0.5,
+        np.radians(r["pitch_deg"][rows]),
+        r["left_depth_mm"][rows] / 1000.0,
+    )
+    advance = r["back_y_mm"][-1] - r["back_y_mm"][0]
+    print(
+        f"replaying the MuJoCo run of {motion.gait.name} on {motion.soil.name}: "
+        f"{motion.cycle_s:.2f} s, {len(motion.time_s)} frames, peak pitch "
+        f"{np.degrees(motion.bounce_rad.max()):.1f} deg, body advanced {advance:.1f} mm"
+    )
+    return motion
+
+
+def _show(robot: Robot, motions: list[GaitMotion], args: argparse.Namespace) -> int:
+    """Write the HTML file (`--html`) or serve the motions on a loopback meshcat server."""
+    from gaitbounce.viewer.html import export_html
+    from gaitbounce.viewer.scene import GaitScene
+    from gaitbounce.viewer.server import serve_loopback
+
     if args.html:
         path = export_html(robot, motions, args.html, speed=args.speed)
         print(
@@ -146,8 +205,6 @@ def _restore(handlers: dict) -> None:
 
 
 def _describe(motion: GaitMotion) -> None:
-    import numpy as np
-
     m = motion
     print(
         f"{m.gait.name} on {m.soil.name}: {m.cycle_s:.2f} s per cycle, {len(m.time_s)} frames, "

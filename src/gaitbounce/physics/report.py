@@ -29,6 +29,7 @@ __all__ = [
     "compare",
     "contact_events",
     "plot_simulation",
+    "read_simulation",
     "read_simulation_records",
     "write_simulation",
 ]
@@ -295,3 +296,36 @@ def read_simulation_records(path: str | Path) -> dict[str, np.ndarray]:
     if np.any(np.abs(np.linalg.norm(quat, axis=1) - 1.0) > 1e-6):
         raise SimulationError(f"{path}: a base quaternion is not of unit length")
     return {name: table[:, k] for k, name in enumerate(CSV_COLUMNS)}
+
+
+def read_simulation(folder: str | Path) -> dict[str, Any]:
+    """A `write_simulation` folder read back: {"gait", "soil", "summary", "records"}.
+
+    The JSON names the gait (its genome, checked as any gait) and the soil (looked up in the
+    shipped library); the CSV is checked by `read_simulation_records`.
+
+    Raises:
+        SimulationError: a missing or malformed file; GaitError / SoilError: a bad gait or an
+            unknown soil.
+
+    """
+    import json
+
+    from gaitbounce.model.gait import Gait
+    from gaitbounce.model.soils import get_soil
+
+    folder = Path(folder)
+    path = folder / "simulation.json"
+    text = read_text(path, "simulation summary", SimulationError)
+    try:
+        summary = json.loads(text, parse_constant=_refuse_constant)
+        gait = Gait(summary["gait"]["genome"], name=str(summary["gait"]["name"]))
+        soil = get_soil(str(summary["soil"]["name"]))
+    except (ValueError, KeyError, TypeError, RecursionError) as err:
+        raise SimulationError(f"{path}: not a gaitbounce simulation summary ({err!r})") from err
+    records = read_simulation_records(folder / "simulation.csv")
+    return {"gait": gait, "soil": soil, "summary": summary, "records": records}
+
+
+def _refuse_constant(name: str) -> float:
+    raise ValueError(f"{name} is not a valid JSON number")

@@ -30,7 +30,14 @@ if TYPE_CHECKING:
     from gaitbounce.model.robot import Robot
     from gaitbounce.model.soils import Soil
 
-__all__ = ["GaitMotion", "apply_transform", "base_poses", "gait_motion", "pitch_transform"]
+__all__ = [
+    "GaitMotion",
+    "apply_transform",
+    "base_poses",
+    "gait_motion",
+    "pitch_transform",
+    "recorded_motion",
+]
 
 
 def apply_transform(transform: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -207,3 +214,81 @@ def _configurations(robot: Robot, q: np.ndarray, base: np.ndarray) -> np.ndarray
         for k, name in enumerate(ARM_JOINTS):
             out[:, model.joints[model.getJointId(f"{side}_{name}")].idx_q] = q[:, k]
     return out
+
+
+def recorded_motion(
+    robot: Robot,
+    gait: Gait,
+    soil: Soil,
+    time_s: np.ndarray,
+    base_qpos: np.ndarray,
+    joints_rad: np.ndarray,
+    contact: np.ndarray,
+    pitch_rad: np.ndarray,
+    depth_m: np.ndarray,
+) -> GaitMotion:
+    """A recorded run (a MuJoCo simulation, `gaitbounce.physics`) as a motion to replay.
+
+    The robot is drawn where the simulation put it: the body at its free-joint pose, each arm at
+    its own recorded angles; the paths are the left fingertip's contact point (its cylinder's
+    lowest point in the body frame, `Robot.contact_point`) carried by the body's pose. The whole
+    run plays as one "cycle" (it does not repeat the model's).
+
+    Args:
+        robot: the robot.
+        gait: the gait that was simulated.
+        soil: its soil.
+        time_s: (N,) evenly spaced record times, s.
+        base_qpos: (N, 7) free-joint poses [x y z qw qx qy qz] (MuJoCo's order), m.
+        joints_rad: (N, 6) arm angles: left roll, pitch, elbow, then the right arm's, rad.
+        contact: (N,) bool, the left fingertip touches the ground.
+        pitch_rad: (N,) the body's pitch, rad.
+        depth_m: (N,) the left fingertip's depth below the ground surface, m.
+
+    """
+    import pinocchio as pin
+
+    n = len(time_s)
+    model = robot.model
+    configurations = np.tile(pin.neutral(model), (n, 1))
+    configurations[:, :3] = base_qpos[:, :3]
+    configurations[:, 3:6] = base_qpos[:, 4:7]
+    configurations[:, 6] = base_qpos[:, 3]
+    for s, side in enumerate(SIDES):
+        for k, name in enumerate(ARM_JOINTS):
+            idx_q = model.joints[model.getJointId(f"{side}_{name}")].idx_q
+            configurations[:, idx_q] = joints_rad[:, 3 * s + k]
+    q = np.ascontiguousarray(joints_rad[:, :3])
+    tip_body = robot.contact_point(q)
+    world = _rotations(base_qpos[:, 3:7])
+    tip_world = np.einsum("nij,nj->ni", world, tip_body) + base_qpos[:, :3]
+    interval = float(np.mean(np.diff(time_s))) if n > 1 else 1.0
+    return GaitMotion(
+        gait=gait,
+        soil=soil,
+        time_s=np.asarray(time_s, dtype=float) - float(time_s[0]),
+        q=q,
+        bounce_rad=np.asarray(pitch_rad, dtype=float),
+        sinkage_m=np.maximum(np.asarray(depth_m, dtype=float), 0.0),
+        contact=np.asarray(contact, dtype=bool),
+        tip_body_m=tip_body,
+        tip_world_m=tip_world,
+        configurations=configurations,
+        offset_m=np.zeros(3),
+        sample_rate_hz=1.0 / interval,
+        closed=False,
+        cycle_s=n * interval,
+    )
+
+
+def _rotations(quaternion_wxyz: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) of unit quaternions (N, 4) [w x y z]."""
+    w, x, y, z = (quaternion_wxyz[:, k] for k in range(4))
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=1,
+    )
