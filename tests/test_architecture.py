@@ -20,7 +20,7 @@ ALLOWED = {
     "model": {"foundation"},
     "collision": {"foundation", "model"},
     "sensing": {"foundation", "model", "plots"},
-    "evolution": {"foundation", "model", "collision", "sensing", "plots"},
+    "evolution": {"foundation", "model", "collision", "sensing", "physics", "plots"},
     "viewer": {"foundation", "model", "collision"},
     "physics": {"foundation", "model", "plots"},
     "plots": {"foundation"},

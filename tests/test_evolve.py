@@ -287,9 +287,9 @@ QUICK = ["--population", "12", "--generations", "1", "--checkpoint-every", "100"
 def claims(tmp_path_factory):
     """`gaitbounce reproduce` at its default budget and seeds (0-4, population 48, 60
     generations, 2,808 evaluations per run): the README's Fig. 6 table. Through the API, with
-    the comparison figures but not each run's."""
+    the comparison figures but not each run's, and the best gaits played in MuJoCo."""
     out = tmp_path_factory.mktemp("reproduce") / "fig6"
-    result = reproduce(out, progress=False, run_figures=False)
+    result = reproduce(out, progress=False, run_figures=False, simulate=True)
     summary = json.loads((out / "summary.json").read_text())
     return result, summary, out
 
@@ -372,9 +372,28 @@ def test_claim_the_efficiency_gait_locomotes_and_the_disc_distance_gait_does_not
     assert not claim["holds"] and max(np.abs(claim["distance_mm"])) <= 1.0
 
 
+def test_finding_in_mujoco_the_efficiency_gait_slips_and_the_probing_gait_ratchets(claims):
+    """docs/physics.md: on the hard floor MuJoCo follows Eq. 3 on every best gait, the
+    efficiency gaits advance but less than Eq. 6 says (the body slides), and the always-planted
+    discriminability gaits, which Eq. 6 scores 0, ratchet along."""
+    _, summary, out = claims
+    for seed in map(str, range(5)):
+        for kind in ("efficiency", "disc+distance", "discriminability"):
+            assert summary["rows"][seed][kind]["mujoco_pitch_rms_deg"] <= 0.2
+        row = summary["rows"][seed]["efficiency"]
+        assert 20.0 < row["mujoco_advance_mm"] < row["distance_mm"]
+    claim = _claim(summary, "in MuJoCo too (hard floor) the discriminability-only gait stays put")
+    assert not claim["holds"] and max(np.abs(claim["mujoco_advance_mm"])) > 10.0
+    claim = _claim(summary, "in MuJoCo too (hard floor) the efficiency gait locomotes")
+    assert claim["test"]["seeds"] == 5 and claim["test"]["seeds_in_order"] >= 4
+    assert summary["simulation"]["soil"] == "hard_floor" and summary["simulation"]["cycles"] == 2
+    assert "MuJoCo advance, hard floor (mm/cycle)" in (out / "table.md").read_text()
+
+
 def test_reproduce_resume_reuses_finished_runs_and_rejects_other_settings(tmp_path, capsys):
     out = tmp_path / "again"
     argv = ["reproduce", "--out", str(out), "--seeds", "1", "2", *QUICK, "--no-figures"]
+    argv.append("--no-simulate")
     assert main([*argv, "--no-progress"]) == 0
     assert sorted(p.name for p in (out / "runs" / "efficiency").iterdir()) == ["seed-1", "seed-2"]
     table = (out / "table.csv").read_bytes()
@@ -471,7 +490,7 @@ def test_resume_refuses_a_run_of_another_model_version_and_keeps_its_files(
 
 def test_reproduce_resume_refuses_runs_of_another_model_version(tmp_path, capsys):
     out = tmp_path / "fig6"
-    argv = ["reproduce", "--out", str(out), "--seeds", "0", *QUICK, "--no-figures"]
+    argv = ["reproduce", "--out", str(out), "--seeds", "0", *QUICK, "--no-figures", "--no-simulate"]
     assert main([*argv, "--no-progress"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     from gaitbounce.model.evaluator import MODEL_VERSION

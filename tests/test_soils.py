@@ -492,7 +492,7 @@ def test_soil_file_option_adds_soils_to_evaluate_classify_evolve_and_reproduce(t
     assert "the soils' parameters differ" in capsys.readouterr().err
     path.write_text(TWO_SOILS)
     fig6 = tmp_path / "fig6"
-    argv = ["reproduce", "--out", str(fig6), "--seeds", "0", *chosen, *small]
+    argv = ["reproduce", "--out", str(fig6), "--seeds", "0", *chosen, *small, "--no-simulate"]
     assert main(argv) == 0
     summary = json.loads((fig6 / "summary.json").read_text())
     assert summary["soils"] == ["Garden loam", "Stiff clay", "Dry sand (LLL)"]

@@ -142,6 +142,11 @@ def _add_reproduce(parser: argparse.ArgumentParser) -> None:
         help="seeds of the experiment, each run for the three gait kinds (default 0 1 2 3 4; "
         "--seed S is the same as --seeds S)",
     )
+    parser.add_argument(
+        "--no-simulate",
+        action="store_true",
+        help="skip playing the best gaits in MuJoCo (the table's 'MuJoCo advance' column)",
+    )
     _add_budget(parser)
 
 
@@ -169,6 +174,7 @@ def _run_reproduce(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         figures=not args.no_figures,
         log=print,
+        simulate=not args.no_simulate,
     )
     print((result.out_dir / "table.md").read_text(encoding="utf-8"), end="")
     figs = "" if args.no_figures else "fig6_spectra.png, bounce_curves.png, "

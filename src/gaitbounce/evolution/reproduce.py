@@ -43,6 +43,7 @@ from gaitbounce.evolution.runner import prepare_out_dir, run_evolution, setup_ru
 from gaitbounce.files import csv_text, json_text, number_text
 from gaitbounce.model.evaluator import MODEL_VERSION, Evaluation
 from gaitbounce.model.gait import Gait
+from gaitbounce.model.robot import Robot
 
 __all__ = [
     "DEFAULT_SEEDS",
@@ -77,6 +78,12 @@ METRICS = (
     ("min_pair_rad", "min pairwise spectral distance (rad)", "{:.4f}"),
 )
 """(key, column title, format) of the per-gait numbers."""
+
+SIMULATED_METRICS = (("mujoco_advance_mm", "MuJoCo advance, hard floor (mm/cycle)", "{:.1f}"),)
+"""Columns added by `simulate=True`: each best gait played in MuJoCo (docs/physics.md)."""
+
+SIMULATION_SOIL = "hard_floor"
+SIMULATION_CYCLES = 2
 
 MOVES_MM = 1.0
 """A gait "moves" when it travels more than this per cycle, mm; below it is a probing gait."""
@@ -146,6 +153,7 @@ def reproduce(
     figures: bool = True,
     run_figures: bool | None = None,
     log: Callable[[str], None] | None = None,
+    simulate: bool = False,
 ) -> ReproduceResult:
     """Evolve the three gait kinds for every seed and write the table, claims and figures.
 
@@ -160,6 +168,9 @@ def reproduce(
         figures: write the comparison's PNG figures (Fig. 6 analogue, bounce curves).
         run_figures: write each run's figures too; default: as `figures`.
         log: one-line message sink (e.g. print), or None.
+        simulate: also play each best gait in MuJoCo on the hard floor (`SIMULATION_CYCLES`
+            cycles, `gaitbounce.physics`) and report its advance beside Eq. 6 (about 1-2 s a
+            gait), with the claims it tests.
 
     Returns:
         The `ReproduceResult`.
@@ -206,7 +217,11 @@ def reproduce(
                 figures=figures if run_figures is None else run_figures,
             )
             gaits[label][seed] = result.best
-    return _compare(out, base, seeds, gaits, figures)
+    if simulate:
+        count = len(seeds) * len(GAIT_KINDS)
+        say(f"simulating the {count} best gaits in MuJoCo ({SIMULATION_SOIL}, "
+            f"{SIMULATION_CYCLES} cycles)")  # fmt: skip
+    return _compare(out, base, seeds, gaits, figures, simulate)
 
 
 def _compare(
@@ -215,8 +230,10 @@ def _compare(
     seeds: tuple[int, ...],
     gaits: dict[str, dict[int, Gait]],
     figures: bool,
+    simulate: bool = False,
 ) -> ReproduceResult:
     setup = setup_run(with_overrides(base, objective="discriminability"))
+    metrics = METRICS + (SIMULATED_METRICS if simulate else ())
     names = tuple(s.name for s in setup.soils)
     rows: dict[int, dict[str, dict[str, Any]]] = {}
     first: Evaluation | None = None
@@ -227,13 +244,16 @@ def _compare(
         rows[seed] = {
             label: _row(evaluation, k, names) for k, (label, _, _) in enumerate(GAIT_KINDS)
         }
+        if simulate:
+            for label, _, _ in GAIT_KINDS:
+                rows[seed][label].update(_simulated(setup.robot, gaits[label][seed], base))
     assert first is not None and first.spectra is not None  # at least one seed, intermediates
     stats = {
-        label: {key: _mean_sd([rows[seed][label][key] for seed in seeds]) for key, _, _ in METRICS}
+        label: {key: _mean_sd([rows[seed][label][key] for seed in seeds]) for key, _, _ in metrics}
         for label, _, _ in GAIT_KINDS
     }
-    claims = paper_claims(rows, seeds)
-    _write_tables(out, seeds, rows, stats, claims)
+    claims = paper_claims(rows, seeds) + (simulated_claims(rows, seeds) if simulate else [])
+    _write_tables(out, seeds, rows, stats, claims, metrics)
     files.write_text(
         out / "summary.json",
         json_text(
@@ -250,6 +270,7 @@ def _compare(
                     "rows": {str(seed): row for seed, row in rows.items()},
                     "stats": stats,
                     "claims": claims,
+                    "simulation": _simulation_note() if simulate else None,
                 }
             )
         ),
@@ -287,6 +308,40 @@ def _row(evaluation: Evaluation, k: int, names: tuple[str, ...]) -> dict[str, An
             closest=f"{names[valid[i]]} / {names[valid[j]]}",
         )
     return row
+
+
+def _simulated(robot: Robot, gait: Gait, base: RunConfig) -> dict[str, float]:
+    """MuJoCo's advance and pitch RMS for one gait on the hard floor (steady cycles)."""
+    from gaitbounce.model.soils import get_soil
+    from gaitbounce.physics.report import compare
+    from gaitbounce.physics.simulate import SimulationSettings
+    from gaitbounce.physics.simulate import simulate as run_simulation
+
+    e = base.evaluator
+    settings = SimulationSettings(
+        cycles=SIMULATION_CYCLES,
+        joint_speed_rad_s=e.joint_speed_rad_s,
+        contact=e.contact,
+        bounce_model=e.bounce_model,
+    )
+    steady = compare(run_simulation(robot, gait, get_soil(SIMULATION_SOIL), settings))["steady"]
+    return {
+        "mujoco_advance_mm": steady["advance_mm"],
+        "mujoco_pitch_rms_deg": steady["pitch_rms_deg"],
+    }
+
+
+def _simulation_note() -> dict[str, Any]:
+    import mujoco
+
+    from gaitbounce.physics.simulate import SimulationSettings
+
+    return {
+        "soil": SIMULATION_SOIL,
+        "cycles": SIMULATION_CYCLES,
+        "friction": SimulationSettings().friction,
+        "mujoco": mujoco.__version__,
+    }
 
 
 def _no_nan(value: Any) -> Any:
@@ -432,6 +487,31 @@ def paper_claims(rows: dict[int, dict[str, dict[str, Any]]], seeds: tuple[int, .
     return claims
 
 
+def simulated_claims(
+    rows: dict[int, dict[str, dict[str, Any]]], seeds: tuple[int, ...]
+) -> list[dict[str, Any]]:
+    """What MuJoCo's advance on the hard floor says about the locomotion claims."""
+    efficiency = [rows[s]["efficiency"]["mujoco_advance_mm"] for s in seeds]
+    probing = [rows[s]["discriminability"]["mujoco_advance_mm"] for s in seeds]
+    test = paired_comparison(rows, seeds, "mujoco_advance_mm", "efficiency", "discriminability")
+    holds, status = _status(test, bool(np.all(np.asarray(efficiency) > MOVES_MM)))
+    return [
+        {
+            "claim": "in MuJoCo too (hard floor) the efficiency gait locomotes, farther than the "
+            "discriminability-only gait",
+            "holds": holds,
+            "status": status,
+            "mujoco_advance_mm": efficiency,
+            "test": test,
+        },
+        {
+            "claim": "in MuJoCo too (hard floor) the discriminability-only gait stays put",
+            **_facts(bool(np.all(np.abs(probing) <= MOVES_MM))),
+            "mujoco_advance_mm": probing,
+        },
+    ]
+
+
 def _facts(holds: bool) -> dict[str, Any]:
     """The `holds` and `status` entries of a claim checked on every seed, without a test."""
     return {"holds": holds, "status": "holds" if holds else "does not hold"}
@@ -443,20 +523,21 @@ def _write_tables(
     rows: dict[int, dict[str, dict[str, Any]]],
     stats: dict[str, dict[str, dict[str, float]]],
     claims: list[dict[str, Any]],
+    metrics: tuple[tuple[str, str, str], ...] = METRICS,
 ) -> None:
-    header = ["gait", "seed", *(title for _, title, _ in METRICS), "closest soils"]
+    header = ["gait", "seed", *(title for _, title, _ in metrics), "closest soils"]
     cells = [
         [
             label,
             str(seed),
-            *(fmt.format(rows[seed][label][key]) for key, _, fmt in METRICS),
+            *(fmt.format(rows[seed][label][key]) for key, _, fmt in metrics),
             rows[seed][label]["closest"],
         ]
         for label, _, _ in GAIT_KINDS
         for seed in seeds
     ]
     files.write_text(out / "table.csv", csv_text(header, cells))
-    titles = ["gait", *(title for _, title, _ in METRICS)]
+    titles = ["gait", *(title for _, title, _ in metrics)]
     lines = [
         f"Mean +- sample sd over {len(seeds)} seeds ({', '.join(map(str, seeds))}); "
         "pairwise spectral distances over the soils within Eq. 1's range for each gait.",
@@ -465,7 +546,7 @@ def _write_tables(
         "|" + "|".join("---" for _ in titles) + "|",
     ]
     for label, _, _ in GAIT_KINDS:
-        cells_md = [_plus_minus(stats[label][key], fmt) for key, _, fmt in METRICS]
+        cells_md = [_plus_minus(stats[label][key], fmt) for key, _, fmt in metrics]
         lines.append("| " + " | ".join([label, *cells_md]) + " |")
     lines += ["", "The paper's claims (section V), tested across the seeds:", ""]
     for claim in claims:
@@ -501,6 +582,9 @@ def _evidence(claim: dict[str, Any]) -> str:
     if "distance_mm" in claim:
         d = ", ".join(number_text("{:.1f}", v) for v in claim["distance_mm"])
         parts.append(f"distance per cycle (mm) by seed: {d}")
+    if "mujoco_advance_mm" in claim:
+        d = ", ".join(number_text("{:.1f}", v) for v in claim["mujoco_advance_mm"])
+        parts.append(f"MuJoCo advance per cycle (mm) by seed: {d}")
     if "probe_mm2" in claim:
         t = ", ".join(f"{math.sqrt(v):.0f}" for v in claim["probe_mm2"])
         parts.append(f"sqrt(Eq. 7) (mm) by seed: {t}")
