@@ -14,6 +14,7 @@ import csv
 import hashlib
 import io
 import json
+import math
 import os
 import tempfile
 from collections.abc import Callable, Sequence
@@ -98,6 +99,21 @@ def write_or_raise(
 def json_text(data: object) -> str:
     """Indented JSON text with a final newline; NaN and infinity are refused (not JSON)."""
     return json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n"
+
+
+def non_finite_as_none(value: object) -> object:
+    """`value` with every NaN or infinite float, at any depth of dicts and lists, as None.
+
+    JSON has no NaN or infinity (`json_text` refuses them); an undefined statistic (an sd of
+    one value, a p-value of ties) or a missing measurement is written as null instead.
+    """
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: non_finite_as_none(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [non_finite_as_none(v) for v in value]
+    return value
 
 
 def csv_text(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:

@@ -40,7 +40,7 @@ from gaitbounce import files
 from gaitbounce.errors import ConfigError
 from gaitbounce.evolution.config import RunConfig, load_run_config, with_overrides
 from gaitbounce.evolution.runner import prepare_out_dir, run_evolution, setup_run
-from gaitbounce.files import csv_text, json_text, number_text
+from gaitbounce.files import csv_text, json_text, non_finite_as_none, number_text
 from gaitbounce.model.evaluator import MODEL_VERSION, Evaluation
 from gaitbounce.model.gait import Gait
 from gaitbounce.model.robot import Robot
@@ -257,7 +257,7 @@ def _compare(
     files.write_text(
         out / "summary.json",
         json_text(
-            _no_nan(
+            non_finite_as_none(
                 {
                     "model_version": MODEL_VERSION,
                     "soils": list(names),
@@ -342,17 +342,6 @@ def _simulation_note() -> dict[str, Any]:
         "friction": SimulationSettings().friction,
         "mujoco": mujoco.__version__,
     }
-
-
-def _no_nan(value: Any) -> Any:
-    """NaN (an undefined sd or p-value) as None, so that the document is strict JSON."""
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _no_nan(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_no_nan(v) for v in value]
-    return value
 
 
 def _mean_sd(values: Sequence[float]) -> dict[str, float]:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from gaitbounce.errors import SimulationError
-from gaitbounce.files import csv_text, json_text, write_text
+from gaitbounce.files import csv_text, json_text, non_finite_as_none, write_text
 from gaitbounce.limits import read_text
 from gaitbounce.physics.simulate import Simulation, settings_dict
 
@@ -209,20 +209,9 @@ def write_simulation(sim: Simulation, out_dir: str | Path) -> dict[str, Any]:
         **compare(sim),
     }
     write_text(out / "simulation.csv", csv_text(CSV_COLUMNS, _rows(sim)))
-    write_text(out / "simulation.json", json_text(_finite(summary)))
+    write_text(out / "simulation.json", json_text(non_finite_as_none(summary)))
     plot_simulation(sim, out / "simulation.png")
     return summary
-
-
-def _finite(value: Any) -> Any:
-    """JSON has no infinity or NaN: such numbers become None."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    return value
 
 
 def plot_simulation(sim: Simulation, path: str | Path) -> Path:
