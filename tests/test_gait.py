@@ -220,6 +220,18 @@ def test_presets_are_within_the_joint_limits_and_unknown_presets_are_rejected(ro
         Gait.preset("moonwalk", robot)
 
 
+@pytest.mark.parametrize("name", ["swimming", "probe"])
+def test_the_presets_are_collision_free_poses_motions_and_return(robot, name):
+    """The exact agent (Coal, with the swept check and the return to the start) culls nothing."""
+    from gaitbounce.collision.cull import cull_genomes
+    from gaitbounce.collision.exact import collides_exact
+
+    gait = Gait.preset(name, robot)
+    result = cull_genomes(robot, gait.genome, "exact", closed=True)
+    assert not result.culled.any(), result.culled_by
+    assert not collides_exact(robot, gait.vias_rad).any()  # the start and every via
+
+
 def test_swimming_preset_reaches_forward_in_the_air_then_pulls_back_below_the_ground(robot):
     tip = robot.contact_point(Gait.preset("swimming", robot).vias_rad)
     ground = -robot.params.body_radius_m

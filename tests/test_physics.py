@@ -264,14 +264,14 @@ def soil_run(robot):
 
 
 def test_on_dry_sand_the_simulation_is_pinned_against_the_model(soil_run):
-    """Measured with the defaults (docs/physics.md): pitch RMS 0.78 deg, peaks 10.5 vs 11.4 deg,
-    the tip sinks 17.6 mm against Eq. 1's 12.1 mm (the tip's axis is tilted 35-65 deg in the
+    """Measured with the defaults (docs/physics.md): pitch RMS 0.81 deg, peaks 10.4 vs 11.4 deg,
+    the tip sinks 17.4 mm against Eq. 1's 12.1 mm (the tip's axis is tilted 35-65 deg in the
     stroke, so it cuts in on its rim rather than rolling on its width); held to +-15 %."""
     steady = compare(soil_run)["steady"]
-    assert steady["pitch_rms_deg"] == pytest.approx(0.78, rel=0.15)
-    assert steady["pitch_peak_deg"] == pytest.approx(10.5, rel=0.05)
-    assert steady["model_pitch_peak_deg"] == pytest.approx(11.43, abs=0.01)
-    assert steady["tip_depth_max_mm"] == pytest.approx(17.6, rel=0.15)
+    assert steady["pitch_rms_deg"] == pytest.approx(0.81, rel=0.15)
+    assert steady["pitch_peak_deg"] == pytest.approx(10.4, rel=0.05)
+    assert steady["model_pitch_peak_deg"] == pytest.approx(11.40, abs=0.01)
+    assert steady["tip_depth_max_mm"] == pytest.approx(17.4, rel=0.15)
     assert steady["model_sinkage_max_mm"] == pytest.approx(12.06, abs=0.01)
     assert steady["events_model"] == steady["events_simulated"] == 2
     assert steady["event_lag_max_ms"] <= 1000.0 * SAMPLE_S

@@ -476,16 +476,19 @@ def _line(
     ]
 
 
-# x = -75 mm keeps both arms well clear of the mid-plane x = 0 at every via and on the motions
-# between them (at -60 mm the elbows came within 6 mm of it and the upper arms overlapped).
-_SW_AIR_FRONT = (-0.075, 0.060, -0.025)
-_SW_DOWN = (-0.075, 0.035, -0.095)
+# The waypoints are for the contact point (the fingertip cylinder's lowest point), which lies up
+# to its radius below the fingertip frame, so the arm reaches higher for the same point than it
+# did for the frame. x = -85 mm keeps both arms clear of the mid-plane x = 0 at every via, on the
+# motions between them and on the return (the exact agent culls nothing; tests/test_gait.py): at
+# -75 mm the raised arms overlapped at the air waypoints, at -60 mm the elbows did too.
+_SW_AIR_FRONT = (-0.085, 0.060, -0.025)
+_SW_DOWN = (-0.085, 0.035, -0.095)
 # On the line through the back contact point (y = -l, z = -r) and _SW_DOWN, so B_nc (Eq. 3)
 # stays constant while the tip pulls back: the flat top of the paper's Fig. 3.
-_SW_BACK = (-0.075, -0.035, -0.0782)
-_SW_AIR_BACK = (-0.075, -0.020, -0.025)
-_PR_TOP = (-0.075, 0.040, -0.025)
-_PR_BOTTOM = (-0.075, 0.040, -0.090)
+_SW_BACK = (-0.085, -0.035, -0.0782)
+_SW_AIR_BACK = (-0.085, -0.020, -0.025)
+_PR_TOP = (-0.085, 0.040, -0.025)
+_PR_BOTTOM = (-0.085, 0.040, -0.090)
 
 PRESETS: dict[str, tuple[tuple[float, float, float], ...]] = {
     # Fig. 2: (A) forward in the air, (B) rotate down to lift the body, (C) pull back, lift off.
