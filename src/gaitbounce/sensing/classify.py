@@ -8,9 +8,8 @@ terrain whose centroid is nearest (Euclidean distance in the discriminant space,
 whitened with respect to the within-terrain scatter). The discriminant step is scikit-learn's
 `LinearDiscriminantAnalysis` with the eigen solver and Ledoit-Wolf shrinkage of the
 within-terrain covariance (``shrinkage="auto"``): 128 bins against a few hundred training
-trials make the plain estimate noisy. On the swimming gait at the default noise (50 training
-and 100 test trials per soil) shrinkage scores 0.77 against 0.63 for the unshrunk SVD solver;
-nearest centroid in the discriminant space also beats LDA's own Bayes rule there (0.77 vs 0.64).
+trials make the plain estimate noisy (docs/classification.md measures shrinkage against the
+unshrunk SVD solver on the swimming gait).
 
 Training and test trials come from independent streams of one seed, so the classifier is always
 scored on fresh trials (`classify_gait`).
