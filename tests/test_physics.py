@@ -237,9 +237,10 @@ def test_the_swimming_gait_advances_but_less_than_eq6_on_rigid_ground(rigid_runs
     assert compare(sim)["steady"]["lateral_drift_mm"] == pytest.approx(0.0, abs=0.1)  # symmetric
 
 
-def test_the_tip_force_on_rigid_ground_is_eq2_with_the_levers_of_the_pitched_body(rigid_runs):
+@pytest.mark.parametrize("name", ["swimming", "probe"])
+def test_the_tip_force_on_rigid_ground_is_eq2_with_the_levers_of_the_pitched_body(rigid_runs, name):
     """Eq. 2's moment balance about the back edge, with lever arms measured in the world."""
-    sim, robot = rigid_runs["probe"], Robot.default()
+    sim, robot = rigid_runs[name], Robot.default()
     p = robot.params
     rows = (sim.cycle_index == 1) & sim.model.contact & sim.tip_contact[:, 0]
     com = robot.center_of_mass(sim.target_rad)
@@ -251,6 +252,7 @@ def test_the_tip_force_on_rigid_ground_is_eq2_with_the_levers_of_the_pitched_bod
 
     mg = p.total_mass_kg * p.gravity_m_s2
     pitched = 0.5 * mg * lever(com) / lever(tip)
+    assert np.all(np.isfinite(sim.tip_force_n))  # every record's force was read after mj_step2
     mean_force = sim.tip_force_n[rows].mean()  # both tips, averaged over the chatter
     assert mean_force == pytest.approx(pitched[rows].mean(), rel=0.02)
     assert mean_force < 0.97 * sim.model.load_n[rows].mean()  # Eq. 2 as printed is higher
@@ -286,6 +288,7 @@ def test_on_dry_sand_the_simulation_is_pinned_against_the_model(soil_run):
         {"timestep_s": 0.01},
         {"record_rate_hz": 1e6},
         {"friction": float("nan")},
+        {"friction": 2.5},
         {"soil_rebound": 0.0},
         {"contact": "edge"},
         {"servo_kp": True},
@@ -295,6 +298,33 @@ def test_on_dry_sand_the_simulation_is_pinned_against_the_model(soil_run):
 def test_bad_simulation_settings_are_refused(values):
     with pytest.raises(ConfigError):
         SimulationSettings.from_mapping(values)
+
+
+def test_simulate_refuses_a_bad_out_before_simulating(tmp_path, capsys):
+    target = tmp_path / "a_file"
+    target.write_text("x")
+    assert main(["simulate", "swimming", "--cycles", "50", "--out", str(target)]) == 1
+    assert "is not a folder" in capsys.readouterr().err  # at once, not after 50 cycles
+
+
+def test_an_interrupted_write_leaves_no_summary_claiming_the_folder(robot, tmp_path, monkeypatch):
+    """The JSON is removed first and written last: a folder with one is one complete run."""
+    from gaitbounce.physics import report
+
+    settings = SimulationSettings(cycles=1)
+    sim = simulate(robot, Gait.preset("probe", robot), get_soil("hard_floor"), settings)
+    report.write_simulation(sim, tmp_path, robot)
+    assert (tmp_path / "simulation.json").is_file()
+
+    def interrupted(*_args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(report, "plot_simulation", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        report.write_simulation(sim, tmp_path, robot)
+    assert not (tmp_path / "simulation.json").exists()
+    with pytest.raises(SimulationError):
+        read_simulation(tmp_path)
 
 
 def test_a_motionless_gait_is_refused(robot):
@@ -374,6 +404,28 @@ def test_a_simulated_run_replays_where_mujoco_put_the_robot(robot, probe_run, tm
     assert html.stat().st_size > 100_000
 
 
+def test_a_replay_refuses_another_robot_a_mixed_folder_and_a_tampered_genome(
+    probe_run, tmp_path, urdf_maker, capsys
+):
+    import shutil
+
+    folder = tmp_path / "run"
+    shutil.copytree(probe_run, folder)
+    urdf = tmp_path / "long.urdf"
+    urdf.write_text(urdf_maker.urdf_text(dict(urdf_maker.DIMENSIONS, forearm_length=0.09)))
+    html = str(tmp_path / "x.html")
+    assert main(["view", str(folder), "--urdf", str(urdf), "--html", html]) == 1
+    assert "simulated with another robot" in capsys.readouterr().err
+    summary = json.loads((folder / "simulation.json").read_text())
+    (folder / "simulation.json").write_text(json.dumps({**summary, "records": 5}))
+    assert main(["view", str(folder), "--html", html]) == 1
+    assert "not of the same run" in capsys.readouterr().err
+    summary["gait"]["genome"] = [0, 160] + [0] * 25  # shoulder pitch beyond its 135 deg limit
+    (folder / "simulation.json").write_text(json.dumps(summary))
+    assert main(["view", str(folder), "--html", html]) == 1
+    assert "limit" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     "edit, message",
     [
@@ -386,7 +438,13 @@ def test_a_simulated_run_replays_where_mujoco_put_the_robot(robot, probe_run, tm
             "not finite",
         ),
         (lambda lines: lines[:1] + [lines[2], lines[1]] + lines[3:], "do not increase"),
-        (lambda lines: lines[:1] + [lines[1] + ",1"] + lines[2:], "cells"),
+        (lambda lines: lines[:1] + [lines[1] + ",1"] + lines[2:], "malformed"),
+        (
+            lambda lines: (
+                lines[:1] + [lines[1].replace(lines[1].split(",")[2], "1e300", 1)] + lines[2:]
+            ),
+            "beyond",
+        ),
     ],
 )
 def test_a_tampered_simulation_file_is_refused(tmp_path, probe_csv, edit, message):

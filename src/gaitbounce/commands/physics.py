@@ -9,6 +9,7 @@ from gaitbounce.commands import Command, add_urdf_option, finite_number, int_at_
 from gaitbounce.files import number_text
 
 DEFAULT_SIMULATION_SOIL = "hard_floor"
+SERVO_NOTE_DEG = 1.0  # a note is printed when the servos lag the gait by more than this
 
 
 def _add_simulate(parser: argparse.ArgumentParser) -> None:
@@ -51,9 +52,10 @@ def _run_simulate(args: argparse.Namespace) -> int:
 
     from gaitbounce.model.gait import resolve_gait
     from gaitbounce.model.soils import get_soil
-    from gaitbounce.physics.report import write_simulation
+    from gaitbounce.physics.report import prepare_folder, write_simulation
     from gaitbounce.physics.simulate import SimulationSettings, simulate
 
+    prepare_folder(args.out)  # refuse a bad --out before minutes of simulation
     robot = load_robot(args)
     gait = resolve_gait(args.gait, robot)
     gait.check_limits(robot)
@@ -79,7 +81,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    summary = write_simulation(sim, args.out)
+    summary = write_simulation(sim, args.out, robot)
     s = summary["steady"]
     ground = "rigid ground" if soil.rigid else "Bekker soil"
     print(
@@ -131,6 +133,11 @@ def _run_simulate(args: argparse.Namespace) -> int:
             f"  note: an arm link other than a fingertip reaches below the ground surface in "
             f"{100 * s['arms_below_fraction']:.1f} % of the records (the model counts the "
             "fingertips only)"
+        )
+    if s["servo_error_max_deg"] > SERVO_NOTE_DEG:
+        print(
+            f"  note: the servos lag the gait by up to {s['servo_error_max_deg']:.1f} deg "
+            "(a fast gait for kp = 300 N m/rad); the model assumes they follow it exactly"
         )
     print(f"wrote {', '.join(summary['files'])} to {args.out}")
     return 0

@@ -125,12 +125,19 @@ def _run_view(args: argparse.Namespace) -> int:
 def _replay(robot: Robot, args: argparse.Namespace) -> GaitMotion:
     """The run of a `gaitbounce simulate` folder as a motion, at about 50 frames per second."""
     from gaitbounce.errors import ConfigError
-    from gaitbounce.physics.report import read_simulation
+    from gaitbounce.physics.report import read_simulation, robot_identity
     from gaitbounce.viewer.motion import recorded_motion
 
     if args.compare or args.show_culling is not None:
         raise ConfigError("a simulated run is replayed alone (no --compare, no --show-culling)")
     run = read_simulation(args.gait)
+    identity = run["summary"].get("robot", {})
+    if identity.get("urdf_sha256") != robot_identity(robot)["urdf_sha256"]:
+        used = identity.get("urdf") or "the shipped URDF"
+        raise ConfigError(
+            f"{args.gait} was simulated with another robot ({used}); pass that URDF with --urdf"
+        )
+    run["gait"].check_limits(robot)
     r = run["records"]
     interval = float(np.median(np.diff(r["time_s"])))
     every = max(round(REPLAY_FRAME_S / interval), 1)
@@ -147,8 +154,9 @@ def _replay(robot: Robot, args: argparse.Namespace) -> GaitMotion:
         r["left_depth_mm"][rows] / 1000.0,
     )
     advance = r["back_y_mm"][-1] - r["back_y_mm"][0]
+    name = "".join(c if c.isprintable() else "?" for c in motion.gait.name)
     print(
-        f"replaying the MuJoCo run of {motion.gait.name} on {motion.soil.name}: "
+        f"replaying the MuJoCo run of {name} on {motion.soil.name}: "
         f"{motion.cycle_s:.2f} s, {len(motion.time_s)} frames, peak pitch "
         f"{np.degrees(motion.bounce_rad.max()):.1f} deg, body advanced {advance:.1f} mm"
     )

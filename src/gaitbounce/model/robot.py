@@ -295,8 +295,9 @@ class Robot:
 
         With `shape` (the default, `EvaluatorSettings.contact = "tip_shape"`), the lowest point
         of the fingertip's collision cylinder (axis a, centre c, half length h, radius rho):
-        z = c_z - h |a_z| - rho sqrt(1 - a_z^2), on the rim of the lower cap; x is the centre's.
-        Without, the fingertip frame (the paper's point, "point").
+        z = c_z - h |a_z| - rho sqrt(1 - a_z^2), on the rim of the lower cap (x and y too:
+        `gaitbounce.model.kernel._lowest_point`). Without, the fingertip frame (the paper's
+        point, "point").
         """
         q = _as_joint_array(q)
         if not shape:

@@ -4,23 +4,26 @@
 steady cycles, i.e. all but the first when there are two or more): RMS of simulated minus model
 pitch, peaks, contact fractions, lift-off/touch-down timing, body advance against Eq. 6, tip
 force against Eq. 2, tip depth against Eq. 1. `write_simulation` writes `simulation.csv` (one
-row per record), `simulation.json` (settings, gait, comparison) and `simulation.png`, atomically;
-`read_simulation_records` reads the CSV back (for `gaitbounce view`), checking it as untrusted
-input.
+row per record), `simulation.png` and `simulation.json` (robot, gait, settings, comparison),
+each atomically and the JSON last, so that a folder with a JSON holds one complete run;
+`read_simulation` reads a run back (for `gaitbounce view`), checking it as untrusted input.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gaitbounce._version import __version__
 from gaitbounce.errors import SimulationError
 from gaitbounce.files import csv_text, json_text, non_finite_as_none, write_text
 from gaitbounce.limits import read_text
+from gaitbounce.model.evaluator import MODEL_VERSION
+from gaitbounce.model.robot import Robot, default_urdf_path
 from gaitbounce.physics.simulate import Simulation, settings_dict
 
 __all__ = [
@@ -29,12 +32,14 @@ __all__ = [
     "compare",
     "contact_events",
     "plot_simulation",
+    "prepare_folder",
     "read_simulation",
     "read_simulation_records",
     "write_simulation",
 ]
 
 FILES = ("simulation.csv", "simulation.json", "simulation.png")
+MAX_RECORD_ABS = 1e6  # the largest |value| read back in any column, in its unit
 FORCE_WINDOW_S = 0.02  # tip forces are averaged over one 50 Hz sensor sample for Eq. 2
 MAX_RECORD_BYTES = 256 * 1024 * 1024  # a simulation.csv of the longest run allowed (600 s)
 
@@ -96,10 +101,14 @@ def _event_lags(sim: Simulation, rows: np.ndarray) -> tuple[float, int, int]:
 
 
 def _smoothed(values: np.ndarray, record_rate_hz: float) -> np.ndarray:
-    """Moving average over `FORCE_WINDOW_S` (MuJoCo's rigid contacts chatter at ~200 Hz)."""
+    """Moving average over `FORCE_WINDOW_S` (MuJoCo's rigid contacts chatter at ~200 Hz).
+
+    Near the ends of the run the window holds fewer records and averages those only.
+    """
     width = max(round(FORCE_WINDOW_S * record_rate_hz), 1)
-    kernel = np.ones(width) / width
-    return np.convolve(values, kernel, mode="same")
+    kernel = np.ones(width)
+    counts = np.convolve(np.ones(len(values)), kernel, mode="same")
+    return np.convolve(values, kernel, mode="same") / counts
 
 
 def _advance(sim: Simulation, k: int) -> float:
@@ -190,14 +199,41 @@ def _rows(sim: Simulation) -> list[list[str]]:
     return out
 
 
-def write_simulation(sim: Simulation, out_dir: str | Path) -> dict[str, Any]:
-    """Write `FILES` into `out_dir` (created); returns the JSON summary written."""
+def prepare_folder(out_dir: str | Path) -> Path:
+    """Create `out_dir` (or accept an existing folder) before a run; a file there is refused."""
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise SimulationError(f"--out {out} exists and is not a folder")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise SimulationError(f"cannot create {out}: {err}") from err
+    return out
+
+
+def robot_identity(robot: Robot) -> dict[str, Any]:
+    """The robot a run used: its URDF's path (None: the shipped one) and SHA-256."""
+    text = robot.urdf_text if robot.urdf_text is not None else ""
+    data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
+    shipped = robot.urdf_path is None or robot.urdf_path == default_urdf_path()
+    return {
+        "urdf": None if shipped else str(robot.urdf_path),
+        "urdf_sha256": hashlib.sha256(data).hexdigest(),
+    }
+
+
+def write_simulation(sim: Simulation, out_dir: str | Path, robot: Robot) -> dict[str, Any]:
+    """Write `FILES` into `out_dir` (created); returns the JSON summary written.
+
+    The summary is written last and an older one is removed first, so a folder whose
+    `simulation.json` exists holds the CSV and figure of that same run.
+    """
+    out = prepare_folder(out_dir)
+    (out / "simulation.json").unlink(missing_ok=True)
     summary = {
+        "model_version": MODEL_VERSION,
+        "gaitbounce": __version__,
+        "robot": robot_identity(robot),
         "gait": {"name": sim.gait.name, "genome": [int(v) for v in sim.gait.genome]},
         "soil": {"name": sim.soil.name, "rigid": sim.soil.rigid},
         "ground": "MuJoCo rigid contact" if sim.soil.rigid else "Bekker soil (physics.ground)",
@@ -209,8 +245,8 @@ def write_simulation(sim: Simulation, out_dir: str | Path) -> dict[str, Any]:
         **compare(sim),
     }
     write_text(out / "simulation.csv", csv_text(CSV_COLUMNS, _rows(sim)))
-    write_text(out / "simulation.json", json_text(non_finite_as_none(summary)))
     plot_simulation(sim, out / "simulation.png")
+    write_text(out / "simulation.json", json_text(non_finite_as_none(summary)))
     return summary
 
 
@@ -253,32 +289,31 @@ def read_simulation_records(path: str | Path) -> dict[str, np.ndarray]:
     """The columns of a `simulation.csv`, checked (untrusted input) -> arrays by column name.
 
     Raises:
-        SimulationError: a missing file, other columns, a non-finite or non-numeric cell, fewer
-            than two rows, or times that do not increase.
+        SimulationError: a missing file, other columns, a non-numeric or non-finite cell, fewer
+            than two rows, times that do not increase, a base quaternion not of unit length,
+            or a value beyond `MAX_RECORD_ABS`.
 
     """
-    import csv
+    import io
 
     path = Path(path)
     text = read_text(path, "simulation file", SimulationError, max_bytes=MAX_RECORD_BYTES)
-    reader = csv.reader(text.splitlines())
-    header = next(reader, None)
-    if header is None or tuple(header) != CSV_COLUMNS:
+    header, _, body = text.partition("\n")
+    if tuple(header.strip().split(",")) != CSV_COLUMNS:
         raise SimulationError(f"{path}: not a gaitbounce simulation.csv (its header differs)")
-    values: list[Sequence[float]] = []
-    for number, row in enumerate(reader, start=2):
-        if len(row) != len(CSV_COLUMNS):
-            raise SimulationError(f"{path}, line {number}: {len(row)} cells, expected 33")
-        try:
-            floats = [float(cell) for cell in row]
-        except ValueError as err:
-            raise SimulationError(f"{path}, line {number}: {err}") from err
-        if not all(math.isfinite(v) for v in floats):
-            raise SimulationError(f"{path}, line {number}: a value is not finite")
-        values.append(floats)
-    if len(values) < 2:
+    try:
+        table = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, dtype=np.float64)
+    except ValueError as err:
+        raise SimulationError(f"{path}: malformed records ({err})") from err
+    if table.shape[0] < 2:
         raise SimulationError(f"{path}: fewer than two records")
-    table = np.array(values)
+    if table.shape[1] != len(CSV_COLUMNS):
+        raise SimulationError(f"{path}: {table.shape[1]} cells per row, expected 33")
+    if not np.all(np.isfinite(table)):
+        row = int(np.flatnonzero(~np.all(np.isfinite(table), axis=1))[0]) + 2
+        raise SimulationError(f"{path}, line {row}: a value is not finite")
+    if np.any(np.abs(table) > MAX_RECORD_ABS):
+        raise SimulationError(f"{path}: a value beyond {MAX_RECORD_ABS:g}")
     if np.any(np.diff(table[:, 0]) <= 0):
         raise SimulationError(f"{path}: the times do not increase")
     quat = table[:, 20:24]
@@ -313,6 +348,12 @@ def read_simulation(folder: str | Path) -> dict[str, Any]:
     except (ValueError, KeyError, TypeError, RecursionError) as err:
         raise SimulationError(f"{path}: not a gaitbounce simulation summary ({err!r})") from err
     records = read_simulation_records(folder / "simulation.csv")
+    if summary.get("records") != len(records["time_s"]) or bool(summary["soil"].get("rigid")) != (
+        soil.rigid
+    ):
+        raise SimulationError(
+            f"{folder}: simulation.json and simulation.csv are not of the same run"
+        )
     return {"gait": gait, "soil": soil, "summary": summary, "records": records}
 
 

@@ -35,6 +35,11 @@ from gaitbounce.settings import from_mapping as table_to_settings
 __all__ = ["ModelCurves", "Simulation", "SimulationSettings", "model_at", "simulate"]
 
 MAX_CYCLES = 50
+MAX_FRICTION = 2.0
+"""Largest Coulomb friction accepted: with more, MuJoCo's soft contacts let a loaded tip sink
+millimetres into the rigid floor (2.9 mm at 5, 18 mm at 10) and the results mean nothing."""
+FALLEN_M = 0.05
+"""The run stops with an error when the body's origin sinks this far below its resting height."""
 RIGID_TOUCH_M = 1e-4
 """On rigid ground a fingertip touches when its lowest point is within this of the surface, m.
 
@@ -112,6 +117,8 @@ class SimulationSettings:
             )
         if self.contact_timeconst_s < 2.0 * self.timestep_s:
             raise ConfigError("contact_timeconst_s must be at least two time steps")
+        if self.friction > MAX_FRICTION:
+            raise ConfigError(f"friction must be in [0, {MAX_FRICTION:g}], got {self.friction!r}")
         if not 0.0 < self.soil_rebound <= 1.0:
             raise ConfigError(f"soil_rebound must be in (0, 1], got {self.soil_rebound!r}")
         if self.contact not in CONTACTS:
@@ -309,11 +316,20 @@ def simulate(
                     int(m.geom_bodyid[geom]), d.qfrc_applied,
                 )  # fmt: skip
                 recorder.soil_force(tip)
-        if t >= -1e-12 and (step - settle_steps) % stride == 0:
+        record = t >= -1e-12 and (step - settle_steps) % stride == 0
+        if record:
             recorder.record(d, t, target, grounds is not None)
         mujoco.mj_step2(m, d)
+        if record and grounds is None:
+            # The rigid contacts' forces are solved in mj_step2 (for the contacts of mj_step1).
+            recorder.rigid_forces(d)
         if not np.all(np.isfinite(d.qpos)):
             raise SimulationError(f"the simulation diverged at t = {t:.4f} s")
+        if d.qpos[2] < -FALLEN_M:
+            raise SimulationError(
+                f"the robot fell {-1000 * d.qpos[2]:.0f} mm through the ground at t = {t:.3f} s "
+                "(contact settings too soft for its weight?)"
+            )
         if progress is not None and step % 4000 == 0:
             progress(step / (settle_steps + play_steps))
     records = recorder.arrays()
@@ -409,10 +425,14 @@ class _Recorder:
             forces = [float(tip.force_n[2]) for tip in self.soil_forces]
             touching = [z > 0.0 for z in depth]  # in the soil (the model's alpha)
         else:
-            forces = self._rigid_forces(d)
+            forces = [math.nan, math.nan]  # set by `rigid_forces` once mj_step2 has solved them
             touching = [z > -RIGID_TOUCH_M for z in depth]
         rows["tip_force_n"].append(forces)
         rows["tip_contact"].append(touching)
+
+    def rigid_forces(self, d: Any) -> None:
+        """Set the last record's tip forces from the contact forces mj_step2 has just solved."""
+        self.rows["tip_force_n"][-1] = self._rigid_forces(d)
 
     def _depth(self, d: Any, geom: int) -> float:
         """How far the lowest point of a cylinder geom reaches below the ground surface, m."""
