@@ -20,9 +20,12 @@ from gaitbounce.sensing.classify import (
     ROBUST_TRIALS,
     TerrainClassifier,
     classify_gait,
+    feature_map,
     fisher_ratio,
+    make_classifier,
     robust_discriminability,
     robust_fitness,
+    vote,
 )
 from gaitbounce.sensing.noise import (
     NOISE_FREE,
@@ -59,8 +62,9 @@ def _rng(seed: int = 0) -> np.random.Generator:
 def test_noise_free_trials_reproduce_the_evaluator_bounce_and_spectra(evaluator, genomes):
     clean = evaluator.evaluate(genomes, keep_intermediates=True)
     trials = simulate_trials(evaluator, genomes, NOISE_FREE, 3, _rng())
-    assert trials.spectra.shape == (3, 6, 2, 128)
-    for r in range(3):
+    assert trials.trials == 3 and trials.cycles == 3  # 3 trials of 3 cycles each
+    assert trials.spectra.shape == (9, 6, 2, 128)
+    for r in range(9):
         np.testing.assert_array_equal(trials.bounce[r], clean.bounce)
         # The FFT of a larger batch may differ in the last bit (SIMD paths depend on layout).
         np.testing.assert_allclose(trials.spectra[r], clean.spectra, rtol=1e-12, atol=1e-16)
@@ -83,23 +87,40 @@ def test_sensor_noise_has_the_configured_sigma_and_zero_mean(evaluator, genomes)
     trials = simulate_trials(evaluator, genomes, noise, 20, _rng(1))
     added = trials.bounce - clean.bounce[None]
     mask = clean.trajectory.mask
-    valid = added[:, :, mask]  # (R, T, valid samples of both gaits)
+    valid = added[:, :, mask]  # (R C, T, valid samples of both gaits)
     n = valid.size
-    assert n == 20 * 6 * int(clean.trajectory.lengths.sum())
+    assert n == 20 * 3 * 6 * int(clean.trajectory.lengths.sum())  # 20 trials of 3 cycles
     assert clean.trajectory.lengths[0] != clean.trajectory.lengths[1]
     assert np.std(valid) == pytest.approx(math.radians(sigma_deg), rel=0.03)
     assert abs(np.mean(valid)) < 4 * math.radians(sigma_deg) / math.sqrt(n)
     assert np.all(added[:, :, ~mask] == 0.0)  # padding is never noised
 
 
-def test_soil_factors_are_uniform_within_the_variability(evaluator):
+def test_soil_factors_are_uniform_within_the_variability_in_the_independent_model(evaluator):
     v = 0.2
-    draws = draw_noise(_rng(2), 400, 6, 10, NoiseSettings(0.0, v, 0.0))
+    draws = draw_noise(_rng(2), 400, 6, 10, NoiseSettings(0.0, v, 0.0, soil_model="independent"))
     f = draws.soil_factors
     assert f.shape == (400, 6, 3)
     assert f.min() >= 1 - v and f.max() <= 1 + v
     assert np.mean(f) == pytest.approx(1.0, abs=0.005)
     assert np.std(f) == pytest.approx(v / math.sqrt(3), rel=0.03)  # U(-v, v) has sd v / sqrt(3)
+
+
+def test_the_stiffness_model_scales_both_moduli_by_one_log_normal_factor_and_keeps_n():
+    v = 0.1
+    draws = draw_noise(_rng(6), 2000, 6, 10, NoiseSettings(0.0, v, 0.0))
+    f = draws.soil_factors
+    assert f.shape == (2000, 6, 3)
+    np.testing.assert_array_equal(f[..., 0], 1.0)  # n is the soil kind's
+    np.testing.assert_array_equal(f[..., 1], f[..., 2])  # one stiffness factor
+    assert np.std(np.log(f[..., 1])) == pytest.approx(v, rel=0.03)
+    assert np.mean(np.log(f[..., 1])) == pytest.approx(0.0, abs=4 * v / math.sqrt(f[..., 1].size))
+    # so the sinkage of every patch scales by f^(-2 / (2n + 1)) at every load (Eq. 1)
+    sand = resolve_soils("dry_sand_lll")
+    patch = perturb_soils(sand, f[:1, :1])[0][0]
+    loads = np.array([0.5, 2.0, 3.5])
+    ratio = bekker_sinkage(loads, 0.02, 0.025, patch) / bekker_sinkage(loads, 0.02, 0.025, sand[0])
+    np.testing.assert_allclose(ratio, f[0, 0, 1] ** (-2 / (2 * sand[0].n + 1)), rtol=1e-12)
 
 
 def test_perturbed_soils_scale_n_k_c_and_k_phi_and_keep_rigid_soils(evaluator):
@@ -131,7 +152,7 @@ def _assert_read_at_jittered_times(clean, trials, n_trials):
     offsets = trials.draws.time_offsets_s
     for p, length in enumerate(traj.lengths):
         times = traj.time_s[p, :length]
-        for r in range(n_trials):
+        for r in range(n_trials * trials.cycles):
             for t in range(clean.bounce.shape[0]):
                 when = times + offsets[r, t, :length]
                 signal = clean.bounce[t, p, :length]
@@ -170,6 +191,56 @@ def test_a_motionless_closed_gait_has_its_samples_one_sensor_period_apart(robot,
     assert traj.closed and traj.lengths[0] == 2
     np.testing.assert_array_equal(traj.time_s[0], [0.0, 1 / 50.0])
     assert traj.sample_interval_s[0] == 1 / 50.0 and traj.duration_s[0] == 0.0
+
+
+def test_the_cycles_of_a_trial_share_its_soil_patch_and_have_their_own_sensor_noise(
+    evaluator, genomes
+):
+    soil_only = NoiseSettings(0.0, 0.1, 0.0, cycles=4)
+    trials = simulate_trials(evaluator, genomes, soil_only, 3, _rng(12))
+    b = trials.bounce.reshape(3, 4, *trials.bounce.shape[1:])  # (trial, cycle, T, P, S)
+    np.testing.assert_array_equal(b[:, 1:], np.broadcast_to(b[:, :1], b[:, 1:].shape))
+    assert not np.allclose(b[0, 0], b[1, 0])  # another trial, another patch
+    sensor = simulate_trials(
+        evaluator, genomes, NoiseSettings(1.0, 0.1, 0.0, cycles=4), 3, _rng(12)
+    )
+    s = sensor.bounce.reshape(3, 4, *sensor.bounce.shape[1:])
+    assert not np.allclose(s[0, 0], s[0, 1])  # each cycle its own sensor noise
+    x, y, trial = trials.features(0)
+    assert x.shape == (3 * 4 * 6, 128) and np.bincount(trial).tolist() == [4] * 18
+    assert np.all(y == trial % 6)  # trial id r T + t
+
+
+def test_votes_take_the_majority_and_break_ties_by_summed_scores():
+    scores = np.array(
+        [
+            [3.0, 0.0, 0.0],  # trial 0: votes 0, 0, 1 -> 0
+            [2.0, 1.0, 0.0],
+            [0.0, 5.0, 0.0],
+            [1.0, 0.0, 0.0],  # trial 1: votes 0, 2 -> tie; sums (1.0, 0.1, 1.2) -> 2
+            [0.0, 0.1, 1.2],
+        ]
+    )
+    ids, labels = vote(scores, np.array([0, 0, 0, 1, 1]))
+    np.testing.assert_array_equal(ids, [0, 1])
+    np.testing.assert_array_equal(labels, [0, 2])
+
+
+@pytest.mark.parametrize("name", ["svm", "knn", "paper"])
+@pytest.mark.parametrize("features", ["spectrum", "log", "psd"])
+def test_every_classifier_and_feature_separates_well_spread_clusters(name, features):
+    rng = _rng(10)
+    centres = np.abs(rng.standard_normal((3, 16))) * 0.05 + 0.01
+    y = np.repeat(np.arange(3), 60)
+    x_train = centres[y] * (1 + 0.02 * rng.standard_normal((180, 16)))
+    x_test = centres[y] * (1 + 0.02 * rng.standard_normal((180, 16)))
+    model = make_classifier(name).fit(feature_map(x_train, features), y)
+    assert np.mean(model.predict(feature_map(x_test, features)) == y) == 1.0
+    assert model.scores(feature_map(x_test, features)).shape == (180, 3)
+    with pytest.raises(ConfigError, match="classifier"):
+        make_classifier("forest")
+    with pytest.raises(ConfigError, match="features"):
+        feature_map(x_test, "mfcc")
 
 
 def test_same_seed_gives_identical_trials_and_another_seed_does_not(evaluator, genomes):
@@ -319,21 +390,33 @@ def test_classify_cli_rejects_bad_noise_with_one_line_error(capsys):
     assert capsys.readouterr().err.strip().startswith("error: sensor_noise_deg")
 
 
-def test_classify_study_writes_plot_csv_and_markdown(tmp_path, robot):
+def test_classify_study_writes_the_protocol_json_csv_markdown_and_plot(tmp_path, robot):
     evolved = tmp_path / "evolved.json"
     Gait(Gait.preset("probe", robot).genome, name="gait").to_json(evolved)
     args = ["classify-study", "--out", str(tmp_path), "--soils", THREE_SOILS, "--trials", "5"]
-    assert main([*args, "--noise-levels", "0,0.5,1,2,4", "--gaits", str(evolved)]) == 0
-    rows = list(csv.DictReader((tmp_path / "classify_study.csv").open()))
-    assert [row["gait"] for row in rows] == ["swimming", "probe", "evolved"]
+    argv = [*args, "--noise-levels", "0,0.5,1,2,4", "--gaits", str(evolved), "--seeds", "0", "1"]
+    assert main(argv) == 0
+    summary = json.loads((tmp_path / "study.json").read_text())
+    assert summary["seeds"] == [0, 1] and summary["seed_space"] == "test"
+    assert list(summary["noise_models"]) == ["stiffness", "independent", "sensor_only"]
+    assert set(summary["ceiling_accuracy"]) == set(summary["noise_models"])
+    assert summary["reference"] == "swimming"
+    swimming, probe, copy = summary["gaits"]
+    for name in summary["noise_models"]:
+        for entry in copy["results"][name]:
+            assert {"accuracy_mean", "accuracy_ci95", "p_value_vs_swimming"} <= set(entry)
+            assert len(entry["accuracy_per_seed"]) == 2 and entry["test_trials"] == 2 * 5 * 3
+            lo, hi = entry["accuracy_ci95"]
+            assert lo <= entry["accuracy_mean"] <= hi
+        assert swimming["results"][name][0]["p_value_vs_swimming"] is None  # the reference
+        # The copied probe scores exactly as the probe preset: same genome, seeds and noise.
+        assert copy["results"][name] == probe["results"][name]
     # Without any noise the three soils are told apart perfectly (nearest centroid).
-    assert [row["sensor_only_accuracy_0deg"] for row in rows] == ["1.000"] * 3
-    summary = json.loads((tmp_path / "classify_study.json").read_text())
-    assert summary["reference"] == "swimming" and len(summary["gaits"][2]["accuracy"]) == 5
-    # The copied probe scores exactly as the probe preset: same genome, same seed and noise.
-    assert summary["gaits"][2]["accuracy"] == summary["gaits"][1]["accuracy"]
-    assert "| swimming |" in (tmp_path / "classify_study.md").read_text()
-    assert (tmp_path / "classify_study.png").stat().st_size > 1000
+    assert [g["results"]["sensor_only"][0]["accuracy_mean"] for g in summary["gaits"]] == [1.0] * 3
+    rows = list(csv.DictReader((tmp_path / "study.csv").open()))
+    assert len(rows) == 3 * 3 * 5  # gaits x models x levels
+    assert "| swimming |" in (tmp_path / "study.md").read_text()
+    assert (tmp_path / "study.png").stat().st_size > 1000
 
 
 def test_simulate_trials_rejects_an_evaluation_of_another_population(evaluator, genomes):

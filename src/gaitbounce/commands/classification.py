@@ -26,10 +26,13 @@ from gaitbounce.commands import (
 )
 from gaitbounce.errors import ConfigError
 from gaitbounce.files import write_or_raise
+from gaitbounce.sensing.classify import CLASSIFIERS, FEATURES
 from gaitbounce.sensing.noise import (
+    DEFAULT_CYCLES,
     DEFAULT_SENSOR_NOISE_DEG,
     DEFAULT_SOIL_VARIABILITY,
     DEFAULT_TIMING_JITTER_S,
+    SOIL_MODELS,
 )
 
 if TYPE_CHECKING:
@@ -53,8 +56,33 @@ def _add_noise_options(parser: argparse.ArgumentParser, sensor: bool = True) -> 
         "--soil-var",
         type=finite_number,
         default=DEFAULT_SOIL_VARIABILITY,
-        help="per-trial soil variability: n, k_c, k_phi scaled by U(1-v, 1+v) "
-        f"(default {DEFAULT_SOIL_VARIABILITY})",
+        help="per-trial soil variability v: the log-normal sigma of the soil's stiffness, or "
+        f"(--soil-model independent) U(1-v, 1+v) on n, k_c, k_phi (default "
+        f"{DEFAULT_SOIL_VARIABILITY})",
+    )
+    parser.add_argument(
+        "--soil-model",
+        choices=SOIL_MODELS,
+        default=SOIL_MODELS[0],
+        help="how a trial's soil patch varies (default stiffness; docs/classification.md)",
+    )
+    parser.add_argument(
+        "--cycles",
+        type=int_at_least(1),
+        default=DEFAULT_CYCLES,
+        help=f"cycles per trial, which vote (default {DEFAULT_CYCLES})",
+    )
+    parser.add_argument(
+        "--classifier",
+        choices=CLASSIFIERS,
+        default="paper",
+        help="the paper's LDA + nearest centroid (default), an RBF SVM or k-NN",
+    )
+    parser.add_argument(
+        "--features",
+        choices=FEATURES,
+        default="spectrum",
+        help="spectrum amplitudes (default), their log10, or power",
     )
     parser.add_argument(
         "--jitter-ms",
@@ -83,6 +111,8 @@ def _noise(args: argparse.Namespace, sensor_deg: float):
         sensor_noise_deg=sensor_deg,
         soil_variability=args.soil_var,
         timing_jitter_s=args.jitter_ms / 1000.0,
+        soil_model=args.soil_model,
+        cycles=args.cycles,
     )
 
 
@@ -107,6 +137,7 @@ def _run_classify(args: argparse.Namespace) -> int:
     from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
     from gaitbounce.model.gait import resolve_gait
     from gaitbounce.plots import plot_confusion
+    from gaitbounce.sensing.ceiling import wilson_interval
     from gaitbounce.sensing.classify import classify_gait
 
     _check_trials(args.trials)
@@ -117,14 +148,22 @@ def _run_classify(args: argparse.Namespace) -> int:
     soils = load_soils_arg(args, robot)
     cycle, source = gait_cycle(args, [gait])
     evaluator = Evaluator(robot, soils, EvaluatorSettings(cycle=cycle))
-    result = classify_gait(evaluator, gait.genome, noise, args.trials, args.seed)
+    result = classify_gait(
+        evaluator, gait.genome, noise, args.trials, args.seed,
+        classifier=args.classifier, features=args.features,
+    )  # fmt: skip
+    total = args.trials * len(soils)
+    low, high = wilson_interval(round(result.accuracy * total), total)
     print(f"gait: {gait.name}  ({cycle_text(cycle, source)})")
     print(
-        f"noise: sensor {noise.sensor_noise_deg:g} deg, soil +-{noise.soil_variability:.0%}, "
-        f"jitter {noise.timing_jitter_s * 1000:g} ms; {args.trials} training + {args.trials} "
-        f"test trials per soil (seed {args.seed})"
+        f"noise: {noise.described()}; {args.trials} training + {args.trials} test trials per "
+        f"soil (seed {args.seed} of the test seeds, never a GA's)"
     )
-    print(f"accuracy {result.accuracy:.3f}  (chance {1 / len(soils):.3f}, {result.method})")
+    print(
+        f"accuracy {result.accuracy:.3f}  [{low:.3f}, {high:.3f}] 95 % Wilson over {total} "
+        f"trials; single cycles {result.cycle_accuracy:.3f}  (chance {1 / len(soils):.3f}, "
+        f"{result.method}, {result.features})"
+    )
     width = max(len(name) for name in result.soil_names)
     print("per-soil recall:")
     for name, recall in zip(result.soil_names, result.per_soil_recall, strict=True):
@@ -135,11 +174,15 @@ def _run_classify(args: argparse.Namespace) -> int:
             "gait": gait.name,
             "cycle": cycle,
             **result.to_dict(),
+            "accuracy_ci95": [low, high],
             "noise_deg": noise.sensor_noise_deg,
             "soil_variability": noise.soil_variability,
+            "soil_model": noise.soil_model,
             "timing_jitter_s": noise.timing_jitter_s,
+            "cycles": noise.cycles,
             "train_trials": args.trials,
             "seed": args.seed,
+            "seed_space": "test",
         }
         written = [
             plot_confusion(
@@ -180,6 +223,19 @@ def _add_study(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_SENSOR_NOISE_DEG,
         help="noise level (one of --noise-levels) at which errors are compared "
         f"(default {DEFAULT_SENSOR_NOISE_DEG})",
+    )
+    parser.add_argument(
+        "--seeds",
+        type=int_at_least(0),
+        nargs="+",
+        default=None,
+        metavar="S",
+        help="test seeds (default 0 1 2 3 4; --seed S is one seed)",
+    )
+    parser.add_argument(
+        "--models",
+        default="stiffness,independent,sensor_only",
+        help="comma-separated noise models to run (default all three)",
     )
     _add_noise_options(parser, sensor=False)
 
@@ -230,15 +286,25 @@ def _run_study(args: argparse.Namespace) -> int:
     cycle, source = gait_cycle(args, [gait for _, gait in gaits])
     print(f"cycle: {cycle_text(cycle, source)}")
     evaluator = Evaluator(robot, load_soils_arg(args, robot), EvaluatorSettings(cycle=cycle))
+    from gaitbounce.sensing.study import DEFAULT_SEEDS
+
+    if args.seeds is not None and args.seed != 0:
+        raise ConfigError("give --seed S or --seeds S [S ...], not both")
+    seeds = tuple(args.seeds) if args.seeds is not None else (
+        DEFAULT_SEEDS if args.seed == 0 else (args.seed,)
+    )  # fmt: skip
+    models = [m.strip() for m in args.models.split(",") if m.strip()]
     summary = run_study(
         evaluator,
         gaits,
         levels,
         args.default_noise_deg,
-        args.soil_var,
-        args.jitter_ms / 1000.0,
+        _noise(args, args.default_noise_deg),
         args.trials,
-        args.seed,
+        seeds,
+        classifier=args.classifier,
+        features=args.features,
+        models=models,
         log=print,
     )
     for path in write_study(summary, args.out):

@@ -3,7 +3,9 @@
 Each `EvolveObjective` names the fitness columns (all MINIMISED; one column = the scalar GA, two
 or more = NSGA-II) and the score function. Built in: the paper's scalarisations (Eq. 5-8,
 `gaitbounce.model.objectives.OBJECTIVE_SETS`), "robust" (the Fisher ratio of noisy trials,
-`gaitbounce.sensing.classify.robust_fitness`) and "pareto". `register_objective` adds one.
+`gaitbounce.sensing.classify.robust_fitness`), "classification" (the expected error of telling
+the soils apart on noisy trials, `gaitbounce.sensing.separability`), "classification-pareto"
+and "pareto". `register_objective` adds one.
 """
 
 from __future__ import annotations
@@ -140,6 +142,69 @@ register_objective(
         ),
         columns=("-fisher/100",),
         score=_robust_score,
+        keep_intermediates=True,
+    )
+)
+
+
+def _classification_score(
+    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator
+) -> np.ndarray:
+    from gaitbounce.sensing.separability import classification_fitness
+
+    return classification_fitness(evaluator, evaluation)
+
+
+def _classification_independent_score(
+    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator
+) -> np.ndarray:
+    from gaitbounce.sensing.noise import NoiseSettings
+    from gaitbounce.sensing.separability import classification_fitness
+
+    return classification_fitness(
+        evaluator, evaluation, NoiseSettings(soil_model="independent")
+    )  # fmt: skip
+
+
+def _classification_pareto_score(
+    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator
+) -> np.ndarray:
+    o = evaluation.objectives
+    s = obj.OBJECTIVE_SCALES
+    error = _classification_score(evaluation, weights, evaluator)
+    return np.stack(
+        [error, -np.asarray(o["distance"]) / s["distance"], np.asarray(o["energy"]) / s["energy"]],
+        axis=1,
+    )
+
+
+register_objective(
+    EvolveObjective(
+        name="classification",
+        help=(
+            "minimise the expected error of telling each soil from the others on noisy trials "
+            "(noise-model defaults, 8 trials of 3 cycles per soil, common random numbers)"
+        ),
+        columns=("error_bound",),
+        score=_classification_score,
+        keep_intermediates=True,
+    )
+)
+register_objective(
+    EvolveObjective(
+        name="classification-independent",
+        help="as classification, with the independent-n-and-k soil model of the noise",
+        columns=("error_bound",),
+        score=_classification_independent_score,
+        keep_intermediates=True,
+    )
+)
+register_objective(
+    EvolveObjective(
+        name="classification-pareto",
+        help="NSGA-II front of the classification error bound vs distance vs energy",
+        columns=("error_bound", "-distance/scale", "energy/scale"),
+        score=_classification_pareto_score,
         keep_intermediates=True,
     )
 )

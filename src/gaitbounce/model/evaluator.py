@@ -50,15 +50,17 @@ __all__ = [
     "kernel_constants",
 ]
 
-MODEL_VERSION = 3
+MODEL_VERSION = 4
 """Version of what a genome evaluates to (culling, trajectory, Eq. 1-8), recorded by every run.
 
 Runs write it into config.json, best_gait.json, pareto.json and reproduce's summary.json, and
 `--resume` refuses a run of another version (`gaitbounce.evolution.config.load_run_config`).
 Bump it with every change that alters a genome's culled form or its numbers at the same
-settings. 3: closed cycles (04dccc5) with contact at the fingertip's shape (a1d1b27), the first
-version recorded; runs written before carry none (open cycles, then closed cycles with the
-paper's point contact)."""
+settings (the noise model behind the noisy-trial objectives included). 3: closed cycles
+(04dccc5) with contact at the fingertip's shape (a1d1b27), the first version recorded; runs
+written before carry none (open cycles, then closed cycles with the paper's point contact).
+4: the noise model's stiffness soil variability and 3-cycle trials (objectives "robust" and
+"classification")."""
 
 CONTACTS = ("tip_shape", "point")
 """Where the fingertip meets the ground (`EvaluatorSettings.contact`)."""

@@ -11,8 +11,14 @@ within-terrain covariance (``shrinkage="auto"``): 128 bins against a few hundred
 trials make the plain estimate noisy (docs/classification.md measures shrinkage against the
 unshrunk SVD solver on the swimming gait).
 
-Training and test trials come from independent streams of one seed, so the classifier is always
-scored on fresh trials (`classify_gait`).
+Other classifiers and features share the interface (`CLASSIFIERS`, `FEATURES`): scikit-learn's
+RBF support-vector machine and k nearest neighbours on standardised features, and the spectrum
+as amplitudes, log-amplitudes or power. A trial's cycles are classified one by one and vote
+(ties go to the best summed score).
+
+Training and test trials come from independent streams of one seed of the "test" seed space
+(`gaitbounce.sensing.noise.trial_seed`), never from the GA's, so the classifier is always
+scored on fresh trials the search never saw (`classify_gait`).
 
 `robust_discriminability` is a discriminability objective that accounts for the noise model:
 the Fisher ratio of between-soil to within-soil scatter of the spectra (`fisher_ratio`),
@@ -27,9 +33,11 @@ import numpy as np
 
 from gaitbounce.errors import ConfigError
 from gaitbounce.model.evaluator import Evaluation, Evaluator
-from gaitbounce.sensing.noise import NoiseSettings, NoisyTrials, simulate_trials
+from gaitbounce.sensing.noise import NoiseSettings, NoisyTrials, simulate_trials, trial_seed
 
 __all__ = [
+    "CLASSIFIERS",
+    "FEATURES",
     "ROBUST_SCALE",
     "ROBUST_SEED",
     "ROBUST_TRIALS",
@@ -38,10 +46,22 @@ __all__ = [
     "classify_gait",
     "classify_trials",
     "confusion_matrix",
+    "feature_map",
     "fisher_ratio",
+    "make_classifier",
     "robust_discriminability",
     "robust_fitness",
+    "vote",
 ]
+
+CLASSIFIERS = ("paper", "svm", "knn")
+"""Classifiers by name: the paper's LDA + nearest centroid (default), an RBF SVM, k-NN."""
+
+FEATURES = ("spectrum", "log", "psd")
+"""Features of a cycle: the 128-bin spectrum F (rad), log10(F + LOG_FLOOR_RAD), F^2."""
+
+LOG_FLOOR_RAD = 1e-5
+"""Added to the amplitudes before the logarithm (well below any sensor's noise floor)."""
 
 _DEGENERATE_RTOL = 1e-12
 
@@ -121,12 +141,101 @@ class TerrainClassifier:
         x = np.asarray(x, dtype=float)
         return x if self._lda is None else self._lda.transform(x)
 
-    def predict(self, x: np.ndarray) -> np.ndarray:
-        """Nearest-centroid terrain of each (N, K) spectrum, (N,) int."""
+    def scores(self, x: np.ndarray) -> np.ndarray:
+        """(N, T) score of each terrain for each trial, higher is closer: -squared distance."""
         z = self.transform(x)
         assert self.centroids is not None  # fit sets it with method, which transform checked
-        d2 = np.sum((z[:, None, :] - self.centroids[None, :, :]) ** 2, axis=-1)
-        return np.argmin(d2, axis=1)
+        return -np.sum((z[:, None, :] - self.centroids[None, :, :]) ** 2, axis=-1)
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        """Nearest-centroid terrain of each (N, K) spectrum, (N,) int."""
+        return np.argmax(self.scores(x), axis=1)
+
+
+class _SklearnClassifier:
+    """A scikit-learn classifier on standardised features, with the paper classifier's API."""
+
+    def __init__(self, name: str) -> None:
+        from sklearn.neighbors import KNeighborsClassifier
+        from sklearn.pipeline import make_pipeline
+        from sklearn.preprocessing import StandardScaler
+        from sklearn.svm import SVC
+
+        model = (
+            SVC(kernel="rbf", C=10.0, gamma="scale", decision_function_shape="ovr")
+            if name == "svm"
+            else KNeighborsClassifier(n_neighbors=KNN_NEIGHBOURS)
+        )
+        self.method = name
+        self._pipeline = make_pipeline(StandardScaler(), model)
+
+    def fit(self, x: np.ndarray, y: np.ndarray) -> _SklearnClassifier:
+        x, y = _check_xy(x, y)
+        self._pipeline.fit(x, y)
+        return self
+
+    def scores(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if self.method == "svm":
+            return np.asarray(self._pipeline.decision_function(x), dtype=float)
+        return np.asarray(self._pipeline.predict_proba(x), dtype=float)
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        return np.argmax(self.scores(x), axis=1)
+
+
+KNN_NEIGHBOURS = 5
+
+
+def make_classifier(name: str = "paper") -> TerrainClassifier | _SklearnClassifier:
+    """A fresh classifier by name (`CLASSIFIERS`), with fit(x, y), scores(x), predict(x).
+
+    Raises:
+        ConfigError: an unknown name.
+
+    """
+    if name not in CLASSIFIERS:
+        raise ConfigError(f"classifier must be one of {list(CLASSIFIERS)}, got {name!r}")
+    return TerrainClassifier() if name == "paper" else _SklearnClassifier(name)
+
+
+def feature_map(spectra: np.ndarray, kind: str = "spectrum") -> np.ndarray:
+    """Features of (..., 128) spectra, rad: "spectrum" (as is), "log" or "psd" (`FEATURES`).
+
+    Raises:
+        ConfigError: an unknown kind.
+
+    """
+    x = np.asarray(spectra, dtype=float)
+    if kind == "spectrum":
+        return x
+    if kind == "log":
+        return np.log10(x + LOG_FLOOR_RAD)
+    if kind == "psd":
+        return x * x
+    raise ConfigError(f"features must be one of {list(FEATURES)}, got {kind!r}")
+
+
+def vote(scores: np.ndarray, groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Majority vote of the cycles of each trial: (trial ids in order, their labels).
+
+    Each cycle votes for its best-scoring class; a tie between classes goes to the one whose
+    scores, summed over the trial's cycles, are highest.
+
+    Args:
+        scores: (N, T) per-cycle class scores (higher is better).
+        groups: (N,) int trial id of each cycle.
+
+    """
+    scores = np.asarray(scores, dtype=float)
+    ids, inverse = np.unique(groups, return_inverse=True)
+    n_classes = scores.shape[1]
+    votes = np.zeros((len(ids), n_classes))
+    np.add.at(votes, (inverse, np.argmax(scores, axis=1)), 1.0)
+    summed = np.zeros((len(ids), n_classes))
+    np.add.at(summed, inverse, scores)
+    best = votes == votes.max(axis=1, keepdims=True)
+    return ids, np.argmax(np.where(best, summed, -np.inf), axis=1)
 
 
 @dataclass(frozen=True)
@@ -139,7 +248,13 @@ class ClassificationResult:
         confusion: (T, T) int counts; row = true terrain, column = predicted terrain.
         soil_names: the T terrain names.
         trials: test trials per terrain (each row of `confusion` sums to it).
-        method: "lda" or "centroid" (see `TerrainClassifier`).
+        method: "lda" or "centroid" (the paper's classifier, `TerrainClassifier`), "svm" or
+            "knn".
+        cycle_accuracy: fraction of the test trials' single cycles classified right (before
+            the vote).
+        correct: (T R,) bool, each test trial right or not, in trial-id order (r T + t): the
+            same trials for every gait scored with the same seed (a paired comparison).
+        features: the features used (`FEATURES`).
 
     """
 
@@ -149,6 +264,9 @@ class ClassificationResult:
     soil_names: tuple[str, ...]
     trials: int
     method: str
+    cycle_accuracy: float = float("nan")
+    correct: np.ndarray | None = None
+    features: str = "spectrum"
 
     @property
     def error(self) -> float:
@@ -168,6 +286,8 @@ class ClassificationResult:
             "trials": int(self.trials),
             "chance": 1.0 / len(self.soil_names),
             "method": self.method,
+            "features": self.features,
+            "cycle_accuracy": float(self.cycle_accuracy),
         }
 
 
@@ -178,30 +298,44 @@ def confusion_matrix(y_true: np.ndarray, y_pred: np.ndarray, n_classes: int) -> 
     return sk_confusion(y_true, y_pred, labels=np.arange(n_classes)).astype(np.int64)
 
 
-def classify_trials(train: NoisyTrials, test: NoisyTrials, gait: int = 0) -> ClassificationResult:
+def classify_trials(
+    train: NoisyTrials,
+    test: NoisyTrials,
+    gait: int = 0,
+    classifier: str = "paper",
+    features: str = "spectrum",
+) -> ClassificationResult:
     """Fit on `train` trials of one gait and score on `test` trials of the same gait and soils.
 
+    The classifier learns single cycles; each test trial's cycles then vote (`vote`).
+
     Raises:
-        ConfigError: the two sets have different soils.
+        ConfigError: the two sets have different soils, or an unknown classifier or features.
 
     """
     if train.soil_names != test.soil_names:
         raise ConfigError("training and test trials must use the same soils in the same order")
-    x_train, y_train = train.features(gait)
-    x_test, y_test = test.features(gait)
-    classifier = TerrainClassifier().fit(x_train, y_train)
-    assert classifier.method is not None  # set by fit
-    predicted = classifier.predict(x_test)
+    x_train, y_train, _ = train.features(gait)
+    x_test, y_test, groups = test.features(gait)
+    model = make_classifier(classifier).fit(feature_map(x_train, features), y_train)
+    assert model.method is not None  # set by fit
+    scores = model.scores(feature_map(x_test, features))
+    cycle_accuracy = float(np.mean(np.argmax(scores, axis=1) == y_test))
+    ids, predicted = vote(scores, groups)
+    truth = ids % len(test.soil_names)  # trial id r T + t
     n_soils = len(test.soil_names)
-    confusion = confusion_matrix(y_test, predicted, n_soils)
+    confusion = confusion_matrix(truth, predicted, n_soils)
     recall = np.diag(confusion) / confusion.sum(axis=1)
     return ClassificationResult(
-        accuracy=float(np.mean(predicted == y_test)),
+        accuracy=float(np.mean(predicted == truth)),
         per_soil_recall=recall,
         confusion=confusion,
         soil_names=test.soil_names,
         trials=test.trials,
-        method=classifier.method,
+        method=model.method,
+        cycle_accuracy=cycle_accuracy,
+        correct=predicted == truth,
+        features=features,
     )
 
 
@@ -212,32 +346,39 @@ def classify_gait(
     trials: int,
     seed: int,
     train_trials: int | None = None,
+    classifier: str = "paper",
+    features: str = "spectrum",
 ) -> ClassificationResult:
     """Train on simulated trials of one gait, test on fresh ones, report the scores.
 
-    The seed's `SeedSequence` spawns two independent streams, one for the training trials and
-    one for the test trials, so no test trial repeats a training trial's noise.
+    Seed `seed` of the "test" seed space (`trial_seed`) spawns two independent streams, one
+    for the training trials and one for the test trials, so no test trial repeats a training
+    trial's noise, and none repeats a trial of a GA run (those come from the "ga" space).
 
     Args:
         evaluator: robot, soils and settings.
         genome: one (27,) genome, degrees.
-        noise: the noise settings.
+        noise: the noise settings (cycles per trial among them).
         trials: test trials per soil, >= 1.
-        seed: the run's seed (int >= 0).
+        seed: the seed (int >= 0) in the "test" space.
         train_trials: training trials per soil, >= 2 (default: `trials`).
+        classifier: `CLASSIFIERS` name (default the paper's).
+        features: `FEATURES` name (default the spectrum).
 
     Returns:
         The `ClassificationResult` on the test trials.
 
     Raises:
-        ConfigError: bad counts or seed.
+        ConfigError: bad counts, seed, classifier or features.
         GaitError: a malformed genome.
 
     """
     train_trials = trials if train_trials is None else train_trials
     _check_count(trials, "trials", 1)
     _check_count(train_trials, "train_trials", 2)
-    train_ss, test_ss = _seed_sequence(seed).spawn(2)
+    make_classifier(classifier)  # refuse a bad name before simulating
+    feature_map(np.zeros(1), features)
+    train_ss, test_ss = trial_seed("test", seed).spawn(2)
     evaluation = evaluator.evaluate(genome, keep_intermediates=True)
     if len(evaluation.genomes) != 1:
         raise ConfigError(f"classify_gait takes one genome, got {len(evaluation.genomes)}")
@@ -247,7 +388,7 @@ def classify_gait(
     test = simulate_trials(
         evaluator, genome, noise, trials, np.random.default_rng(test_ss), evaluation
     )
-    return classify_trials(train, test)
+    return classify_trials(train, test, classifier=classifier, features=features)
 
 
 def fisher_ratio(spectra: np.ndarray) -> np.ndarray:
@@ -329,7 +470,7 @@ def robust_discriminability(
             "within-soil scatter is zero"
         )
     _check_count(trials, "trials", 2)
-    rng = np.random.default_rng(_seed_sequence(seed))
+    rng = np.random.default_rng(trial_seed("ga", seed))
     result = simulate_trials(evaluator, genomes, noise, trials, rng, evaluation)
     return fisher_ratio(result.spectra)
 
@@ -362,14 +503,6 @@ def robust_fitness(
         raise ConfigError(f"evaluation must be an Evaluation, got {type(evaluation).__name__}")
     ratio = robust_discriminability(evaluator, evaluation.genomes, noise, trials, seed, evaluation)
     return -ratio / ROBUST_SCALE
-
-
-def _seed_sequence(seed: object) -> np.random.SeedSequence:
-    if isinstance(seed, np.random.SeedSequence):
-        return seed
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
-    return np.random.SeedSequence(int(seed))
 
 
 def _check_count(value: object, name: str, low: int) -> None:

@@ -1,16 +1,27 @@
 """Measurement noise model: noisy gait-bounce trials of gaits on soils, batched.
 
-A *trial* is one gait cycle crawled on one soil and measured by the bounce sensor. The model
-layer (`Evaluator`) gives the ideal bounce (Eq. 3, 4); a real trial differs from it in three
-ways, each drawn independently per trial from a seeded `numpy.random.Generator`:
+A *trial* is `cycles` consecutive cycles of a gait (default 3) crawled on one patch of one soil
+and measured by the bounce sensor, as a robot would crawl; its cycles are classified one by one
+and vote (`gaitbounce.sensing.classify`). The model layer (`Evaluator`) gives the ideal bounce
+(Eq. 3, 4); a real trial differs from it in three ways, drawn from a seeded
+`numpy.random.Generator` (the soil patch once per trial, the timing and sensor noise per cycle):
 
-1. **Soil variability** (`soil_variability`, a fraction v): no two patches of a soil are the
-   same. Each trial multiplies the nominal Bekker parameters n, k_c and k_phi of its soil by
-   independent factors 1 + u, u ~ Uniform(-v, v), before Eq. 1 turns the fingertip load into
-   sinkage. n is capped just below 3, where Eq. 1 ends; rigid soils are never perturbed.
-   Default 0.10 (+-10 %): Wong's tables quote one value per soil, and repeated plate-sinkage
-   tests on one site scatter by about that much. Eq. 1 is steep in n: +10 % on n of dry sand
-   (n = 1.1) raises the sinkage under a 2 N fingertip by about a third.
+1. **Soil variability** (`soil_variability`, v; `soil_model`): no two patches of a soil are the
+   same. Each trial draws its own patch:
+   - ``"stiffness"`` (default): k_c and k_phi scaled by one common factor exp(v eps),
+     eps ~ N(0, 1) (log-normal, coefficient of variation about v), n kept. The argument: a
+     soil's exponent n is a property of its kind, fitted jointly with k from plate tests whose
+     fits trade n against k along the measured range; what varies from patch to patch of one
+     soil is how stiff it is. Perturbing n and k independently moves the pressure-sinkage
+     curve outside the band such fits allow. Under this model the sinkage at every load scales
+     by exp(-2 v eps / (2n + 1)) (Eq. 1), so a patch stays on its soil's curve shape.
+   - ``"independent"``: the earlier model, n, k_c and k_phi each scaled by an independent
+     Uniform(1 - v, 1 + v) factor (n capped just below 3). Eq. 1 is steep in n: +10 % on n of
+     dry sand (n = 1.1) raises the sinkage under a 2 N fingertip by about a third, so at v = 0.1
+     neighbouring soils overlap even with a perfect sensor (`gaitbounce.sensing.ceiling`).
+   Default v = 0.10 in both: Wong's tables quote one value per soil; no within-site scatter of
+   plate tests was at hand to fix v from data, so both are assumptions of the same size and the
+   classify-study reports each. Rigid soils are never perturbed.
 2. **Timing jitter** (`timing_jitter_s`, sigma_t in s): sample k is labelled at its nominal
    time t_k (`Trajectory.time_s`: k / f for an open gait, k T / N for a closed cycle of N
    intervals) but taken at t_k + delta_k, delta_k ~ N(0, sigma_t^2): clipped to the ends of an
@@ -50,16 +61,20 @@ from gaitbounce.model.spectrum import bounce_spectrum
 from gaitbounce.settings import from_mapping as table_to_settings
 
 __all__ = [
+    "DEFAULT_CYCLES",
     "DEFAULT_SENSOR_NOISE_DEG",
     "DEFAULT_SOIL_VARIABILITY",
     "DEFAULT_TIMING_JITTER_S",
     "NOISE_FREE",
+    "SEED_SPACES",
+    "SOIL_MODELS",
     "NoiseDraws",
     "NoiseSettings",
     "NoisyTrials",
     "draw_noise",
     "perturb_soils",
     "simulate_trials",
+    "trial_seed",
 ]
 
 DEFAULT_SENSOR_NOISE_DEG = 0.5
@@ -71,7 +86,34 @@ DEFAULT_SOIL_VARIABILITY = 0.10
 DEFAULT_TIMING_JITTER_S = 0.002
 """sigma_t of the sample-time jitter, s (item 2)."""
 
+SOIL_MODELS = ("stiffness", "independent")
+"""How a trial's soil patch varies (module docstring, item 1); the first is the default."""
+
+DEFAULT_CYCLES = 3
+"""Cycles per trial (a robot crawls several cycles over one patch)."""
+
+MAX_CYCLES = 100
+
 _MAX_N = 3.0 - 1e-6  # Eq. 1 has (3 - n): a perturbed exponent stays just below 3
+
+SEED_SPACES = {"ga": 0x6A17_0B1E, "test": 0x7E57_5EED}
+"""Entropy of the two seed spaces: the GA's noisy trials (objectives "robust" and
+"classification") draw from "ga", every trial a gait is scored on afterwards (`classify`,
+`classify-study`) from "test", so no test trial repeats a trial the search saw."""
+
+
+def trial_seed(space: str, seed: int) -> np.random.SeedSequence:
+    """The `SeedSequence` of seed `seed` (int >= 0) in seed space `space` ("ga" or "test").
+
+    Raises:
+        ConfigError: an unknown space or a bad seed.
+
+    """
+    if space not in SEED_SPACES:
+        raise ConfigError(f"seed space must be one of {list(SEED_SPACES)}, got {space!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
+    return np.random.SeedSequence(entropy=SEED_SPACES[space], spawn_key=(int(seed),))
 
 
 @dataclass(frozen=True)
@@ -81,10 +123,13 @@ class NoiseSettings:
     Attributes:
         sensor_noise_deg: sigma of the white Gaussian noise on each pitch sample, deg, in
             [0, 1e4] (default 0.5).
-        soil_variability: v, each trial scales n, k_c and k_phi by independent
-            Uniform(1 - v, 1 + v) factors, dimensionless, in [0, 0.9] (default 0.10).
+        soil_variability: v, dimensionless, in [0, 0.9] (default 0.10): the log-normal sigma
+            of the common k factor ("stiffness"), or the half-width of the independent uniform
+            factors on n, k_c, k_phi ("independent").
         timing_jitter_s: sigma_t of the Gaussian jitter of each sample time, s, in [0, 1]
             (default 0.002).
+        soil_model: "stiffness" (default) or "independent" (module docstring, item 1).
+        cycles: cycles per trial, in 1..100 (default 3).
 
     Raises:
         ConfigError: a value that is not a number or lies outside its range (the message
@@ -95,8 +140,18 @@ class NoiseSettings:
     sensor_noise_deg: float = DEFAULT_SENSOR_NOISE_DEG
     soil_variability: float = DEFAULT_SOIL_VARIABILITY
     timing_jitter_s: float = DEFAULT_TIMING_JITTER_S
+    soil_model: str = SOIL_MODELS[0]
+    cycles: int = DEFAULT_CYCLES
 
     def __post_init__(self) -> None:
+        if self.soil_model not in SOIL_MODELS:
+            raise ConfigError(
+                f"soil_model must be one of {list(SOIL_MODELS)}, got {self.soil_model!r}"
+            )
+        c = self.cycles
+        if isinstance(c, bool) or not isinstance(c, int | np.integer) or not 1 <= c <= MAX_CYCLES:
+            raise ConfigError(f"cycles must be an integer in 1..{MAX_CYCLES}, got {c!r}")
+        object.__setattr__(self, "cycles", int(c))
         ranges = {
             "sensor_noise_deg": (1e4, "deg"),
             "soil_variability": (0.9, "(a fraction)"),
@@ -117,6 +172,15 @@ class NoiseSettings:
     def sensor_noise_rad(self) -> float:
         """Sensor noise sigma on the pitch, rad."""
         return math.radians(self.sensor_noise_deg)
+
+    def described(self) -> str:
+        """One line naming every setting, for reports."""
+        kind = "common log-normal k" if self.soil_model == "stiffness" else "independent n, k"
+        return (
+            f"sensor {self.sensor_noise_deg:g} deg, soil {self.soil_model} "
+            f"({kind}, v = {self.soil_variability:g}), jitter {self.timing_jitter_s * 1000:g} ms, "
+            f"{self.cycles} cycle(s) per trial"
+        )
 
     @property
     def is_zero(self) -> bool:
@@ -145,9 +209,10 @@ class NoiseDraws:
     """The random numbers of R trials on T soils with S samples (shared by every gait).
 
     Attributes:
-        soil_factors: (R, T, 3) multipliers of (n, k_c, k_phi), in [1 - v, 1 + v].
-        time_offsets_s: (R, T, S) delta_k, s, added to each sample time.
-        sensor_noise_rad: (R, T, S) noise added to each pitch sample, rad.
+        soil_factors: (R, T, 3) multipliers of (n, k_c, k_phi) of each trial's patch.
+        time_offsets_s: (R * C, T, S) delta_k, s, added to each sample time of each cycle
+            (cycle c of trial r is row r C + c).
+        sensor_noise_rad: (R * C, T, S) noise added to each pitch sample, rad.
 
     """
 
@@ -159,11 +224,11 @@ class NoiseDraws:
 def draw_noise(
     rng: np.random.Generator, trials: int, n_soils: int, n_samples: int, noise: NoiseSettings
 ) -> NoiseDraws:
-    """Draw the noise of `trials` x `n_soils` trials from three child streams of `rng`.
+    """Draw the noise of `trials` x `n_soils` trials of `noise.cycles` cycles each.
 
-    Each noise kind has its own stream (`rng.spawn(3)`), and the per-sample draws are made with
-    the sample axis first, so the first S samples' draws are the same whatever S is: a gait's
-    noise does not depend on the length of the other gaits in its batch.
+    Each noise kind has its own child stream (`rng.spawn(3)`), and the per-sample draws are
+    made with the sample axis first, so the first S samples' draws are the same whatever S is:
+    a gait's noise does not depend on the length of the other gaits in its batch.
 
     Args:
         rng: the run's generator (three child generators are spawned from it).
@@ -188,9 +253,14 @@ def draw_noise(
             raise ConfigError(f"{name} must be an integer >= 1, got {value!r}")
     soil_rng, time_rng, sensor_rng = rng.spawn(3)
     v = noise.soil_variability
-    factors = 1.0 + soil_rng.uniform(-v, v, size=(trials, n_soils, 3))
-    offsets = time_rng.standard_normal((n_samples, trials, n_soils)) * noise.timing_jitter_s
-    sensor = sensor_rng.standard_normal((n_samples, trials, n_soils)) * noise.sensor_noise_rad
+    if noise.soil_model == "stiffness":
+        common = np.exp(v * soil_rng.standard_normal((trials, n_soils)))
+        factors = np.stack([np.ones_like(common), common, common], axis=-1)
+    else:
+        factors = 1.0 + soil_rng.uniform(-v, v, size=(trials, n_soils, 3))
+    rows = trials * noise.cycles
+    offsets = time_rng.standard_normal((n_samples, rows, n_soils)) * noise.timing_jitter_s
+    sensor = sensor_rng.standard_normal((n_samples, rows, n_soils)) * noise.sensor_noise_rad
     return NoiseDraws(
         soil_factors=factors,
         time_offsets_s=np.moveaxis(offsets, 0, -1),
@@ -234,11 +304,12 @@ def perturb_soils(soils: Sequence[Soil], factors: np.ndarray) -> list[list[Soil]
 
 @dataclass(frozen=True)
 class NoisyTrials:
-    """R measured trials of P gaits on each of T soils.
+    """R measured trials of C cycles each, of P gaits on each of T soils.
 
     Attributes:
-        bounce: (R, T, P, S) measured pitch, rad (zero on padding samples).
-        spectra: (R, T, P, 128) its spectra F, rad.
+        bounce: (R C, T, P, S) measured pitch of each cycle, rad (zero on padding samples);
+            cycle c of trial r is row r C + c.
+        spectra: (R C, T, P, 128) each cycle's spectrum F, rad.
         lengths: (P,) valid samples per gait.
         soil_names: the T soil names, in order.
         noise: the settings used.
@@ -256,24 +327,32 @@ class NoisyTrials:
     evaluation: Evaluation
 
     @property
+    def cycles(self) -> int:
+        """C, cycles per trial."""
+        return self.noise.cycles
+
+    @property
     def trials(self) -> int:
         """R, trials per soil."""
-        return int(self.spectra.shape[0])
+        return int(self.spectra.shape[0]) // self.cycles
 
-    def features(self, gait: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """Spectra of one gait as a sample matrix for a classifier.
+    def features(self, gait: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cycle spectra of one gait as a sample matrix for a classifier.
 
         Args:
             gait: index of the gait in the batch.
 
         Returns:
-            (X, y): X (R * T, 128) spectra, rad, trial-major; y (R * T,) int soil index.
+            (X, y, trial): X (R C T, 128) spectra, rad, cycle-major; y (R C T,) int soil
+            index; trial (R C T,) int id of the trial (soil patch) each cycle belongs to,
+            r T + t, so that a trial's cycles can vote.
 
         """
         x = self.spectra[:, :, gait, :]
-        n_trials, n_soils = x.shape[:2]
-        labels = np.tile(np.arange(n_soils), n_trials)
-        return x.reshape(n_trials * n_soils, -1), labels
+        n_rows, n_soils = x.shape[:2]
+        labels = np.tile(np.arange(n_soils), n_rows)
+        trial = (np.arange(n_rows) // self.cycles)[:, None] * n_soils + np.arange(n_soils)
+        return x.reshape(n_rows * n_soils, -1), labels, trial.ravel()
 
 
 def simulate_trials(
@@ -330,6 +409,7 @@ def simulate_trials(
     n_soils = len(soils)
     draws = draw_noise(rng, trials, n_soils, n_samples, noise)
     p = evaluator.robot.params
+    rows = trials * noise.cycles
 
     if noise.soil_variability > 0:
         trial_soils = [s for row in perturb_soils(soils, draws.soil_factors) for s in row]
@@ -341,7 +421,10 @@ def simulate_trials(
         )
     model = evaluator.settings.bounce_model
     ideal = bounce(tip, sinkage, p.body_radius_m, p.body_length_m, model)
-    ideal = np.where(mask, ideal, 0.0)  # (R, T, P, S)
+    ideal = np.where(mask, ideal, 0.0)  # (R, T, P, S): one patch per trial
+    if noise.cycles > 1:  # every cycle of a trial crawls the same patch
+        ideal = np.repeat(np.broadcast_to(ideal, (trials, n_soils, n_pop, n_samples)),
+                          noise.cycles, axis=0)  # fmt: skip
 
     measured = ideal
     if noise.timing_jitter_s > 0:
@@ -351,11 +434,11 @@ def simulate_trials(
     if noise.sensor_noise_deg > 0:
         measured = measured + draws.sensor_noise_rad[:, :, None, :]
     if traj.closed:  # the end of a closed cycle is the next cycle's first sample, read once
-        rows = np.arange(n_pop)
-        measured = np.array(np.broadcast_to(measured, (trials, n_soils, n_pop, n_samples)))
-        measured[..., rows, lengths - 1] = measured[..., rows, 0]
+        gaits = np.arange(n_pop)
+        measured = np.array(np.broadcast_to(measured, (rows, n_soils, n_pop, n_samples)))
+        measured[..., gaits, lengths - 1] = measured[..., gaits, 0]
     measured = np.where(mask, measured, 0.0)
-    measured = np.ascontiguousarray(np.broadcast_to(measured, (trials, n_soils, n_pop, n_samples)))
+    measured = np.ascontiguousarray(np.broadcast_to(measured, (rows, n_soils, n_pop, n_samples)))
     spectra = bounce_spectrum(measured, lengths)
     return NoisyTrials(
         bounce=measured,

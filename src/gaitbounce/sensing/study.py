@@ -1,32 +1,89 @@
-"""The classify-study experiment: classification accuracy against sensor noise, per gait.
+"""The classify-study experiment: accuracy on held-out trials, with intervals and paired tests.
 
-For each gait (presets and gait files) and each sensor-noise level, the paper's classifier
-(`gaitbounce.sensing.classify.classify_gait`) is trained and tested on noisy simulated trials,
-with the soil variability and timing jitter of the noise model and also with sensor noise
-alone; the robust objective's Fisher ratio is reported beside Eq. 5. `run_study` returns the
-summary, `write_study` writes `classify_study.{png,csv,md,json}`.
+For each gait (presets and gait files), each noise model (the default "stiffness" soil model,
+the "independent" variant, and sensor noise alone) and each sensor-noise level, the classifier
+(`gaitbounce.sensing.classify.classify_gait`) is trained and tested on noisy trials of every
+test seed (seeds of the "test" space, never the GA's). Reported per gait, model and level:
+
+- `accuracy_mean` over the seeds and `accuracy_ci95`, the t interval of the per-seed
+  accuracies (n seeds, n - 1 degrees of freedom: it includes the trial-to-trial spread of one
+  seed and the spread between seeds);
+- `p_value_vs_swimming`: an exact McNemar test against the reference gait ("swimming" when
+  present) on the same trials: every gait scored with one seed sees the same soil patches,
+  jitter and sensor noise (common random numbers), so trial i of one gait and of the reference
+  are a pair; b and c count the pairs only one of the two gets right, and p is the two-sided
+  binomial probability of a split at least as uneven as min(b, c) of b + c;
+- `ceiling_accuracy` per noise model (`gaitbounce.sensing.ceiling`): what no gait can beat.
+
+`run_study` returns the summary, `write_study` writes `study.{json,csv,md,png}`.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import math
 from collections.abc import Callable, Sequence
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gaitbounce.files import json_text, write_or_raise
+from gaitbounce.errors import ConfigError
+from gaitbounce.files import json_text, non_finite_as_none, write_or_raise
 from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import Gait
 from gaitbounce.plots import pyplot, save_figure
+from gaitbounce.sensing.ceiling import ceiling_accuracy
 from gaitbounce.sensing.classify import ROBUST_TRIALS, classify_gait, robust_discriminability
 from gaitbounce.sensing.noise import NoiseSettings
 
-__all__ = ["STUDY_FILES", "run_study", "write_study"]
+__all__ = [
+    "DEFAULT_SEEDS",
+    "STUDY_FILES",
+    "mcnemar_exact",
+    "noise_models",
+    "run_study",
+    "t_interval",
+    "write_study",
+]
 
-STUDY_FILES = tuple(f"classify_study.{ext}" for ext in ("png", "csv", "md", "json"))
+STUDY_FILES = tuple(f"study.{ext}" for ext in ("json", "csv", "md", "png"))
+
+DEFAULT_SEEDS = (0, 1, 2, 3, 4)
+"""Test seeds of the study: five, so that the t interval has four degrees of freedom."""
+
+
+def noise_models(base: NoiseSettings) -> dict[str, NoiseSettings]:
+    """The study's noise models at `base`'s settings: the two soil models and sensor only."""
+    return {
+        "stiffness": replace(base, soil_model="stiffness"),
+        "independent": replace(base, soil_model="independent"),
+        "sensor_only": replace(base, soil_variability=0.0, timing_jitter_s=0.0),
+    }
+
+
+def t_interval(values: Sequence[float], level: float = 0.95) -> tuple[float, float]:
+    """Two-sided t interval of the mean of `values` (one value: the value itself, twice)."""
+    import scipy.stats
+
+    v = np.asarray(values, dtype=float)
+    mean = float(np.mean(v))
+    if len(v) < 2:
+        return mean, mean
+    half = float(scipy.stats.t.ppf(0.5 + level / 2, len(v) - 1) * np.std(v, ddof=1))
+    half /= math.sqrt(len(v))
+    return mean - half, mean + half
+
+
+def mcnemar_exact(b: int, c: int) -> float:
+    """Two-sided exact McNemar p-value of b and c discordant pairs (1.0 when there are none)."""
+    import scipy.stats
+
+    if b + c == 0:
+        return 1.0
+    return float(scipy.stats.binomtest(min(b, c), b + c, 0.5).pvalue)
 
 
 def run_study(
@@ -34,94 +91,133 @@ def run_study(
     gaits: Sequence[tuple[str, Gait]],
     levels: Sequence[float],
     default_noise_deg: float,
-    soil_variability: float,
-    timing_jitter_s: float,
+    base: NoiseSettings,
     trials: int,
-    seed: int,
+    seeds: Sequence[int] = DEFAULT_SEEDS,
+    classifier: str = "paper",
+    features: str = "spectrum",
+    models: Sequence[str] | None = None,
     log: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Accuracy of each gait at each sensor-noise level, with and without the other noise.
+    """Accuracy of each gait at each sensor-noise level under each noise model, on test seeds.
 
     Args:
         evaluator: the model layer (robot, soils, settings).
         gaits: (label, gait) pairs; a gait labelled "swimming" is the reference, else the first.
         levels: sensor noise sigmas, deg, sorted; `default_noise_deg` must be one of them.
-        default_noise_deg: the level at which errors are compared with the reference.
-        soil_variability: the noise model's soil variability, fraction.
-        timing_jitter_s: the noise model's timing jitter sigma, s.
-        trials: training and test trials per soil, each.
-        seed: seed of the trials.
-        log: where to print one line per gait (None: silent).
+        default_noise_deg: the level at which the gaits are compared with the reference.
+        base: the other noise settings (soil variability, jitter, cycles per trial).
+        trials: training and test trials per soil, each, per seed.
+        seeds: test seeds (>= 1; >= 2 for an interval).
+        classifier: `CLASSIFIERS` name (see `classify_gait`).
+        features: `FEATURES` name.
+        models: names of `noise_models` to run (default all three).
+        log: where to print one line per gait and model (None: silent).
 
     Returns:
-        The summary (what `classify_study.json` holds).
+        The summary (what `study.json` holds).
 
     Raises:
-        ConfigError: a noise setting out of range.
+        ConfigError: a level or model out of range, or no seeds.
 
     """
-    noises = [
-        NoiseSettings(
-            sensor_noise_deg=level,
-            soil_variability=soil_variability,
-            timing_jitter_s=timing_jitter_s,
-        )
-        for level in levels
-    ]
-    sensor_only = [
-        NoiseSettings(sensor_noise_deg=level, soil_variability=0.0, timing_jitter_s=0.0)
-        for level in levels
-    ]
+    if default_noise_deg not in levels:
+        raise ConfigError(f"default noise {default_noise_deg:g} deg is not one of {list(levels)}")
+    seeds = tuple(seeds)
+    if not seeds:
+        raise ConfigError("the study needs at least one test seed")
+    every = noise_models(base)
+    names = list(every) if models is None else list(models)
+    unknown = sorted(set(names) - set(every))
+    if unknown:
+        raise ConfigError(f"unknown noise model(s) {unknown}; valid: {list(every)}")
     at = list(levels).index(default_noise_deg)
+    reference = next((k for k, (label, _) in enumerate(gaits) if label == "swimming"), 0)
     genomes = np.stack([gait.genome for _, gait in gaits])
     evaluation = evaluator.evaluate(genomes, keep_intermediates=True)
+    at_default = replace(every["stiffness"], sensor_noise_deg=default_noise_deg)
     fisher = robust_discriminability(
-        evaluator, genomes, noises[at], ROBUST_TRIALS, seed, evaluation
-    )
-    rows: list[dict[str, Any]] = []  # one JSON record per gait
-    for index, (label, gait) in enumerate(gaits):
-        accuracy = {
-            name: [
-                classify_gait(evaluator, gait.genome, noise, trials, seed).accuracy
-                for noise in condition
-            ]
-            for name, condition in (("accuracy", noises), ("accuracy_sensor_only", sensor_only))
+        evaluator, genomes, at_default, ROBUST_TRIALS, 0, evaluation
+    )  # fmt: skip
+    ceilings = {
+        name: ceiling_accuracy(evaluator.robot, evaluator.soils, every[name]) for name in names
+    }
+    rows: list[dict[str, Any]] = [
+        {
+            "gait": label,
+            "eq5_discriminability_rad2": float(evaluation.objectives["discriminability"][k]),
+            "distance_m": float(evaluation.objectives["distance"][k]),
+            "fisher_ratio": float(fisher[k]),
+            "results": {},
         }
-        rows.append(
-            {
-                "gait": label,
-                "eq5_discriminability_rad2": float(
-                    evaluation.objectives["discriminability"][index]
-                ),
-                "distance_m": float(evaluation.objectives["distance"][index]),
-                "fisher_ratio": float(fisher[index]),
-                **accuracy,
-            }
-        )
-        if log is not None:
-            log(f"{label}: " + "  ".join(f"{a:.3f}" for a in accuracy["accuracy"]))
-    reference = next((row for row in rows if row["gait"] == "swimming"), rows[0])
+        for k, (label, _) in enumerate(gaits)
+    ]
+    for name in names:
+        correct: dict[tuple[int, int], list[np.ndarray]] = {}
+        per_seed: dict[tuple[int, int], list[float]] = {}
+        for k, (_, gait) in enumerate(gaits):
+            for j, level in enumerate(levels):
+                noise = replace(every[name], sensor_noise_deg=level)
+                for seed in seeds:
+                    result = classify_gait(
+                        evaluator, gait.genome, noise, trials, seed,
+                        classifier=classifier, features=features,
+                    )  # fmt: skip
+                    per_seed.setdefault((k, j), []).append(result.accuracy)
+                    assert result.correct is not None
+                    correct.setdefault((k, j), []).append(result.correct)
+        for k, row in enumerate(rows):
+            entries = []
+            for j, level in enumerate(levels):
+                mine, ref = np.concatenate(correct[(k, j)]), np.concatenate(correct[(reference, j)])
+                b, c = int(np.sum(ref & ~mine)), int(np.sum(~ref & mine))
+                accuracies = per_seed[(k, j)]
+                entries.append(
+                    {
+                        "noise_deg": level,
+                        "accuracy_mean": float(np.mean(accuracies)),
+                        "accuracy_ci95": list(t_interval(accuracies)),
+                        "accuracy_per_seed": accuracies,
+                        "errors": int(np.sum(~mine)),
+                        "test_trials": int(mine.size),
+                        "discordant_vs_reference": [b, c],
+                        "p_value_vs_swimming": None if k == reference else mcnemar_exact(b, c),
+                    }
+                )
+            row["results"][name] = entries
+            if log is not None:
+                values = "  ".join(f"{e['accuracy_mean']:.3f}" for e in entries)
+                log(f"{row['gait']} ({name}): {values}")
     for row in rows:
-        error, ref_error = 1 - row["accuracy"][at], 1 - reference["accuracy"][at]
-        row["error_at_default"] = error
-        row["error_change_vs_reference"] = (error - ref_error) / ref_error if ref_error else None
+        row["error_at_default"] = {}
+        row["error_change_vs_reference"] = {}
+        for name in names:
+            error = 1.0 - row["results"][name][at]["accuracy_mean"]
+            ref_error = 1.0 - rows[reference]["results"][name][at]["accuracy_mean"]
+            row["error_at_default"][name] = error
+            row["error_change_vs_reference"][name] = (
+                (error - ref_error) / ref_error if ref_error > 0 else None
+            )
     return {
         "noise_levels_deg": list(levels),
         "default_noise_deg": default_noise_deg,
-        "soil_variability": soil_variability,
-        "timing_jitter_s": timing_jitter_s,
+        "noise_models": {name: asdict(every[name]) for name in names},
+        "ceiling_accuracy": ceilings,
         "trials": trials,
-        "seed": seed,
+        "seeds": list(seeds),
+        "seed_space": "test",
+        "classifier": classifier,
+        "features": features,
         "soils": [soil.name for soil in evaluator.soils],
         "chance": 1.0 / len(evaluator.soils),
-        "reference": reference["gait"],
+        "reference": rows[reference]["gait"],
         "robust_trials": ROBUST_TRIALS,
         "gaits": rows,
     }
 
 
 def write_study(summary: dict[str, Any], out: str | Path) -> list[Path]:
-    """Write classify_study.png, .csv, .md and .json into `out`; returns the paths.
+    """Write study.json, .csv, .md and .png into `out`; returns the paths.
 
     Raises:
         GaitbounceError: a file cannot be written.
@@ -129,100 +225,119 @@ def write_study(summary: dict[str, Any], out: str | Path) -> list[Path]:
     """
     out = Path(out)
     return [
-        _plot_study(summary, out / "classify_study.png"),
-        write_or_raise(out / "classify_study.csv", _study_csv(summary)),
-        write_or_raise(out / "classify_study.md", _study_markdown(summary)),
-        write_or_raise(out / "classify_study.json", json_text(summary)),
+        write_or_raise(out / "study.json", json_text(non_finite_as_none(summary))),
+        write_or_raise(out / "study.csv", _study_csv(summary)),
+        write_or_raise(out / "study.md", _study_markdown(summary)),
+        _plot_study(summary, out / "study.png"),
     ]
 
 
 def _study_csv(summary: dict[str, Any]) -> str:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    levels = summary["noise_levels_deg"]
     writer.writerow(
-        ["gait", "eq5_discriminability_rad2", "distance_m", "fisher_ratio"]
-        + [f"accuracy_{level:g}deg" for level in levels]
-        + [f"sensor_only_accuracy_{level:g}deg" for level in levels]
-    )
+        ["gait", "noise_model", "noise_deg", "accuracy_mean", "ci95_low", "ci95_high",
+         "errors", "test_trials", "p_value_vs_reference", "eq5_discriminability_rad2",
+         "fisher_ratio"]
+    )  # fmt: skip
     for row in summary["gaits"]:
-        writer.writerow(
-            [
-                row["gait"],
-                f"{row['eq5_discriminability_rad2']:.4e}",
-                f"{row['distance_m']:.4f}",
-                f"{row['fisher_ratio']:.2f}",
-            ]
-            + [f"{a:.3f}" for a in row["accuracy"]]
-            + [f"{a:.3f}" for a in row["accuracy_sensor_only"]]
-        )
+        for name, entries in row["results"].items():
+            for e in entries:
+                p = e["p_value_vs_swimming"]
+                writer.writerow(
+                    [
+                        row["gait"], name, f"{e['noise_deg']:g}", f"{e['accuracy_mean']:.4f}",
+                        f"{e['accuracy_ci95'][0]:.4f}", f"{e['accuracy_ci95'][1]:.4f}",
+                        e["errors"], e["test_trials"], "" if p is None else f"{p:.3g}",
+                        f"{row['eq5_discriminability_rad2']:.4e}", f"{row['fisher_ratio']:.2f}",
+                    ]
+                )  # fmt: skip
     return buffer.getvalue()
+
+
+_TITLES = {
+    "stiffness": "soil stiffness varies (default model)",
+    "independent": "n, k_c, k_phi vary independently",
+    "sensor_only": "sensor noise only",
+}
 
 
 def _study_markdown(summary: dict[str, Any]) -> str:
     levels = summary["noise_levels_deg"]
     d = summary["default_noise_deg"]
-    head = ["gait", "Eq. 5 (rad^2)", "Fisher J", *[f"{level:g} deg" for level in levels]]
-    lines = []
-    for key, title in (
-        (
-            "accuracy",
-            f"Accuracy against sensor noise, soil variability +-{summary['soil_variability']:.0%}"
-            f" and timing jitter {summary['timing_jitter_s'] * 1000:g} ms:",
-        ),
-        (
-            "accuracy_sensor_only",
-            "Accuracy against sensor noise alone (no soil variability, no jitter):",
-        ),
-    ):
-        lines += [title, "", "| " + " | ".join(head) + " |"]
-        lines.append("|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|")
+    at = levels.index(d)
+    seeds = ", ".join(map(str, summary["seeds"]))
+    lines = [
+        f"Accuracy on held-out trials: mean over test seeds {seeds} ({summary['trials']} "
+        f"training and {summary['trials']} test trials per soil and seed, classifier "
+        f"{summary['classifier']}, features {summary['features']}); 95 % t intervals over the "
+        "seeds in brackets.",
+        "",
+    ]
+    for name, model in summary["noise_models"].items():
+        ceiling = summary["ceiling_accuracy"][name]
+        lo, hi = ceiling["ci95"]
+        lines += [
+            f"**{_TITLES[name]}** (soil {model['soil_model']}, v = "
+            f"{model['soil_variability']:g}, jitter {model['timing_jitter_s'] * 1000:g} ms, "
+            f"{model['cycles']} cycles per trial): ceiling {ceiling['accuracy']:.3f} "
+            f"[{lo:.3f}, {hi:.3f}]",
+            "",
+        ]
+        head = ["gait", *[f"{level:g} deg" for level in levels]]
+        lines.append("| " + " | ".join(head) + " |")
+        lines.append("|" + "|".join(["---"] + ["---:"] * len(levels)) + "|")
         for row in summary["gaits"]:
-            cells = [
-                row["gait"],
-                f"{row['eq5_discriminability_rad2']:.2e}",
-                f"{row['fisher_ratio']:.0f}",
-                *[f"{a:.3f}" for a in row[key]],
-            ]
+            cells = [row["gait"]]
+            for e in row["results"][name]:
+                lo, hi = e["accuracy_ci95"]
+                cells.append(f"{e['accuracy_mean']:.3f} [{lo:.3f}, {hi:.3f}]")
             lines.append("| " + " | ".join(cells) + " |")
+        lines += ["", f"Error at {d:g} deg against {summary['reference']} (exact McNemar):", ""]
+        for row in summary["gaits"]:
+            e = row["results"][name][at]
+            change = row["error_change_vs_reference"][name]
+            p = e["p_value_vs_swimming"]
+            if p is None:
+                text = "reference"
+            else:
+                text = ("" if change is None else f"{change:+.0%}, ") + f"p = {p:.2g}"
+            lines.append(
+                f"- {row['gait']}: error {1 - e['accuracy_mean']:.4f} "
+                f"({e['errors']} of {e['test_trials']} trials; {text})"
+            )
         lines.append("")
-    lines.append(
-        f"{summary['trials']} training and {summary['trials']} fresh test trials per soil "
-        f"(chance {summary['chance']:.3f}), seed {summary['seed']}; Fisher J (the robust "
-        f"objective) at {d:g} deg with the default soil variability and jitter, "
-        f"{summary['robust_trials']} trials per soil."
-    )
-    lines.append("")
-    lines.append(f"Classification error at {d:g} deg (first table) against {summary['reference']}:")
-    lines.append("")
-    for row in summary["gaits"]:
-        change = row["error_change_vs_reference"]
-        text = "n/a" if change is None else f"{change:+.0%}"
-        lines.append(f"- {row['gait']}: error {row['error_at_default']:.3f} ({text})")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines)
 
 
 def _plot_study(summary: dict[str, Any], path: Path) -> Path:
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.5), sharey=True, layout="constrained")
-    levels = summary["noise_levels_deg"]
-    titles = (
-        f"soil variability \u00b1{summary['soil_variability']:.0%}, timing jitter "
-        f"{summary['timing_jitter_s'] * 1000:g} ms",
-        "sensor noise only",
-    )
-    for ax, key, title in zip(axes, ("accuracy", "accuracy_sensor_only"), titles, strict=True):
-        for row in summary["gaits"]:
-            ax.plot(levels, row[key], marker="o", label=row["gait"])
+    names = list(summary["noise_models"])
+    fig, axes = plt.subplots(
+        1, len(names), figsize=(5.2 * len(names), 4.6), sharey=True, layout="constrained",
+        squeeze=False,
+    )  # fmt: skip
+    levels = np.array(summary["noise_levels_deg"])
+    for ax, name in zip(axes[0], names, strict=True):
+        for k, row in enumerate(summary["gaits"]):
+            entries = row["results"][name]
+            mean = np.array([e["accuracy_mean"] for e in entries])
+            lo = np.array([e["accuracy_ci95"][0] for e in entries])
+            hi = np.array([e["accuracy_ci95"][1] for e in entries])
+            shift = levels * (1 + 0.03 * (k - len(summary["gaits"]) / 2))  # keep bars apart
+            ax.errorbar(shift, mean, yerr=[mean - lo, hi - mean], marker="o", ms=4, capsize=2,
+                        label=row["gait"])  # fmt: skip
+        ceiling = summary["ceiling_accuracy"][name]["accuracy"]
+        ax.axhline(ceiling, color="black", linestyle="-.", linewidth=1,
+                   label=f"ceiling {ceiling:.3f}")  # fmt: skip
         ax.axhline(summary["chance"], color="grey", linestyle="--", label="chance")
         ax.axvline(summary["default_noise_deg"], color="grey", linestyle=":", linewidth=1)
         ax.set_xscale("symlog", linthresh=0.25)
         ax.set_xticks(levels, [f"{v:g}" for v in levels])
-        ax.set_xlim(min(levels), max(levels) * 1.15)
         ax.set_ylim(0.0, 1.02)
         ax.set_xlabel("sensor noise sigma on the pitch (deg)")
-        ax.set_title(title, fontsize=10)
+        ax.set_title(_TITLES[name], fontsize=10)
         ax.grid(True, alpha=0.3)
-    axes[0].set_ylabel(f"test accuracy ({len(summary['soils'])} soils)")
-    axes[1].legend(fontsize=8, loc="lower left")
+    axes[0][0].set_ylabel(f"test accuracy ({len(summary['soils'])} soils), 95 % CI over seeds")
+    axes[0][-1].legend(fontsize=7, loc="lower left")
     return save_figure(fig, path)
