@@ -138,3 +138,20 @@ def test_the_classification_objective_ranks_a_gait_in_the_air_last(robot):
     swimming, in_air = classification_fitness(evaluator, evaluation)
     assert in_air == pytest.approx(5 / 6, abs=0.02)  # its soils look alike: chance error
     assert swimming < 0.01
+
+
+def test_an_evolved_classification_gait_scores_as_its_objective_says(tmp_path):
+    import json
+
+    from gaitbounce.cli import main
+
+    out = tmp_path / "run"
+    argv = ["evolve", "--objective", "classification", "--population", "8", "--generations", "1"]
+    assert main([*argv, "--out", str(out), "--no-progress"]) == 0
+    gait = Gait.from_json(out / "best_gait.json")
+    from gaitbounce.model.robot import Robot
+
+    evaluator = Evaluator(Robot.default(), default_soils())
+    evaluation = evaluator.evaluate(gait.genome, keep_intermediates=True)
+    recorded = json.loads((out / "best_gait.json").read_text())["metadata"]["fitness"]
+    assert recorded == pytest.approx(list(classification_fitness(evaluator, evaluation)), rel=1e-9)

@@ -7,7 +7,7 @@ test seed (seeds of the "test" space, never the GA's). Reported per gait, model 
 
 - `accuracy_mean` over the seeds and `accuracy_ci95`, the t interval of the per-seed
   accuracies (n seeds, n - 1 degrees of freedom: it includes the trial-to-trial spread of one
-  seed and the spread between seeds);
+  seed and the spread between seeds), clipped to [0, 1];
 - `p_value_vs_swimming`: an exact McNemar test against the reference gait ("swimming" when
   present) on the same trials: every gait scored with one seed sees the same soil patches,
   jitter and sensor noise (common random numbers), so trial i of one gait and of the reference
@@ -172,11 +172,12 @@ def run_study(
                 mine, ref = np.concatenate(correct[(k, j)]), np.concatenate(correct[(reference, j)])
                 b, c = int(np.sum(ref & ~mine)), int(np.sum(~ref & mine))
                 accuracies = per_seed[(k, j)]
+                lo, hi = t_interval(accuracies)  # clipped to [0, 1] below: an accuracy
                 entries.append(
                     {
                         "noise_deg": level,
                         "accuracy_mean": float(np.mean(accuracies)),
-                        "accuracy_ci95": list(t_interval(accuracies)),
+                        "accuracy_ci95": [max(0.0, lo), min(1.0, hi)],
                         "accuracy_per_seed": accuracies,
                         "errors": int(np.sum(~mine)),
                         "test_trials": int(mine.size),
@@ -328,8 +329,9 @@ def _plot_study(summary: dict[str, Any], path: Path) -> Path:
             ax.errorbar(shift, mean, yerr=[mean - lo, hi - mean], marker="o", ms=4, capsize=2,
                         label=row["gait"])  # fmt: skip
         ceiling = summary["ceiling_accuracy"][name]["accuracy"]
-        ax.axhline(ceiling, color="black", linestyle="-.", linewidth=1,
-                   label=f"ceiling {ceiling:.3f}")  # fmt: skip
+        ax.axhline(ceiling, color="black", linestyle="-.", linewidth=1, label="information ceiling")
+        ax.annotate(f"ceiling {ceiling:.3f}", (levels[0], ceiling), xytext=(2, -10),
+                    textcoords="offset points", fontsize=8)  # fmt: skip
         ax.axhline(summary["chance"], color="grey", linestyle="--", label="chance")
         ax.axvline(summary["default_noise_deg"], color="grey", linestyle=":", linewidth=1)
         ax.set_xscale("symlog", linthresh=0.25)
