@@ -140,7 +140,7 @@ register_objective(
             "maximise the Fisher ratio of noisy trial spectra (noise-model defaults, 4 trials "
             "per soil, common random numbers)"
         ),
-        columns=("-fisher/100",),
+        columns=("-fisher/1000",),
         score=_robust_score,
         keep_intermediates=True,
     )
