@@ -100,7 +100,7 @@ def test_soil_factors_are_uniform_within_the_variability_in_the_independent_mode
     v = 0.2
     draws = draw_noise(_rng(2), 400, 6, 10, NoiseSettings(0.0, v, 0.0, soil_model="independent"))
     f = draws.soil_factors
-    assert f.shape == (400, 6, 3)
+    assert f.shape == (400 * 3, 6, 3)  # a patch per cycle (3 per trial)
     assert f.min() >= 1 - v and f.max() <= 1 + v
     assert np.mean(f) == pytest.approx(1.0, abs=0.005)
     assert np.std(f) == pytest.approx(v / math.sqrt(3), rel=0.03)  # U(-v, v) has sd v / sqrt(3)
@@ -110,7 +110,7 @@ def test_the_stiffness_model_scales_both_moduli_by_one_log_normal_factor_and_kee
     v = 0.1
     draws = draw_noise(_rng(6), 2000, 6, 10, NoiseSettings(0.0, v, 0.0))
     f = draws.soil_factors
-    assert f.shape == (2000, 6, 3)
+    assert f.shape == (2000 * 3, 6, 3)
     np.testing.assert_array_equal(f[..., 0], 1.0)  # n is the soil kind's
     np.testing.assert_array_equal(f[..., 1], f[..., 2])  # one stiffness factor
     assert np.std(np.log(f[..., 1])) == pytest.approx(v, rel=0.03)
@@ -193,19 +193,25 @@ def test_a_motionless_closed_gait_has_its_samples_one_sensor_period_apart(robot,
     assert traj.sample_interval_s[0] == 1 / 50.0 and traj.duration_s[0] == 0.0
 
 
-def test_the_cycles_of_a_trial_share_its_soil_patch_and_have_their_own_sensor_noise(
+def test_a_gait_that_stays_put_probes_one_patch_and_one_that_walks_a_new_one_each_cycle(
     evaluator, genomes
 ):
+    from gaitbounce.sensing.noise import moves_to_new_soil
+
+    clean = evaluator.evaluate(genomes, keep_intermediates=True)
+    np.testing.assert_array_equal(moves_to_new_soil(clean, 0.025), [True, False])  # 78, 0 mm
     soil_only = NoiseSettings(0.0, 0.1, 0.0, cycles=4)
     trials = simulate_trials(evaluator, genomes, soil_only, 3, _rng(12))
     b = trials.bounce.reshape(3, 4, *trials.bounce.shape[1:])  # (trial, cycle, T, P, S)
-    np.testing.assert_array_equal(b[:, 1:], np.broadcast_to(b[:, :1], b[:, 1:].shape))
-    assert not np.allclose(b[0, 0], b[1, 0])  # another trial, another patch
+    probe, swimming = b[:, :, :, 1], b[:, :, :, 0]
+    np.testing.assert_array_equal(probe[:, 1:], np.broadcast_to(probe[:, :1], probe[:, 1:].shape))
+    assert not np.allclose(swimming[:, 0], swimming[:, 1])  # walked onto another patch
+    assert not np.allclose(probe[0, 0], probe[1, 0])  # another trial, another patch
     sensor = simulate_trials(
         evaluator, genomes, NoiseSettings(1.0, 0.1, 0.0, cycles=4), 3, _rng(12)
     )
     s = sensor.bounce.reshape(3, 4, *sensor.bounce.shape[1:])
-    assert not np.allclose(s[0, 0], s[0, 1])  # each cycle its own sensor noise
+    assert not np.allclose(s[0, 0, :, 1], s[0, 1, :, 1])  # each cycle its own sensor noise
     x, y, trial = trials.features(0)
     assert x.shape == (3 * 4 * 6, 128) and np.bincount(trial).tolist() == [4] * 18
     assert np.all(y == trial % 6)  # trial id r T + t
@@ -445,3 +451,29 @@ def test_cli_outputs_get_the_usual_file_mode_not_mkstemps_0600(tmp_path):
     for name in ("report.json", "confusion.png"):
         assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o666 & ~mask
     assert sorted(p.name for p in tmp_path.iterdir()) == ["confusion.png", "report.json"]
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--seeds", "0", "0"], "distinct"),
+        (["--models", ","], "noise models"),
+        (["--models", "stiffness,stiffness"], "noise models"),
+        (["--seed", "1", "--seeds", "2"], "not both"),
+    ],
+)
+def test_classify_study_refuses_repeated_seeds_and_empty_or_repeated_models(
+    tmp_path, capsys, extra, message
+):
+    args = ["classify-study", "--out", str(tmp_path), "--soils", THREE_SOILS, "--trials", "3"]
+    assert main([*args, "--noise-levels", "0,0.5,1,2,4", *extra]) == 1
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "study.json").exists()
+
+
+def test_classify_study_seed_zero_alone_is_one_seed(tmp_path):
+    args = ["classify-study", "--out", str(tmp_path), "--soils", THREE_SOILS, "--trials", "3"]
+    argv = [*args, "--noise-levels", "0,0.5,1,2,4", "--seed", "0", "--models", "sensor_only"]
+    assert main([*argv, "--presets", "probe"]) == 0
+    summary = json.loads((tmp_path / "study.json").read_text())
+    assert summary["seeds"] == [0] and list(summary["noise_models"]) == ["sensor_only"]

@@ -16,10 +16,10 @@ from gaitbounce.sensing.ceiling import ceiling_accuracy, wilson_interval
 from gaitbounce.sensing.classify import classify_gait, classify_trials
 from gaitbounce.sensing.noise import NoiseSettings, simulate_trials, trial_seed
 from gaitbounce.sensing.separability import (
-    CLASSIFICATION_SEED,
     CLASSIFICATION_TRIALS,
     classification_error_bound,
     classification_fitness,
+    min_mahalanobis,
 )
 from gaitbounce.sensing.study import mcnemar_exact, t_interval
 
@@ -33,34 +33,29 @@ def test_the_ceiling_of_two_soils_a_stiffness_factor_apart_is_the_bayes_rate(rob
     stiffer = replace(sand, name="stiffer sand", k_c=sand.k_c * math.exp(0.2),
                       k_phi=sand.k_phi * math.exp(0.2))  # fmt: skip
     noise = NoiseSettings(soil_model="stiffness", soil_variability=0.1)
-    result = ceiling_accuracy(robot, [sand, stiffer], noise, draws=4000, seed=3)
-    assert result["accuracy"] == pytest.approx(scipy.stats.norm.cdf(1.0), abs=0.015)
+    result = ceiling_accuracy(robot, [sand, stiffer], noise, draws=20000, seed=3)
+    assert result["accuracy"] == pytest.approx(scipy.stats.norm.cdf(1.0), abs=0.006)  # 3.5 sd
     assert result["ci95"][0] < result["accuracy"] < result["ci95"][1]
-    assert len(result["loads_n"]) == 12
-    assert result["loads_n"][-1] == pytest.approx(0.5 * 0.74 * 9.81, rel=1e-3)  # m g / 2
-    assert 1.0 < result["loads_n"][0] < 2.0  # the least load of a fingertip in contact
 
 
-def test_the_contact_load_range_holds_every_load_of_a_pose_in_contact(robot):
-    from gaitbounce.model.gait import joint_limits_deg
-    from gaitbounce.sensing.ceiling import contact_load_range
-
-    least, top = contact_load_range(robot)
-    low, high = joint_limits_deg(robot)
-    q = np.radians(np.random.default_rng(4).uniform(low, high, (20000, 3)))
-    touching = robot.contact_point(q)[:, 2] < -robot.params.body_radius_m
-    load = robot.fingertip_load(q[touching])
-    assert load.min() >= least - 0.02  # the grid's minimum, within its resolution
-    assert load.max() <= top + 1e-12 and top == pytest.approx(0.5 * 0.74 * 9.81, rel=1e-3)
-    assert 1.0 < least < 2.0  # Eq. 2: a tip far ahead of the centre of mass carries least
+def test_the_independent_ceiling_of_two_soils_is_their_overlap_by_hand(robot):
+    """Same k, n of 1.0 and 1.1, +-10 %: n alone decides (k's density is the same for both);
+    n ~ U(0.9, 1.1) and U(0.99, 1.21) overlap on [0.99, 1.1], where the denser one (the first,
+    1 / 0.2 against 1 / 0.22) wins: the second soil is lost there, a fraction 0.11 / 0.22 = 0.5
+    of its patches, so the Bayes accuracy is (1 + 0.5) / 2 = 0.75."""
+    sand = get_soil("dry_sand_lll")
+    one, other = replace(sand, name="one", n=1.0), replace(sand, name="other", n=1.1)
+    noise = NoiseSettings(soil_model="independent", soil_variability=0.1)
+    result = ceiling_accuracy(robot, [one, other], noise, draws=20000, seed=1)
+    assert result["accuracy"] == pytest.approx(0.75, abs=0.006)
 
 
 def test_the_ceiling_of_the_default_soils_under_each_soil_model(robot):
     soils = default_soils()
     independent = ceiling_accuracy(robot, soils, NoiseSettings(soil_model="independent"))
     stiffness = ceiling_accuracy(robot, soils, NoiseSettings(soil_model="stiffness"))
-    assert 0.88 < independent["accuracy"] < 0.94  # neighbours overlap even when read exactly
-    assert stiffness["accuracy"] > 0.995
+    assert independent["accuracy"] == pytest.approx(0.925, abs=0.004)  # neighbours overlap
+    assert stiffness["accuracy"] == 1.0  # the six soils' n all differ
 
 
 # ------------------------------------------------------------------ statistics
@@ -96,10 +91,10 @@ def test_ga_trials_and_test_trials_never_share_a_seed(robot):
     evaluator = Evaluator(robot, default_soils())
     genome = Gait.preset("swimming", robot).genome
     evaluation = evaluator.evaluate(genome, keep_intermediates=True)
-    rng = np.random.default_rng(trial_seed("ga", CLASSIFICATION_SEED))
+    rng = np.random.default_rng(trial_seed("ga", 3))  # the run's seed, 3 here
     trials = simulate_trials(evaluator, genome, NoiseSettings(), CLASSIFICATION_TRIALS, rng)
     np.testing.assert_array_equal(
-        classification_fitness(evaluator, evaluation), classification_error_bound(trials.spectra)
+        classification_fitness(evaluator, evaluation, seed=3), -min_mahalanobis(trials.spectra)
     )
     # ... and classify_gait (and so classify and classify-study) from the "test" space.
     noise = NoiseSettings()
@@ -112,13 +107,21 @@ def test_ga_trials_and_test_trials_never_share_a_seed(robot):
 
 
 # ------------------------------------------------------------------ the objective
-def test_the_error_bound_of_two_gaussian_soils_is_phi_of_half_their_distance():
+def test_the_distance_and_error_bound_of_two_gaussian_soils_by_hand():
     """One bin, two soils: values -a, +a around 0 and around d. The pooled (ML) variance is a^2,
     the Mahalanobis distance d / a, and each soil is mistaken with probability Phi(-d / 2a)."""
     a, d = 0.5, 1.3
     spectra = np.array([[[-a], [d - a]], [[a], [d + a]]])[:, :, None, :]  # (N=2, T=2, P=1, K=1)
+    assert min_mahalanobis(spectra) == pytest.approx([d / a], rel=1e-9)
     bound = classification_error_bound(spectra)
     assert bound == pytest.approx([scipy.stats.norm.cdf(-d / (2 * a))], rel=1e-9)
+
+
+def test_the_closest_pair_decides_the_separation():
+    # three soils on a line at 0, 1 and 5 (unit within-soil spread): D_min is the 0-1 pair's
+    offsets = np.array([-1.0, 1.0])[:, None, None, None]
+    spectra = offsets + np.array([0.0, 1.0, 5.0])[None, :, None, None]  # (2, 3, 1, 1)
+    assert min_mahalanobis(spectra) == pytest.approx([1.0], rel=1e-9)
 
 
 def test_the_error_bound_is_chance_for_alike_soils_and_zero_for_noise_free_distinct_ones():
@@ -136,8 +139,9 @@ def test_the_classification_objective_ranks_a_gait_in_the_air_last(robot):
     genomes = np.stack([Gait.preset("swimming", robot).genome, still])
     evaluation = evaluator.evaluate(genomes, keep_intermediates=True)
     swimming, in_air = classification_fitness(evaluator, evaluation)
-    assert in_air == pytest.approx(5 / 6, abs=0.02)  # its soils look alike: chance error
-    assert swimming < 0.01
+    # In the air the soils differ only by the trials' noise: about one spread apart at most.
+    assert -in_air < 1.5
+    assert -swimming > 5 * -in_air
 
 
 def test_an_evolved_classification_gait_scores_as_its_objective_says(tmp_path):
@@ -154,4 +158,5 @@ def test_an_evolved_classification_gait_scores_as_its_objective_says(tmp_path):
     evaluator = Evaluator(Robot.default(), default_soils())
     evaluation = evaluator.evaluate(gait.genome, keep_intermediates=True)
     recorded = json.loads((out / "best_gait.json").read_text())["metadata"]["fitness"]
-    assert recorded == pytest.approx(list(classification_fitness(evaluator, evaluation)), rel=1e-9)
+    expected = classification_fitness(evaluator, evaluation, seed=0)  # the run's seed
+    assert recorded == pytest.approx(list(expected), rel=1e-9)

@@ -238,6 +238,7 @@ def _add_study(parser: argparse.ArgumentParser) -> None:
         help="comma-separated noise models to run (default all three)",
     )
     _add_noise_options(parser, sensor=False)
+    parser.set_defaults(seed=None)  # none given: the default test seeds
 
 
 def _parse_levels(text: str) -> list[float]:
@@ -288,11 +289,12 @@ def _run_study(args: argparse.Namespace) -> int:
     evaluator = Evaluator(robot, load_soils_arg(args, robot), EvaluatorSettings(cycle=cycle))
     from gaitbounce.sensing.study import DEFAULT_SEEDS
 
-    if args.seeds is not None and args.seed != 0:
+    if args.seeds is not None and args.seed is not None:
         raise ConfigError("give --seed S or --seeds S [S ...], not both")
-    seeds = tuple(args.seeds) if args.seeds is not None else (
-        DEFAULT_SEEDS if args.seed == 0 else (args.seed,)
-    )  # fmt: skip
+    if args.seeds is not None:
+        seeds = tuple(args.seeds)
+    else:
+        seeds = DEFAULT_SEEDS if args.seed is None else (args.seed,)
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     summary = run_study(
         evaluator,

@@ -46,18 +46,22 @@ class EvolveObjective:
         help: one line for `--help` and the docs.
         columns: names of the fitness columns, all MINIMISED; one column = scalar GA, two or
             more = NSGA-II (Pareto mode).
-        score: `(evaluation, weights, evaluator) -> (P,)` or `(P, M)` values to minimise.
+        score: `(evaluation, weights, evaluator) -> (P,)` or `(P, M)` values to minimise
+            (and `seed=` when `seeded`).
         keep_intermediates: the score needs spectra / bounce arrays (slower evaluation).
         weight_keys: objective keys the `[weights]` table may name for this entry.
+        seeded: the score also takes `seed=` (the run's seed): its noisy trials then differ
+            from run to run as the search does.
 
     """
 
     name: str
     help: str
     columns: tuple[str, ...]
-    score: Callable[[Evaluation, Mapping[str, float], Evaluator], np.ndarray]
+    score: Callable[..., np.ndarray]
     keep_intermediates: bool = False
     weight_keys: tuple[str, ...] = ()
+    seeded: bool = False
 
     @property
     def pareto(self) -> bool:
@@ -148,32 +152,35 @@ register_objective(
 
 
 def _classification_score(
-    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator
+    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator, seed: int = 0
 ) -> np.ndarray:
     from gaitbounce.sensing.separability import classification_fitness
 
-    return classification_fitness(evaluator, evaluation)
+    return classification_fitness(evaluator, evaluation, seed=seed)
 
 
 def _classification_independent_score(
-    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator
+    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator, seed: int = 0
 ) -> np.ndarray:
     from gaitbounce.sensing.noise import NoiseSettings
     from gaitbounce.sensing.separability import classification_fitness
 
-    return classification_fitness(
-        evaluator, evaluation, NoiseSettings(soil_model="independent")
-    )  # fmt: skip
+    noise = NoiseSettings(soil_model="independent")
+    return classification_fitness(evaluator, evaluation, noise, seed=seed)
 
 
 def _classification_pareto_score(
-    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator
+    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator, seed: int = 0
 ) -> np.ndarray:
     o = evaluation.objectives
     s = obj.OBJECTIVE_SCALES
-    error = _classification_score(evaluation, weights, evaluator)
+    separation = _classification_score(evaluation, weights, evaluator, seed)
     return np.stack(
-        [error, -np.asarray(o["distance"]) / s["distance"], np.asarray(o["energy"]) / s["energy"]],
+        [
+            separation,
+            -np.asarray(o["distance"]) / s["distance"],
+            np.asarray(o["energy"]) / s["energy"],
+        ],
         axis=1,
     )
 
@@ -182,30 +189,34 @@ register_objective(
     EvolveObjective(
         name="classification",
         help=(
-            "minimise the expected error of telling each soil from the others on noisy trials "
-            "(noise-model defaults, 8 trials of 3 cycles per soil, common random numbers)"
+            "maximise the separation of the two closest soils for the classifier on noisy trials "
+            "(Mahalanobis; noise-model defaults, 16 trials of 3 cycles per soil, common random "
+            "numbers from the run's seed)"
         ),
-        columns=("error_bound",),
+        columns=("-min_mahalanobis",),
         score=_classification_score,
         keep_intermediates=True,
+        seeded=True,
     )
 )
 register_objective(
     EvolveObjective(
         name="classification-independent",
         help="as classification, with the independent-n-and-k soil model of the noise",
-        columns=("error_bound",),
+        columns=("-min_mahalanobis",),
         score=_classification_independent_score,
         keep_intermediates=True,
+        seeded=True,
     )
 )
 register_objective(
     EvolveObjective(
         name="classification-pareto",
-        help="NSGA-II front of the classification error bound vs distance vs energy",
-        columns=("error_bound", "-distance/scale", "energy/scale"),
+        help="NSGA-II front of the classification separation vs distance vs energy",
+        columns=("-min_mahalanobis", "-distance/scale", "energy/scale"),
         score=_classification_pareto_score,
         keep_intermediates=True,
+        seeded=True,
     )
 )
 register_objective(

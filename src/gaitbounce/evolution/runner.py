@@ -394,7 +394,10 @@ def run_evolution(
 
     def problem(genomes: np.ndarray):
         evaluation = setup.evaluator.evaluate(genomes, keep_intermediates=entry.keep_intermediates)
-        fitness = np.asarray(entry.score(evaluation, config.weights, setup.evaluator), dtype=float)
+        extra = {"seed": config.seed} if entry.seeded else {}
+        fitness = np.asarray(
+            entry.score(evaluation, config.weights, setup.evaluator, **extra), dtype=float
+        )
         return fitness, evaluation.genomes, evaluation.objectives
 
     wall0 = float(timings[-1][1]) if timings else 0.0

@@ -1,54 +1,46 @@
 """The information ceiling: the best accuracy any gait could reach under a noise model.
 
 A gait only sees a soil through the sinkage it causes at the loads it applies (Eq. 1, 2); the
-gait bounce and its spectrum are functions of that sinkage. So no gait, and no classifier on
-its bounce, can tell soils apart better than a classifier given the *exact* sinkage of each
-trial's soil patch at every load the robot can apply, with a perfect sensor. `ceiling_accuracy`
-measures that: `draws` patches per soil from the noise model's soil variability
-(`gaitbounce.sensing.noise.draw_noise`), the log-sinkage of each at `CEILING_LOADS` loads
-spread over the loads the robot can apply in contact (`contact_load_range`: from the least
-load of any pose whose fingertip reaches below the ground to m g / 2, Eq. 2's clamp; 1.63 to
-3.63 N for the shipped robot), a k-nearest-neighbour classifier on standardised
-features (k = `CEILING_NEIGHBOURS`; with thousands of draws it approaches the Bayes rule
-from below) trained on one set of draws and scored on another.
+gait bounce and its spectrum are functions of that sinkage. Eq. 1 has two parameters a patch
+of soil can change: its exponent n and its modulus M = k_c + b k_phi (b the fingertip width),
+and the sinkage at any two loads fixes both. So no gait, and no classifier on its bounce, can
+tell soils apart better than the Bayes rule that knows each trial patch's exact (n, M), with a
+perfect sensor. `ceiling_accuracy` computes that rule from the noise model's exact densities of
+(n, M) per soil and scores it on `draws` patches per soil drawn as the trials draw them:
 
-Under the independent model at v = 0.1, neighbouring default soils overlap even in this ideal
-reading (a single load gives about 0.81, the whole load range about 0.91): the cap comes from
-the noise model, not from gaits. Under the stiffness model the same soils separate (about 1.0).
-The load range counts poses whatever their collisions, so it is the widest a gait could use.
+- "stiffness": n is the soil's own and M = M_soil exp(v eps): a patch's n names its soil among
+  soils of different n, and soils sharing an n are told apart by the log-normal densities of M;
+- "independent": n ~ n_soil Uniform(1 - v, 1 + v) and M = k_c U1 + b k_phi U2, whose density is
+  the convolution of two uniforms (a trapezoid).
+
+The estimate is a Monte Carlo average of an exact rule (its Wilson interval is given), so it is
+the ceiling itself, not a bound from one side. Rigid soils (no sinkage at any load) are told
+from every compliant soil. Under the independent model at v = 0.1 the default six soils give
+about 0.93: neighbouring soils overlap even for a perfect reading, the cap comes from the noise
+model, not from gaits; under the stiffness model their n differ and the ceiling is 1.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from gaitbounce.errors import ConfigError
 from gaitbounce.model.robot import Robot
-from gaitbounce.model.soils import Soil, sinkage_table
+from gaitbounce.model.soils import Soil
 from gaitbounce.sensing.noise import NoiseSettings, draw_noise, perturb_soils, trial_seed
 
-__all__ = [
-    "CEILING_DRAWS",
-    "CEILING_LOADS",
-    "CEILING_NEIGHBOURS",
-    "ceiling_accuracy",
-    "contact_load_range",
-    "wilson_interval",
-]
+__all__ = ["CEILING_DRAWS", "Z95", "ceiling_accuracy", "wilson_interval"]
 
-CEILING_LOADS = 12
-"""Loads at which the exact sinkage is read, evenly over (0, m g / 2]."""
+CEILING_DRAWS = 20000
+"""Soil patches per soil the Bayes rule is scored on."""
 
-CEILING_DRAWS = 2000
-"""Soil patches per soil, for training and again for testing."""
-
-CEILING_NEIGHBOURS = 25
-
-_LOG_FLOOR_M = 1e-7  # a rigid soil's zero sinkage, for the logarithm
+Z95 = 1.959963984540054  # the 97.5 % quantile of the standard normal
+_N_TOL = 1e-9  # relative: a patch's n equals its soil's under the stiffness model
 
 
 def ceiling_accuracy(
@@ -61,18 +53,20 @@ def ceiling_accuracy(
     """The best accuracy any gait could reach on `soils` under `noise`'s soil variability.
 
     Args:
-        robot: the robot (its fingertip width and diameter, and m g / 2).
-        soils: T >= 2 soils.
+        robot: the robot (its fingertip width b of M = k_c + b k_phi).
+        soils: T >= 2 soils (n (1 + v) < 3 for every compliant one under the independent
+            model, where Eq. 1's cap of n would make the density of n not uniform).
         noise: the noise settings; only the soil model and variability matter (a perfect
             sensor, no jitter).
-        draws: patches per soil, >= 50, in each of the training and the test set.
-        seed: seed (int >= 0) of the draws, in the "test" seed space.
+        draws: patches per soil, >= 50.
+        seed: seed (int >= 0) of the draws, in the "test" seed space (streams of their own,
+            apart from the trials a gait is scored on with the same seed).
 
     Returns:
-        {"accuracy", "ci95" ([lo, hi], Wilson), "loads_n", "draws", "neighbours"}.
+        {"accuracy", "ci95" ([lo, hi], Wilson), "draws", "method"}.
 
     Raises:
-        ConfigError: fewer than two soils or too few draws.
+        ConfigError: fewer than two soils, too few draws, or a soil outside the rule's domain.
 
     """
     soils = list(soils)
@@ -80,57 +74,64 @@ def ceiling_accuracy(
         raise ConfigError("the ceiling needs at least two soils")
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 50:
         raise ConfigError(f"draws must be an integer >= 50, got {draws!r}")
-    from sklearn.neighbors import KNeighborsClassifier
-    from sklearn.preprocessing import StandardScaler
-
-    p = robot.params
-    least, top = contact_load_range(robot)
-    loads = np.linspace(least, top, CEILING_LOADS)
-    train_ss, test_ss = trial_seed("test", seed).spawn(2)
-    sets = []
-    for ss in (train_ss, test_ss):
-        factors = draw_noise(np.random.default_rng(ss), draws, len(soils), 1, noise).soil_factors
-        patches = [s for row in perturb_soils(soils, factors) for s in row]  # (R, T) flattened
-        sinkage, _ = sinkage_table(loads, p.tip_width_m, p.tip_diameter_m, patches)
-        x = np.log(sinkage + _LOG_FLOOR_M)  # (R T, loads)
-        y = np.tile(np.arange(len(soils)), draws)
-        sets.append((x, y))
-    (x_train, y_train), (x_test, y_test) = sets
-    scaler = StandardScaler().fit(x_train)
-    model = KNeighborsClassifier(n_neighbors=CEILING_NEIGHBOURS)
-    model.fit(scaler.transform(x_train), y_train)
-    correct = int(np.sum(model.predict(scaler.transform(x_test)) == y_test))
-    total = len(y_test)
+    v = noise.soil_variability
+    if noise.soil_model == "independent" and any(
+        not s.rigid and s.n * (1 + v) >= 3.0 for s in soils
+    ):
+        raise ConfigError("the ceiling's exact rule needs n (1 + v) < 3 for every soil")
+    b = robot.params.tip_width_m
+    rng = np.random.default_rng(trial_seed("test", seed).spawn(4)[2])  # [0:2] are classify's
+    factors = draw_noise(rng, draws, len(soils), 1, replace(noise, cycles=1)).soil_factors
+    patches = perturb_soils(soils, factors)  # draws x T
+    rigid = np.array([s.rigid for s in soils])
+    n = np.array([[p.n if not p.rigid else math.nan for p in row] for row in patches])
+    m = np.array(
+        [[p.k_c + b * p.k_phi if not p.rigid else math.nan for p in row] for row in patches]
+    )
+    likelihood = np.zeros((*n.shape, len(soils)))  # (draws, true soil, candidate soil)
+    for c, soil in enumerate(soils):
+        if soil.rigid:
+            likelihood[..., c] = np.isnan(n).astype(float)
+            continue
+        with np.errstate(invalid="ignore"):
+            likelihood[..., c] = _density(n, m, soil, b, noise)
+    correct = np.argmax(likelihood, axis=-1) == np.arange(len(soils))
+    correct[:, rigid] = True  # zero sinkage at every load: no compliant soil gives that
+    total = correct.size
+    hits = int(correct.sum())
     return {
-        "accuracy": correct / total,
-        "ci95": list(wilson_interval(correct, total)),
-        "loads_n": [float(v) for v in loads],
+        "accuracy": hits / total,
+        "ci95": list(wilson_interval(hits, total)),
         "draws": draws,
-        "neighbours": CEILING_NEIGHBOURS,
+        "method": f"Bayes rule on each patch's exact (n, k), {noise.soil_model} model",
     }
 
 
-Z95 = 1.959963984540054  # the 97.5 % quantile of the standard normal
+def _density(n: np.ndarray, m: np.ndarray, soil: Soil, b: float, noise: NoiseSettings):
+    """Density of the patches' (n, M) under candidate `soil` (zero where it cannot be)."""
+    v = noise.soil_variability
+    nominal = soil.k_c + b * soil.k_phi
+    if noise.soil_model == "stiffness":
+        same_n = np.abs(n - soil.n) <= _N_TOL * soil.n
+        if v == 0:
+            return (same_n & (np.abs(m - nominal) <= 1e-9 * nominal)).astype(float)
+        z = (np.log(m) - math.log(nominal)) / v
+        return np.where(same_n, np.exp(-0.5 * z * z) / (v * m), 0.0)
+    if v == 0:
+        return (np.abs(n - soil.n) <= _N_TOL * soil.n) & (np.abs(m - nominal) <= 1e-9 * nominal)
+    inside = (n >= soil.n * (1 - v)) & (n <= soil.n * (1 + v))
+    return np.where(inside, 1.0 / (2 * v * soil.n), 0.0) * _uniform_sum_pdf(
+        m, soil.k_c, b * soil.k_phi, v
+    )
 
 
-def contact_load_range(robot: Robot, steps: int = 41) -> tuple[float, float]:
-    """(least, largest) Eq. 2 load of a fingertip in contact, N, over a joint-angle grid.
-
-    The grid has `steps` values per joint between its limits; the largest load is m g / 2,
-    Eq. 2's clamp (a tip at or behind the back contact point carries half the weight).
-    """
-    from gaitbounce.model.gait import joint_limits_deg
-
-    p = robot.params
-    low, high = joint_limits_deg(robot)
-    axes = [np.linspace(low[k], high[k], steps) for k in range(3)]
-    q = np.radians(np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3))
-    touching = robot.contact_point(q)[:, 2] < -p.body_radius_m
-    load = robot.fingertip_load(q[touching])
-    top = 0.5 * p.total_mass_kg * p.gravity_m_s2
-    if not len(load):
-        raise ConfigError("no pose of this robot reaches the ground: no load to read soils at")
-    return float(load.min()), top
+def _uniform_sum_pdf(x: np.ndarray, a: float, c: float, v: float) -> np.ndarray:
+    """Density of a U1 + c U2, U1, U2 ~ Uniform(1 - v, 1 + v) independent (a trapezoid)."""
+    lo1, hi1, lo2, hi2 = a * (1 - v), a * (1 + v), c * (1 - v), c * (1 + v)
+    overlap = np.clip(np.minimum(hi1, x - lo2) - np.maximum(lo1, x - hi2), 0.0, None)
+    if hi1 - lo1 <= 0:  # a = 0 (no cohesive modulus): M = c U2 alone
+        return np.where((x >= lo2) & (x <= hi2), 1.0 / (hi2 - lo2), 0.0)
+    return overlap / ((hi1 - lo1) * (hi2 - lo2))
 
 
 def wilson_interval(successes: int, total: int, z: float = Z95) -> tuple[float, float]:

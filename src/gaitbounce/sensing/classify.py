@@ -68,8 +68,8 @@ _DEGENERATE_RTOL = 1e-12
 ROBUST_SCALE = 1000.0
 """Typical Fisher ratio of a good gait at the default noise (4 trials of 3 cycles per soil): the
 swimming and probe presets score about 1100 and 900 at seed 0, the classification gaits of
-docs/classification.md 1000-2000, 200 random genomes 36-2124 (median 353). Divide by it to make the robust objective commensurate with
-the other scaled objectives."""
+docs/classification.md 1000-2000, 200 random genomes 36-2124 (median 353). Divide by it to
+make the robust objective commensurate with the other scaled objectives."""
 
 ROBUST_TRIALS = 4
 """Noisy trials per soil behind the robust objective ("a few": 24 spectra for 6 soils)."""

@@ -1,10 +1,12 @@
 """Measurement noise model: noisy gait-bounce trials of gaits on soils, batched.
 
-A *trial* is `cycles` consecutive cycles of a gait (default 3) crawled on one patch of one soil
-and measured by the bounce sensor, as a robot would crawl; its cycles are classified one by one
-and vote (`gaitbounce.sensing.classify`). The model layer (`Evaluator`) gives the ideal bounce
-(Eq. 3, 4); a real trial differs from it in three ways, drawn from a seeded
-`numpy.random.Generator` (the soil patch once per trial, the timing and sensor noise per cycle):
+A *trial* is `cycles` consecutive cycles of a gait (default 3) on one soil, measured by the
+bounce sensor, as a robot would crawl; its cycles are classified one by one and vote
+(`gaitbounce.sensing.classify`). A gait that advances at least a fingertip diameter per cycle
+(Eq. 6, `moves_to_new_soil`) sets its tip on a new patch of the soil every cycle; one that stays
+put probes the same patch for the whole trial. The model layer (`Evaluator`) gives the ideal
+bounce (Eq. 3, 4); a real trial differs from it in three ways, drawn from a seeded
+`numpy.random.Generator` (a patch per cycle, and timing and sensor noise per cycle):
 
 1. **Soil variability** (`soil_variability`, v; `soil_model`): no two patches of a soil are the
    same. Each trial draws its own patch:
@@ -72,6 +74,7 @@ __all__ = [
     "NoiseSettings",
     "NoisyTrials",
     "draw_noise",
+    "moves_to_new_soil",
     "perturb_soils",
     "simulate_trials",
     "trial_seed",
@@ -81,7 +84,8 @@ DEFAULT_SENSOR_NOISE_DEG = 0.5
 """sigma of the pitch sensor, deg (module docstring, item 3)."""
 
 DEFAULT_SOIL_VARIABILITY = 0.10
-"""Half-width v of the uniform per-trial factor on n, k_c and k_phi (item 1)."""
+"""v of the soil variability (item 1): the log-normal sigma of the common stiffness factor
+("stiffness"), or the half-width of the uniform factors on n, k_c, k_phi ("independent")."""
 
 DEFAULT_TIMING_JITTER_S = 0.002
 """sigma_t of the sample-time jitter, s (item 2)."""
@@ -209,7 +213,8 @@ class NoiseDraws:
     """The random numbers of R trials on T soils with S samples (shared by every gait).
 
     Attributes:
-        soil_factors: (R, T, 3) multipliers of (n, k_c, k_phi) of each trial's patch.
+        soil_factors: (R C, T, 3) multipliers of (n, k_c, k_phi) of the patch under each cycle
+            (row r C + c); a gait that stays put uses its trial's first row for every cycle.
         time_offsets_s: (R * C, T, S) delta_k, s, added to each sample time of each cycle
             (cycle c of trial r is row r C + c).
         sensor_noise_rad: (R * C, T, S) noise added to each pitch sample, rad.
@@ -253,12 +258,12 @@ def draw_noise(
             raise ConfigError(f"{name} must be an integer >= 1, got {value!r}")
     soil_rng, time_rng, sensor_rng = rng.spawn(3)
     v = noise.soil_variability
+    rows = trials * noise.cycles
     if noise.soil_model == "stiffness":
-        common = np.exp(v * soil_rng.standard_normal((trials, n_soils)))
+        common = np.exp(v * soil_rng.standard_normal((rows, n_soils)))
         factors = np.stack([np.ones_like(common), common, common], axis=-1)
     else:
-        factors = 1.0 + soil_rng.uniform(-v, v, size=(trials, n_soils, 3))
-    rows = trials * noise.cycles
+        factors = 1.0 + soil_rng.uniform(-v, v, size=(rows, n_soils, 3))
     offsets = time_rng.standard_normal((n_samples, rows, n_soils)) * noise.timing_jitter_s
     sensor = sensor_rng.standard_normal((n_samples, rows, n_soils)) * noise.sensor_noise_rad
     return NoiseDraws(
@@ -412,19 +417,20 @@ def simulate_trials(
     rows = trials * noise.cycles
 
     if noise.soil_variability > 0:
-        trial_soils = [s for row in perturb_soils(soils, draws.soil_factors) for s in row]
-        sinkage, _ = sinkage_table(load, p.tip_width_m, p.tip_diameter_m, trial_soils)
-        sinkage = sinkage.reshape(trials, n_soils, n_pop, n_samples)
+        cycle_soils = [s for row in perturb_soils(soils, draws.soil_factors) for s in row]
+        sinkage, _ = sinkage_table(load, p.tip_width_m, p.tip_diameter_m, cycle_soils)
+        sinkage = sinkage.reshape(rows, n_soils, n_pop, n_samples)
+        still = ~moves_to_new_soil(evaluation, p.tip_diameter_m)
+        if noise.cycles > 1 and still.any():  # it probes one patch: its trial's first
+            first = np.repeat(np.arange(0, rows, noise.cycles), noise.cycles)
+            sinkage[:, :, still] = sinkage[first][:, :, still]
     else:
         sinkage = np.broadcast_to(  # np.asarray gives the kept array itself, typed as an array
-            np.asarray(evaluation.sinkage), (trials, n_soils, n_pop, n_samples)
+            np.asarray(evaluation.sinkage), (rows, n_soils, n_pop, n_samples)
         )
     model = evaluator.settings.bounce_model
     ideal = bounce(tip, sinkage, p.body_radius_m, p.body_length_m, model)
-    ideal = np.where(mask, ideal, 0.0)  # (R, T, P, S): one patch per trial
-    if noise.cycles > 1:  # every cycle of a trial crawls the same patch
-        ideal = np.repeat(np.broadcast_to(ideal, (trials, n_soils, n_pop, n_samples)),
-                          noise.cycles, axis=0)  # fmt: skip
+    ideal = np.where(mask, ideal, 0.0)  # (R C, T, P, S)
 
     measured = ideal
     if noise.timing_jitter_s > 0:
@@ -449,6 +455,16 @@ def simulate_trials(
         draws=draws,
         evaluation=evaluation,
     )
+
+
+def moves_to_new_soil(evaluation: Evaluation, tip_diameter_m: float) -> np.ndarray:
+    """(P,) bool: the gait advances at least one fingertip diameter per cycle (Eq. 6).
+
+    Such a gait sets its tip on fresh soil every cycle, so each cycle of a trial gets its own
+    patch; a gait that stays put probes one patch for the whole trial.
+    """
+    distance = np.abs(np.asarray(evaluation.objectives["distance"], dtype=float))
+    return distance >= tip_diameter_m
 
 
 def _read_at_jittered_times(

@@ -1,19 +1,23 @@
-"""A classification-aware objective: the expected error of telling each soil from its neighbours.
+"""A classification-aware objective: how far apart the two closest soils are for a classifier.
 
-`classification_error_bound` estimates, from a few noisy trials per soil, the error of a linear
-discriminant classifier on one cycle's spectrum, smoothly enough for a GA. With m_t the soils'
-mean spectra, Sigma the pooled within-soil covariance of the cycle spectra (Ledoit-Wolf
-shrinkage: 128 bins against a few dozen spectra per soil) and the Mahalanobis distances
-D_ij^2 = (m_i - m_j)^T Sigma^-1 (m_i - m_j), two Gaussian soils with a common covariance are
-confused with probability Phi(-D_ij / 2) by the optimal linear rule; the union bound over the
-other soils gives the error of soil i,
+With m_t the soils' mean cycle spectra over a few noisy trials, Sigma the pooled within-soil
+covariance of the cycle spectra (Ledoit-Wolf shrinkage: 128 bins against a few dozen spectra
+per soil) and the Mahalanobis distances D_ij^2 = (m_i - m_j)^T Sigma^-1 (m_i - m_j), the GA
+maximises D_min = min over soil pairs of D_ij (`min_mahalanobis`): the separation, in the metric
+the paper's LDA classifier uses, of the pair of soils that is hardest to tell apart. Unlike
+Eq. 5 or the Fisher ratio's trace, the neighbouring soils that are actually confused decide it.
+
+`classification_error_bound` turns the same distances into the error the optimal linear rule
+would make on one cycle if the soils were Gaussian with a common covariance, the union bound
 
     E = (1 / T) sum_i min(1 - 1/T, sum_(j != i) Phi(-D_ij / 2)),
 
-clipped at chance (a gait whose soils look alike scores 1 - 1/T). Unlike Eq. 5 or the Fisher
-ratio's trace, every pair counts by how close it is in the metric the classifier uses, so the
-neighbouring soils that are actually confused dominate. The GA's trials come from the "ga" seed
-space (`gaitbounce.sensing.noise.trial_seed`), fixed for a run (common random numbers).
+(clipped at chance). It is reported, not optimised: for good gaits it falls to 1e-10 and below,
+where differences carry no information, and in-sample on the GA's own trials it is optimistic by
+orders of magnitude (docs/classification.md), while D_min keeps ranking.
+
+The GA's trials come from the "ga" seed space (`gaitbounce.sensing.noise.trial_seed`), from the
+run's own seed, fixed for a run (common random numbers), never from the space gaits are tested on.
 """
 
 from __future__ import annotations
@@ -29,24 +33,72 @@ from gaitbounce.sensing.noise import NoiseSettings, simulate_trials, trial_seed
 
 __all__ = [
     "CLASSIFICATION_FEATURES",
-    "CLASSIFICATION_SEED",
     "CLASSIFICATION_TRIALS",
     "classification_error_bound",
     "classification_fitness",
+    "mahalanobis_distances",
+    "min_mahalanobis",
 ]
 
-CLASSIFICATION_TRIALS = 8
-"""Noisy trials per soil behind the objective (x 3 cycles: 24 cycle spectra per soil)."""
-
-CLASSIFICATION_SEED = 0
-"""Seed of the objective's trials in the "ga" space: one set of draws for a whole run."""
+CLASSIFICATION_TRIALS = 16
+"""Noisy trials per soil behind the objective (x 3 cycles: 48 cycle spectra per soil)."""
 
 CLASSIFICATION_FEATURES = "spectrum"
 """Features the bound is computed on (`gaitbounce.sensing.classify.FEATURES`)."""
 
 
-def classification_error_bound(spectra: np.ndarray, features: str = CLASSIFICATION_FEATURES):
-    """Expected single-cycle error of each gait (module docstring), (P,) in [0, 1 - 1/T].
+def mahalanobis_distances(
+    spectra: np.ndarray, features: str = CLASSIFICATION_FEATURES
+) -> np.ndarray:
+    """Pairwise Mahalanobis distances of the soils' mean cycle spectra, (P, T, T).
+
+    Args:
+        spectra: (N, T, P, K) cycle spectra, rad: N >= 2 cycles per soil, T >= 2 soils.
+        features: `FEATURES` name.
+
+    Returns:
+        D (P, T, T), symmetric, zero diagonal; inf between distinct soils of a gait whose
+        cycles do not scatter at all, 0 between soils that look alike.
+
+    Raises:
+        ConfigError: wrong shape.
+
+    """
+    from sklearn.covariance import ledoit_wolf
+
+    x = feature_map(np.asarray(spectra, dtype=float), features)
+    if x.ndim != 4 or x.shape[0] < 2 or x.shape[1] < 2:
+        raise ConfigError(f"spectra must be (N >= 2, T >= 2, P, K), got {x.shape}")
+    n, n_soils, n_pop, k = x.shape
+    out = np.zeros((n_pop, n_soils, n_soils))
+    for p in range(n_pop):
+        means = x[:, :, p].mean(axis=0)  # (T, K)
+        diff = means[:, None, :] - means[None, :, :]  # (T, T, K)
+        residuals = (x[:, :, p] - means).reshape(n * n_soils, k)
+        scale = float(np.mean(residuals**2))
+        if scale == 0.0:  # no scatter at all: distinct means are infinitely far apart
+            out[p] = np.where(np.any(diff != 0, axis=-1), np.inf, 0.0)
+            continue
+        cov, _ = ledoit_wolf(residuals, assume_centered=True)
+        cov = cov + 1e-12 * scale * np.eye(k)
+        flat = diff.reshape(-1, k)
+        d2 = np.einsum("ak,ak->a", flat, np.linalg.solve(cov, flat.T).T)
+        out[p] = np.sqrt(np.maximum(d2, 0.0)).reshape(n_soils, n_soils)
+    return out
+
+
+def min_mahalanobis(spectra: np.ndarray, features: str = CLASSIFICATION_FEATURES) -> np.ndarray:
+    """D_min per gait, (P,): the Mahalanobis distance of the closest pair of soils."""
+    d = mahalanobis_distances(spectra, features)
+    n_soils = d.shape[1]
+    off = ~np.eye(n_soils, dtype=bool)
+    return d[:, off].min(axis=1)
+
+
+def classification_error_bound(
+    spectra: np.ndarray, features: str = CLASSIFICATION_FEATURES
+) -> np.ndarray:
+    """Gaussian union-bound error of one cycle per gait (module docstring), (P,) in [0, 1 - 1/T].
 
     Args:
         spectra: (N, T, P, K) cycle spectra, rad: N >= 2 cycles per soil, T >= 2 soils.
@@ -57,30 +109,12 @@ def classification_error_bound(spectra: np.ndarray, features: str = CLASSIFICATI
 
     """
     from scipy.special import ndtr
-    from sklearn.covariance import ledoit_wolf
 
-    x = feature_map(np.asarray(spectra, dtype=float), features)
-    if x.ndim != 4 or x.shape[0] < 2 or x.shape[1] < 2:
-        raise ConfigError(f"spectra must be (N >= 2, T >= 2, P, K), got {x.shape}")
-    n, n_soils, n_pop, k = x.shape
-    chance = 1.0 - 1.0 / n_soils
-    out = np.empty(n_pop)
-    pairs = [(i, j) for i in range(n_soils) for j in range(n_soils) if i != j]
-    for p in range(n_pop):
-        means = x[:, :, p].mean(axis=0)  # (T, K)
-        residuals = (x[:, :, p] - means).reshape(n * n_soils, k)
-        scale = float(np.mean(residuals**2))
-        if scale == 0.0:  # no scatter at all: distinct means are perfectly separated
-            distinct = np.any(means[:, None] != means[None], axis=-1)
-            out[p] = float(np.mean(np.minimum(chance, 0.5 * (~distinct).sum(axis=1) - 0.5)))
-            continue
-        cov, _ = ledoit_wolf(residuals, assume_centered=True)
-        cov = cov + 1e-12 * scale * np.eye(k)
-        diff = np.array([means[i] - means[j] for i, j in pairs])  # (T (T - 1), K)
-        d2 = np.einsum("ak,ak->a", diff, np.linalg.solve(cov, diff.T).T)
-        confusion = ndtr(-0.5 * np.sqrt(np.maximum(d2, 0.0))).reshape(n_soils, n_soils - 1)
-        out[p] = float(np.mean(np.minimum(chance, confusion.sum(axis=1))))
-    return out
+    d = mahalanobis_distances(spectra, features)
+    n_soils = d.shape[1]
+    off = ~np.eye(n_soils, dtype=bool)
+    confusion = ndtr(-0.5 * d[:, off]).reshape(len(d), n_soils, n_soils - 1)
+    return np.mean(np.minimum(1.0 - 1.0 / n_soils, confusion.sum(axis=2)), axis=1)
 
 
 def classification_fitness(
@@ -88,12 +122,13 @@ def classification_fitness(
     evaluation: Evaluation,
     noise: NoiseSettings | None = None,
     trials: int = CLASSIFICATION_TRIALS,
-    seed: int = CLASSIFICATION_SEED,
+    seed: int = 0,
 ) -> np.ndarray:
-    """The objective as a GA fitness to MINIMISE: the error bound on noisy trials, (P,).
+    """The objective as a GA fitness to MINIMISE: -D_min on noisy trials, (P,).
 
     Every genome is measured on the same `trials` trials per soil (common random numbers),
-    drawn from seed `seed` of the "ga" space, never from the space `classify` tests on.
+    drawn from seed `seed` (the run's seed) of the "ga" space, never from the space `classify`
+    tests on.
 
     Args:
         evaluator: the evaluator that made `evaluation`.
@@ -115,7 +150,11 @@ def classification_fitness(
         raise ConfigError(f"evaluation must be an Evaluation, got {type(evaluation).__name__}")
     rng = np.random.default_rng(trial_seed("ga", seed))
     result = simulate_trials(evaluator, evaluation.genomes, noise, trials, rng, evaluation)
-    return classification_error_bound(result.spectra)
+    return -np.minimum(min_mahalanobis(result.spectra), MAX_DISTANCE)
+
+
+MAX_DISTANCE = 1e6
+"""D_min is capped (a gait whose cycles do not scatter is infinitely separable)."""
 
 
 def gaussian_pair_error(distance: float) -> float:

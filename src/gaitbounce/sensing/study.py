@@ -36,8 +36,8 @@ from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import Gait
 from gaitbounce.plots import pyplot, save_figure
 from gaitbounce.sensing.ceiling import ceiling_accuracy
-from gaitbounce.sensing.classify import ROBUST_TRIALS, classify_gait, robust_discriminability
-from gaitbounce.sensing.noise import NoiseSettings
+from gaitbounce.sensing.classify import ROBUST_TRIALS, classify_gait, fisher_ratio
+from gaitbounce.sensing.noise import NoiseSettings, simulate_trials, trial_seed
 
 __all__ = [
     "DEFAULT_SEEDS",
@@ -126,19 +126,27 @@ def run_study(
     seeds = tuple(seeds)
     if not seeds:
         raise ConfigError("the study needs at least one test seed")
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(
+            f"test seeds must be distinct (a repeated seed repeats its trials): {seeds}"
+        )
     every = noise_models(base)
     names = list(every) if models is None else list(models)
     unknown = sorted(set(names) - set(every))
-    if unknown:
-        raise ConfigError(f"unknown noise model(s) {unknown}; valid: {list(every)}")
+    if unknown or not names or len(set(names)) != len(names):
+        raise ConfigError(
+            f"noise models must be distinct names among {list(every)}, at least one; got {names}"
+        )
     at = list(levels).index(default_noise_deg)
     reference = next((k for k, (label, _) in enumerate(gaits) if label == "swimming"), 0)
     genomes = np.stack([gait.genome for _, gait in gaits])
     evaluation = evaluator.evaluate(genomes, keep_intermediates=True)
     at_default = replace(every["stiffness"], sensor_noise_deg=default_noise_deg)
-    fisher = robust_discriminability(
-        evaluator, genomes, at_default, ROBUST_TRIALS, 0, evaluation
-    )  # fmt: skip
+    fisher_trials = simulate_trials(
+        evaluator, genomes, at_default, ROBUST_TRIALS,
+        np.random.default_rng(trial_seed("test", seeds[0]).spawn(4)[3]), evaluation,
+    )  # fmt: skip  # on test trials, never the GA's
+    fisher = fisher_ratio(fisher_trials.spectra)
     ceilings = {
         name: ceiling_accuracy(evaluator.robot, evaluator.soils, every[name]) for name in names
     }
