@@ -397,8 +397,9 @@ def test_classify_cli_rejects_bad_noise_with_one_line_error(capsys):
 
 
 def test_classify_study_writes_the_protocol_json_csv_markdown_and_plot(tmp_path, robot):
-    evolved = tmp_path / "evolved.json"
-    Gait(Gait.preset("probe", robot).genome, name="gait").to_json(evolved)
+    (tmp_path / "seed-7").mkdir()
+    evolved = tmp_path / "seed-7" / "best_gait.json"  # named as the preset: told apart
+    Gait(Gait.preset("probe", robot).genome, name="probe").to_json(evolved)
     args = ["classify-study", "--out", str(tmp_path), "--soils", THREE_SOILS, "--trials", "5"]
     argv = [*args, "--noise-levels", "0,0.5,1,2,4", "--gaits", str(evolved), "--seeds", "0", "1"]
     assert main(argv) == 0
@@ -406,8 +407,11 @@ def test_classify_study_writes_the_protocol_json_csv_markdown_and_plot(tmp_path,
     assert summary["seeds"] == [0, 1] and summary["seed_space"] == "test"
     assert list(summary["noise_models"]) == ["stiffness", "independent", "sensor_only"]
     assert set(summary["ceiling_accuracy"]) == set(summary["noise_models"])
+    assert set(summary["ceiling_accuracy_walking"]) == set(summary["noise_models"])
+    assert all(c["patches"] == 3 for c in summary["ceiling_accuracy_walking"].values())
     assert summary["reference"] == "swimming"
     swimming, probe, copy = summary["gaits"]
+    assert [probe["gait"], copy["gait"]] == ["probe (preset)", "probe (seed-7)"]
     for name in summary["noise_models"]:
         for entry in copy["results"][name]:
             assert {"accuracy_mean", "accuracy_ci95", "p_value_vs_swimming"} <= set(entry)
@@ -421,7 +425,9 @@ def test_classify_study_writes_the_protocol_json_csv_markdown_and_plot(tmp_path,
     assert [g["results"]["sensor_only"][0]["accuracy_mean"] for g in summary["gaits"]] == [1.0] * 3
     rows = list(csv.DictReader((tmp_path / "study.csv").open()))
     assert len(rows) == 3 * 3 * 5  # gaits x models x levels
-    assert "| swimming |" in (tmp_path / "study.md").read_text()
+    walks = {row["gait"]: row["walks"] for row in summary["gaits"]}
+    assert walks["swimming"] and not walks["probe (preset)"]  # 77.7 and 0 mm per cycle (D = 25 mm)
+    assert "| swimming (walks) |" in (tmp_path / "study.md").read_text()
     assert (tmp_path / "study.png").stat().st_size > 1000
 
 

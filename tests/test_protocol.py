@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import scipy.stats
 
+from gaitbounce.errors import ConfigError
 from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import Gait
 from gaitbounce.model.soils import default_soils, get_soil
@@ -48,6 +49,21 @@ def test_the_independent_ceiling_of_two_soils_is_their_overlap_by_hand(robot):
     noise = NoiseSettings(soil_model="independent", soil_variability=0.1)
     result = ceiling_accuracy(robot, [one, other], noise, draws=20000, seed=1)
     assert result["accuracy"] == pytest.approx(0.75, abs=0.006)
+
+
+def test_a_walking_trial_of_three_patches_is_wrong_only_when_all_three_overlap(robot):
+    """The two soils above, three independent patches per trial: the first soil is always right
+    (no patch of it is impossible for it and, in the overlap, it is the denser); the second is
+    lost only when all three of its patches fall in the overlap, 0.5^3, so the Bayes accuracy
+    on the product of the likelihoods is (1 + 1 - 0.125) / 2 = 0.9375."""
+    sand = get_soil("dry_sand_lll")
+    one, other = replace(sand, name="one", n=1.0), replace(sand, name="other", n=1.1)
+    noise = NoiseSettings(soil_model="independent", soil_variability=0.1)
+    result = ceiling_accuracy(robot, [one, other], noise, draws=20000, seed=1, patches=3)
+    assert result["accuracy"] == pytest.approx(0.9375, abs=0.005)
+    assert result["patches"] == 3
+    with pytest.raises(ConfigError, match="patches"):
+        ceiling_accuracy(robot, [one, other], noise, draws=100, patches=0)
 
 
 def test_the_ceiling_of_the_default_soils_under_each_soil_model(robot):
@@ -94,8 +110,16 @@ def test_ga_trials_and_test_trials_never_share_a_seed(robot):
     rng = np.random.default_rng(trial_seed("ga", 3))  # the run's seed, 3 here
     trials = simulate_trials(evaluator, genome, NoiseSettings(), CLASSIFICATION_TRIALS, rng)
     np.testing.assert_array_equal(
-        classification_fitness(evaluator, evaluation, seed=3), -min_mahalanobis(trials.spectra)
+        classification_fitness(evaluator, evaluation, seed=3, unit="cycle"),
+        -min_mahalanobis(trials.spectra),
     )
+    # The default unit is the trial: rows r C + c averaged over the C = 3 cycles of trial r.
+    means = trials.spectra.reshape(CLASSIFICATION_TRIALS, 3, *trials.spectra.shape[1:]).mean(1)
+    np.testing.assert_array_equal(
+        classification_fitness(evaluator, evaluation, seed=3), -min_mahalanobis(means)
+    )
+    with pytest.raises(ConfigError, match="unit"):
+        classification_fitness(evaluator, evaluation, seed=3, unit="soil")
     # ... and classify_gait (and so classify and classify-study) from the "test" space.
     noise = NoiseSettings()
     train_ss, test_ss = trial_seed("test", 4).spawn(2)

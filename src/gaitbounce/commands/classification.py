@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -257,15 +258,24 @@ def _study_gaits(args: argparse.Namespace, robot) -> list[tuple[str, Gait]]:
     items = [p.strip() for p in args.presets.split(",") if p.strip()] + list(args.gaits)
     if not items:
         raise ConfigError("no gaits to study: give --gaits or --presets")
-    labelled: list[tuple[str, Gait]] = []
+    loaded = []
     for item in items:
         gait = resolve_gait(item, robot)
         gait.check_limits(robot)
         label = gait.name
         if Path(item).suffix == ".json" and label in ("", "gait"):
             label = Path(item).stem
+        loaded.append((item, label, gait))
+    # Gaits of one name (every run's best_gait.json is "evolved-<objective>") are told apart by
+    # the folder they come from ("seed-3") or "preset", or by their whole path if need be.
+    counts = Counter(label for _, label, _ in loaded)
+    labelled: list[tuple[str, Gait]] = []
+    for item, label, gait in loaded:
+        if counts[label] > 1:
+            origin = Path(item).parent.name if Path(item).suffix == ".json" else "preset"
+            label = f"{label} ({origin or item})"
         if label in [name for name, _ in labelled]:
-            label = f"{label} ({Path(item).stem})"
+            label = f"{label} [{item}]"
         labelled.append((label, gait))
     return labelled
 

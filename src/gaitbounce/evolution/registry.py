@@ -159,6 +159,14 @@ def _classification_score(
     return classification_fitness(evaluator, evaluation, seed=seed)
 
 
+def _classification_cycle_score(
+    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator, seed: int = 0
+) -> np.ndarray:
+    from gaitbounce.sensing.separability import classification_fitness
+
+    return classification_fitness(evaluator, evaluation, seed=seed, unit="cycle")
+
+
 def _classification_independent_score(
     evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator, seed: int = 0
 ) -> np.ndarray:
@@ -190,11 +198,24 @@ register_objective(
         name="classification",
         help=(
             "maximise the separation of the two closest soils for the classifier on noisy trials "
-            "(Mahalanobis; noise-model defaults, 16 trials of 3 cycles per soil, common random "
-            "numbers from the run's seed)"
+            "(Mahalanobis between trial-mean spectra; noise-model defaults, 16 trials of 3 "
+            "cycles per soil, common random numbers from the run's seed)"
         ),
         columns=("-min_mahalanobis",),
         score=_classification_score,
+        keep_intermediates=True,
+        seeded=True,
+    )
+)
+register_objective(
+    EvolveObjective(
+        name="classification-cycle",
+        help=(
+            "as classification, on single cycle spectra instead of trial means (blind to the "
+            "new soil patch a walking gait reaches every cycle)"
+        ),
+        columns=("-min_mahalanobis_cycle",),
+        score=_classification_cycle_score,
         keep_intermediates=True,
         seeded=True,
     )

@@ -50,7 +50,7 @@ __all__ = [
     "kernel_constants",
 ]
 
-MODEL_VERSION = 4
+MODEL_VERSION = 5
 """Version of what a genome evaluates to (culling, trajectory, Eq. 1-8), recorded by every run.
 
 Runs write it into config.json, best_gait.json, pareto.json and reproduce's summary.json, and
@@ -60,7 +60,8 @@ settings (the noise model behind the noisy-trial objectives included). 3: closed
 (04dccc5) with contact at the fingertip's shape (a1d1b27), the first version recorded; runs
 written before carry none (open cycles, then closed cycles with the paper's point contact).
 4: the noise model's stiffness soil variability and 3-cycle trials (objectives "robust" and
-"classification")."""
+"classification"). 5: a new soil patch every cycle for a gait that walks a tip diameter per
+cycle, and "classification" on trial-mean spectra (-D_min)."""
 
 CONTACTS = ("tip_shape", "point")
 """Where the fingertip meets the ground (`EvaluatorSettings.contact`)."""

@@ -16,8 +16,9 @@ perfect sensor. `ceiling_accuracy` computes that rule from the noise model's exa
 The estimate is a Monte Carlo average of an exact rule (its Wilson interval is given), so it is
 the ceiling itself, not a bound from one side. Rigid soils (no sinkage at any load) are told
 from every compliant soil. Under the independent model at v = 0.1 the default six soils give
-about 0.93: neighbouring soils overlap even for a perfect reading, the cap comes from the noise
-model, not from gaits; under the stiffness model their n differ and the ceiling is 1.
+about 0.93 for one patch: neighbouring soils overlap even for a perfect reading; a walking gait
+whose 3-cycle trial sees 3 patches is capped at about 0.98 instead. Under the stiffness model
+their n differ and the ceiling is 1.
 """
 
 from __future__ import annotations
@@ -49,8 +50,14 @@ def ceiling_accuracy(
     noise: NoiseSettings,
     draws: int = CEILING_DRAWS,
     seed: int = 0,
+    patches: int = 1,
 ) -> dict[str, Any]:
     """The best accuracy any gait could reach on `soils` under `noise`'s soil variability.
+
+    A trial that stays on one patch (`patches=1`, a gait that does not advance a tip diameter
+    per cycle) is capped by one patch's (n, M); a walking gait's trial of C cycles sees C
+    independent patches (`patches=C`), and the Bayes rule on all of them (the product of their
+    likelihoods) can do better than any single patch allows.
 
     Args:
         robot: the robot (its fingertip width b of M = k_c + b k_phi).
@@ -58,12 +65,13 @@ def ceiling_accuracy(
             model, where Eq. 1's cap of n would make the density of n not uniform).
         noise: the noise settings; only the soil model and variability matter (a perfect
             sensor, no jitter).
-        draws: patches per soil, >= 50.
+        draws: trials per soil, >= 50.
         seed: seed (int >= 0) of the draws, in the "test" seed space (streams of their own,
             apart from the trials a gait is scored on with the same seed).
+        patches: independent patches per trial, >= 1.
 
     Returns:
-        {"accuracy", "ci95" ([lo, hi], Wilson), "draws", "method"}.
+        {"accuracy", "ci95" ([lo, hi], Wilson), "draws", "patches", "method"}.
 
     Raises:
         ConfigError: fewer than two soils, too few draws, or a soil outside the rule's domain.
@@ -74,6 +82,8 @@ def ceiling_accuracy(
         raise ConfigError("the ceiling needs at least two soils")
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 50:
         raise ConfigError(f"draws must be an integer >= 50, got {draws!r}")
+    if isinstance(patches, bool) or not isinstance(patches, int) or patches < 1:
+        raise ConfigError(f"patches must be an integer >= 1, got {patches!r}")
     v = noise.soil_variability
     if noise.soil_model == "independent" and any(
         not s.rigid and s.n * (1 + v) >= 3.0 for s in soils
@@ -81,21 +91,21 @@ def ceiling_accuracy(
         raise ConfigError("the ceiling's exact rule needs n (1 + v) < 3 for every soil")
     b = robot.params.tip_width_m
     rng = np.random.default_rng(trial_seed("test", seed).spawn(4)[2])  # [0:2] are classify's
-    factors = draw_noise(rng, draws, len(soils), 1, replace(noise, cycles=1)).soil_factors
-    patches = perturb_soils(soils, factors)  # draws x T
+    factors = draw_noise(rng, draws, len(soils), 1, replace(noise, cycles=patches)).soil_factors
+    drawn = perturb_soils(soils, factors)  # (draws x patches) x T
     rigid = np.array([s.rigid for s in soils])
-    n = np.array([[p.n if not p.rigid else math.nan for p in row] for row in patches])
-    m = np.array(
-        [[p.k_c + b * p.k_phi if not p.rigid else math.nan for p in row] for row in patches]
-    )
-    likelihood = np.zeros((*n.shape, len(soils)))  # (draws, true soil, candidate soil)
+    n = np.array([[p.n if not p.rigid else math.nan for p in row] for row in drawn])
+    m = np.array([[p.k_c + b * p.k_phi if not p.rigid else math.nan for p in row] for row in drawn])
+    likelihood = np.zeros((*n.shape, len(soils)))  # (patch, true soil, candidate soil)
     for c, soil in enumerate(soils):
         if soil.rigid:
             likelihood[..., c] = np.isnan(n).astype(float)
             continue
         with np.errstate(invalid="ignore"):
             likelihood[..., c] = _density(n, m, soil, b, noise)
-    correct = np.argmax(likelihood, axis=-1) == np.arange(len(soils))
+    with np.errstate(divide="ignore"):
+        log_likelihood = np.log(likelihood).reshape(draws, patches, len(soils), len(soils))
+    correct = np.argmax(log_likelihood.sum(axis=1), axis=-1) == np.arange(len(soils))
     correct[:, rigid] = True  # zero sinkage at every load: no compliant soil gives that
     total = correct.size
     hits = int(correct.sum())
@@ -103,7 +113,9 @@ def ceiling_accuracy(
         "accuracy": hits / total,
         "ci95": list(wilson_interval(hits, total)),
         "draws": draws,
-        "method": f"Bayes rule on each patch's exact (n, k), {noise.soil_model} model",
+        "patches": patches,
+        "method": f"Bayes rule on the exact (n, k) of {patches} patch(es) per trial, "
+        f"{noise.soil_model} model",
     }
 
 

@@ -123,8 +123,15 @@ def classification_fitness(
     noise: NoiseSettings | None = None,
     trials: int = CLASSIFICATION_TRIALS,
     seed: int = 0,
+    unit: str = "trial",
 ) -> np.ndarray:
     """The objective as a GA fitness to MINIMISE: -D_min on noisy trials, (P,).
+
+    `unit` "trial" (the default) measures D_min on each trial's mean cycle spectrum, the unit
+    the classifier's vote decides: a gait whose cycles see independent soil patches (one that
+    walks, `moves_to_new_soil`) is credited with the patch-to-patch scatter its trial averages
+    away, one that probes a single patch is not. "cycle" measures it on the cycle spectra (the
+    first version of the objective, which rewarded probing in place).
 
     Every genome is measured on the same `trials` trials per soil (common random numbers),
     drawn from seed `seed` (the run's seed) of the "ga" space, never from the space `classify`
@@ -136,9 +143,11 @@ def classification_fitness(
         noise: the noise settings (default `NoiseSettings()`); some noise must be on.
         trials: trials per soil, >= 2.
         seed: int >= 0.
+        unit: "trial" or "cycle".
 
     Raises:
-        ConfigError: no noise, too few trials, or an evaluation without intermediates.
+        ConfigError: no noise, too few trials, a bad unit, or an evaluation without
+            intermediates.
 
     """
     noise = NoiseSettings() if noise is None else noise
@@ -148,9 +157,14 @@ def classification_fitness(
         raise ConfigError(f"trials must be an integer >= 2, got {trials!r}")
     if not isinstance(evaluation, Evaluation):
         raise ConfigError(f"evaluation must be an Evaluation, got {type(evaluation).__name__}")
+    if unit not in ("cycle", "trial"):
+        raise ConfigError(f"unit must be 'cycle' or 'trial', got {unit!r}")
     rng = np.random.default_rng(trial_seed("ga", seed))
     result = simulate_trials(evaluator, evaluation.genomes, noise, trials, rng, evaluation)
-    return -np.minimum(min_mahalanobis(result.spectra), MAX_DISTANCE)
+    spectra = result.spectra
+    if unit == "trial":  # rows r C + c -> (R, C, ...) -> mean over the trial's cycles
+        spectra = spectra.reshape(trials, noise.cycles, *spectra.shape[1:]).mean(axis=1)
+    return -np.minimum(min_mahalanobis(spectra), MAX_DISTANCE)
 
 
 MAX_DISTANCE = 1e6

@@ -13,7 +13,9 @@ test seed (seeds of the "test" space, never the GA's). Reported per gait, model 
   jitter and sensor noise (common random numbers), so trial i of one gait and of the reference
   are a pair; b and c count the pairs only one of the two gets right, and p is the two-sided
   binomial probability of a split at least as uneven as min(b, c) of b + c;
-- `ceiling_accuracy` per noise model (`gaitbounce.sensing.ceiling`): what no gait can beat.
+- `ceiling_accuracy` per noise model (`gaitbounce.sensing.ceiling`): what no gait that stays
+  on one patch a trial can beat, and `ceiling_accuracy_walking`, the same for a gait that walks
+  onto a new patch every cycle (`walks` per gait: Eq. 6 distance >= one tip diameter).
 
 `run_study` returns the summary, `write_study` writes `study.{json,csv,md,png}`.
 """
@@ -37,7 +39,12 @@ from gaitbounce.model.gait import Gait
 from gaitbounce.plots import pyplot, save_figure
 from gaitbounce.sensing.ceiling import ceiling_accuracy
 from gaitbounce.sensing.classify import ROBUST_TRIALS, classify_gait, fisher_ratio
-from gaitbounce.sensing.noise import NoiseSettings, simulate_trials, trial_seed
+from gaitbounce.sensing.noise import (
+    NoiseSettings,
+    moves_to_new_soil,
+    simulate_trials,
+    trial_seed,
+)
 
 __all__ = [
     "DEFAULT_SEEDS",
@@ -147,14 +154,19 @@ def run_study(
         np.random.default_rng(trial_seed("test", seeds[0]).spawn(4)[3]), evaluation,
     )  # fmt: skip  # on test trials, never the GA's
     fisher = fisher_ratio(fisher_trials.spectra)
-    ceilings = {
-        name: ceiling_accuracy(evaluator.robot, evaluator.soils, every[name]) for name in names
+    robot, soils = evaluator.robot, evaluator.soils
+    ceilings = {name: ceiling_accuracy(robot, soils, every[name]) for name in names}
+    walking_ceilings = {
+        name: ceiling_accuracy(robot, soils, every[name], patches=every[name].cycles)
+        for name in names
     }
+    walks = moves_to_new_soil(evaluation, robot.params.tip_diameter_m)
     rows: list[dict[str, Any]] = [
         {
             "gait": label,
             "eq5_discriminability_rad2": float(evaluation.objectives["discriminability"][k]),
             "distance_m": float(evaluation.objectives["distance"][k]),
+            "walks": bool(walks[k]),
             "fisher_ratio": float(fisher[k]),
             "results": {},
         }
@@ -212,6 +224,7 @@ def run_study(
         "default_noise_deg": default_noise_deg,
         "noise_models": {name: asdict(every[name]) for name in names},
         "ceiling_accuracy": ceilings,
+        "ceiling_accuracy_walking": walking_ceilings,
         "trials": trials,
         "seeds": list(seeds),
         "seed_space": "test",
@@ -285,19 +298,23 @@ def _study_markdown(summary: dict[str, Any]) -> str:
     ]
     for name, model in summary["noise_models"].items():
         ceiling = summary["ceiling_accuracy"][name]
+        walking = summary["ceiling_accuracy_walking"][name]
         lo, hi = ceiling["ci95"]
+        wlo, whi = walking["ci95"]
         lines += [
             f"**{_TITLES[name]}** (soil {model['soil_model']}, v = "
             f"{model['soil_variability']:g}, jitter {model['timing_jitter_s'] * 1000:g} ms, "
             f"{model['cycles']} cycles per trial): ceiling {ceiling['accuracy']:.3f} "
-            f"[{lo:.3f}, {hi:.3f}]",
+            f"[{lo:.3f}, {hi:.3f}] for a gait that stays on one patch, "
+            f"{walking['accuracy']:.3f} [{wlo:.3f}, {whi:.3f}] for one that walks onto a new "
+            "patch every cycle (marked *walks*)",
             "",
         ]
         head = ["gait", *[f"{level:g} deg" for level in levels]]
         lines.append("| " + " | ".join(head) + " |")
         lines.append("|" + "|".join(["---"] + ["---:"] * len(levels)) + "|")
         for row in summary["gaits"]:
-            cells = [row["gait"]]
+            cells = [row["gait"] + (" (walks)" if row.get("walks") else "")]
             for e in row["results"][name]:
                 lo, hi = e["accuracy_ci95"]
                 cells.append(f"{e['accuracy_mean']:.3f} [{lo:.3f}, {hi:.3f}]")
@@ -340,6 +357,12 @@ def _plot_study(summary: dict[str, Any], path: Path) -> Path:
         ax.axhline(ceiling, color="black", linestyle="-.", linewidth=1, label="information ceiling")
         ax.annotate(f"ceiling {ceiling:.3f}", (levels[0], ceiling), xytext=(2, -10),
                     textcoords="offset points", fontsize=8)  # fmt: skip
+        walking = summary["ceiling_accuracy_walking"][name]["accuracy"]
+        if walking != ceiling:
+            ax.axhline(walking, color="black", linestyle=":", linewidth=1,
+                       label="ceiling, a new patch every cycle")  # fmt: skip
+            ax.annotate(f"walking {walking:.3f}", (levels[-1], walking), xytext=(-60, 4),
+                        textcoords="offset points", fontsize=8)  # fmt: skip
         ax.axhline(summary["chance"], color="grey", linestyle="--", label="chance")
         ax.axvline(summary["default_noise_deg"], color="grey", linestyle=":", linewidth=1)
         ax.set_xscale("symlog", linthresh=0.25)
