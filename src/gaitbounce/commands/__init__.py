@@ -196,6 +196,26 @@ def out_of_range_lines(evaluation: Evaluation, soils: Sequence[Soil], index: int
     return lines
 
 
+def pose_warning(robot: Robot, gait: Gait) -> str | None:
+    """A warning line naming the vias whose poses collide (exact agent), else None.
+
+    A preset drawn for another robot (its waypoints scaled to the arm) may fold an elbow across
+    the mid-plane on an arm of other proportions; `evaluate` scores it as it is and says so.
+    """
+    import numpy as np
+
+    from gaitbounce.collision.exact import collides_exact
+
+    hit = np.flatnonzero(collides_exact(robot, gait.vias_rad))
+    if not len(hit):
+        return None
+    listed = ", ".join(str(int(i)) for i in hit)
+    return (
+        f"warning: via pose(s) {listed} of {gait.name!r} collide in the exact geometry on this "
+        "robot: the gait cannot be run as scored; `gaitbounce check GAIT` shows the agents"
+    )
+
+
 def return_warning(robot: Robot, genome: np.ndarray, step_deg: float | None = None) -> str | None:
     """A warning line when the return of a closed cycle collides (exact agent), else None.
 

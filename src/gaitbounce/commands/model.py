@@ -11,6 +11,7 @@ from gaitbounce.commands import (
     add_urdf_option,
     evaluate_gait_args,
     out_of_range_lines,
+    pose_warning,
     return_warning,
 )
 from gaitbounce.files import number_text
@@ -80,9 +81,12 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     print(f"efficiency                {efficiency} mm per J")
     for line in out_of_range_lines(evaluation, soils):
         print(line)
-    warning = return_warning(robot, evaluation.genomes[0]) if traj.closed else None
-    if warning:
-        print(warning)
+    for warning in (
+        pose_warning(robot, gait),
+        return_warning(robot, evaluation.genomes[0]) if traj.closed else None,
+    ):
+        if warning:
+            print(warning)
     if args.plot:
         from gaitbounce.plots import plot_gait
 

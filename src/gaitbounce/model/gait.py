@@ -23,6 +23,7 @@ import numpy as np
 from gaitbounce.errors import GaitError
 from gaitbounce.files import write_or_raise
 from gaitbounce.limits import MAX_GENE_ABS_DEG, read_text
+from gaitbounce.model.presets import PRESETS, design_preset
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -412,11 +413,13 @@ class Gait:
     def preset(cls, name: str, robot: Robot | None = None) -> Gait:
         """Return a built-in gait: "swimming" (the paper's Fig. 2) or "probe".
 
-        Both are designed with IK on Cartesian fingertip waypoints (`PRESETS`), rounded to whole
-        degrees. "swimming": the tip starts ahead of the body in the air, drives down to 57.5 mm
-        below the ground (lifting the body), pulls back 70 mm in contact along a line through the
-        back contact point (so the hard-floor bounce, Eq. 3, stays flat at ~13.6 deg), lifts off
-        and returns through the air to the start.
+        Both are designed with IK on Cartesian fingertip waypoints (`gaitbounce.model.presets`: the
+        shipped robot's `PRESETS`, scaled to the robot's arm), rounded to whole degrees; the
+        lengths below are the shipped robot's (times the scale on another). "swimming": the tip
+        starts ahead of the body in the air, drives down to 57.5 mm below the ground (lifting
+        the body), pulls back 70 mm in contact along a line through the back contact point (so
+        the hard-floor bounce, Eq. 3, stays flat at ~13.6 deg), lifts off and returns through
+        the air to the start.
         "probe": the tip goes straight down and retraces its path back up, so it travels ~0.
 
         Args:
@@ -424,7 +427,8 @@ class Gait:
             robot: the robot to design for; default `Robot.default()`.
 
         Raises:
-            GaitError: unknown name (lists the valid ones), or a waypoint out of reach.
+            GaitError: unknown name (lists the valid ones), or a waypoint out of reach of this
+                robot's arm (names the waypoint, its distance and the arm's reach).
 
         """
         if name not in PRESETS:
@@ -433,80 +437,14 @@ class Gait:
             from gaitbounce.model.robot import Robot
 
             robot = Robot.default()
-        waypoints = np.asarray(PRESETS[name], dtype=float)
-        # The waypoints are for the point where the fingertip meets the ground (the lowest point
-        # of its cylinder); IK places the fingertip frame, offset from it by an amount that
-        # depends on the tip's orientation: iterate on that offset (it settles in a few steps).
-        target = waypoints
-        q, ok, residual = robot.inverse_kinematics_batch(target, np.radians([50, -40, 60]))
-        for _ in range(_PRESET_ITERATIONS):
-            offset = robot.fingertip_position(q) - robot.contact_point(q)
-            moved = float(np.max(np.abs(waypoints + offset - target)))
-            target = waypoints + offset
-            q, ok, residual = robot.inverse_kinematics_batch(target, q)
-            if moved < 1e-9:
-                break
-        if not np.all(ok):
-            bad = int(np.flatnonzero(~ok)[0])
-            raise GaitError(
-                f"preset {name!r}: waypoint {bad} {waypoints[bad].tolist()} m is out of reach "
-                f"for this robot ({residual[bad] * 1000:.1f} mm off)"
-            )
-        vias_deg = np.round(np.degrees(q)).astype(np.int64)
+        vias_deg = design_preset(name, robot)
         genome = encode_vias(vias_deg)[0]
         return cls(genome, name=name, metadata={"preset": name})
-
-
-_PRESET_ITERATIONS = 12
 
 
 def _refuse_constant(name: str) -> float:
     """`json.loads` hook: NaN, Infinity and -Infinity are not JSON and are refused."""
     raise ValueError(f"{name} is not a valid JSON number")
-
-
-def _line(
-    a: tuple[float, float, float], b: tuple[float, float, float], n: int
-) -> list[tuple[float, float, float]]:
-    """N points from a (excluded) to b (included) on a straight line."""
-    (ax, ay, az), (bx, by, bz) = a, b
-    return [
-        (ax + (bx - ax) * k / n, ay + (by - ay) * k / n, az + (bz - az) * k / n)
-        for k in range(1, n + 1)
-    ]
-
-
-# The waypoints are for the contact point (the fingertip cylinder's lowest point), which lies up
-# to its radius below the fingertip frame, so the arm reaches higher for the same point than it
-# did for the frame. x = -85 mm keeps both arms clear of the mid-plane x = 0 at every via, on the
-# motions between them and on the return (the exact agent culls nothing; tests/test_gait.py): at
-# -75 mm the raised arms overlapped at the air waypoints, at -60 mm the elbows did too.
-_SW_AIR_FRONT = (-0.085, 0.060, -0.025)
-_SW_DOWN = (-0.085, 0.035, -0.095)
-# On the line through the back contact point (y = -l, z = -r) and _SW_DOWN, so B_nc (Eq. 3)
-# stays constant while the tip pulls back: the flat top of the paper's Fig. 3.
-_SW_BACK = (-0.085, -0.035, -0.0782)
-_SW_AIR_BACK = (-0.085, -0.020, -0.025)
-_PR_TOP = (-0.085, 0.040, -0.025)
-_PR_BOTTOM = (-0.085, 0.040, -0.090)
-
-PRESETS: dict[str, tuple[tuple[float, float, float], ...]] = {
-    # Fig. 2: (A) forward in the air, (B) rotate down to lift the body, (C) pull back, lift off.
-    "swimming": (
-        _SW_AIR_FRONT,
-        *_line(_SW_AIR_FRONT, _SW_DOWN, 2),
-        *_line(_SW_DOWN, _SW_BACK, 3),
-        _SW_AIR_BACK,
-        *_line(_SW_AIR_BACK, _SW_AIR_FRONT, 2),
-    ),
-    # Straight down and back up the same path: ground contact with no net fingertip travel.
-    "probe": (
-        _PR_TOP,
-        *_line(_PR_TOP, _PR_BOTTOM, 4),
-        *_line(_PR_BOTTOM, _PR_TOP, 4),
-    ),
-}
-"""Fingertip waypoints (9 per preset, m, left arm) from which `Gait.preset` designs the gaits."""
 
 
 def resolve_gait(arg: str | Path, robot: Robot | None = None) -> Gait:
