@@ -212,7 +212,12 @@ def check_gait_document(data: bytes, folder: Path, robot: Robot) -> str:
     path = folder / "fuzz_gait.json"
     path.write_bytes(data)
     outcome = ""
-    for load in (lambda: Gait.from_json(path, robot), lambda: resolve_gait(str(path), robot)):
+    warnings: list[str] = []  # a file without a robot record loads with a warning
+
+    def resolved() -> Gait:
+        return resolve_gait(str(path), robot, warn=warnings.append)
+
+    for load in (lambda: Gait.from_json(path, robot), resolved):
         try:
             gait = load()
         except Exception as err:

@@ -322,7 +322,8 @@ def test_cli_commands_evaluate_a_gait_file_as_the_cycle_it_records(robot, soils,
 
 def test_cli_refuses_a_gait_file_recording_an_unknown_cycle(tmp_path, capsys):
     path = tmp_path / "gait.json"
-    Gait(Gait.preset("swimming").genome, metadata={"cycle": "spiral"}).to_json(path)
+    swim = Gait.preset("swimming")
+    Gait(swim.genome, metadata={"cycle": "spiral"}, robot=swim.robot).to_json(path)
     assert main(["evaluate", str(path)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "records cycle 'spiral'" in err[0]

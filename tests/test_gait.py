@@ -208,7 +208,8 @@ def test_resolve_gait_accepts_a_preset_name_or_a_path(robot, tmp_path):
     assert resolve_gait("swimming", robot).name == "swimming"
     path = tmp_path / "g.json"
     Gait(_genome((1, 2, 3)), name="file").to_json(path)
-    assert resolve_gait(str(path), robot).name == "file"
+    with pytest.warns(UserWarning, match="records no robot"):
+        assert resolve_gait(str(path), robot).name == "file"
     with pytest.raises(GaitError, match="swimming, probe"):
         resolve_gait("nothing", robot)
 

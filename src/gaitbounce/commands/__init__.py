@@ -90,8 +90,11 @@ def load_soils_arg(args: argparse.Namespace, robot: Robot) -> list:
     return soils_for(robot, names, soil_file)
 
 
-def add_urdf_option(parser: argparse.ArgumentParser) -> None:
-    """Add `--urdf PATH` (default: the shipped TerminatorBot URDF) and `--allow-outside-meshes`."""
+def add_urdf_option(parser: argparse.ArgumentParser, gait: bool = False) -> None:
+    """Add `--urdf PATH` (default: the shipped TerminatorBot URDF) and `--allow-outside-meshes`.
+
+    With `gait`, also `--allow-other-robot`, for the commands that read gait files (`load_gait`).
+    """
     parser.add_argument(
         "--urdf", metavar="PATH", default=None, help="robot URDF (default: the shipped robot)"
     )
@@ -100,6 +103,40 @@ def add_urdf_option(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="let the URDF's <mesh> files lie outside its folder (refused by default)",
     )
+    if gait:
+        parser.add_argument(
+            "--allow-other-robot",
+            action="store_true",
+            help="use a gait file made for another robot (its URDF's SHA-256 differs from "
+            "--urdf's) with a warning instead of an error",
+        )
+
+
+def load_gait(args: argparse.Namespace, robot: Robot, arg: str | None = None) -> Gait:
+    """The gait a GAIT argument names (`args.gait` unless `arg`), checked against `robot`.
+
+    A gait file made for another robot is refused unless `--allow-other-robot`; that case and a
+    file that records no robot print a one-line warning on stderr.
+
+    Raises:
+        GaitError: see `gaitbounce.model.gait.resolve_gait`.
+
+    """
+    from gaitbounce.model.gait import resolve_gait
+
+    return resolve_gait(
+        args.gait if arg is None else arg,
+        robot,
+        allow_other_robot=bool(getattr(args, "allow_other_robot", False)),
+        warn=print_warning,
+    )
+
+
+def print_warning(message: str) -> None:
+    """Print `warning: message` on stderr."""
+    import sys
+
+    print(f"warning: {message}", file=sys.stderr)
 
 
 def load_robot(args: argparse.Namespace) -> Robot:
@@ -169,10 +206,9 @@ def evaluate_gait_args(args: argparse.Namespace) -> tuple:
     The gait is evaluated on `--soils` as the cycle `gait_cycle` picks (`cycle_text` says which).
     """
     from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
-    from gaitbounce.model.gait import resolve_gait
 
     robot = load_robot(args)
-    gait = resolve_gait(args.gait, robot)
+    gait = load_gait(args, robot)
     gait.check_limits(robot)
     soils = load_soils_arg(args, robot)
     cycle, source = gait_cycle(args, [gait])

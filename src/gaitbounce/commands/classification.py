@@ -21,6 +21,7 @@ from gaitbounce.commands import (
     finite_number,
     gait_cycle,
     int_at_least,
+    load_gait,
     load_robot,
     load_soils_arg,
 )
@@ -101,7 +102,7 @@ def _add_noise_options(parser: argparse.ArgumentParser, sensor: bool = True) -> 
     )
     add_soils_option(parser)
     add_cycle_option(parser)
-    add_urdf_option(parser)
+    add_urdf_option(parser, gait=True)
 
 
 def _noise(args: argparse.Namespace, sensor_deg: float):
@@ -135,7 +136,6 @@ def _add_classify(parser: argparse.ArgumentParser) -> None:
 
 def _run_classify(args: argparse.Namespace) -> int:
     from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
-    from gaitbounce.model.gait import resolve_gait
     from gaitbounce.plots import plot_confusion
     from gaitbounce.sensing.ceiling import wilson_interval
     from gaitbounce.sensing.classify import classify_gait
@@ -143,7 +143,7 @@ def _run_classify(args: argparse.Namespace) -> int:
     _check_trials(args.trials)
     noise = _noise(args, args.noise_deg)
     robot = load_robot(args)
-    gait = resolve_gait(args.gait, robot)
+    gait = load_gait(args, robot)
     gait.check_limits(robot)
     soils = load_soils_arg(args, robot)
     cycle, source = gait_cycle(args, [gait])
@@ -252,14 +252,12 @@ def _parse_levels(text: str) -> list[float]:
 
 
 def _study_gaits(args: argparse.Namespace, robot) -> list[tuple[str, Gait]]:
-    from gaitbounce.model.gait import resolve_gait
-
     items = [p.strip() for p in args.presets.split(",") if p.strip()] + list(args.gaits)
     if not items:
         raise ConfigError("no gaits to study: give --gaits or --presets")
     labelled: list[tuple[str, Gait]] = []
     for item in items:
-        gait = resolve_gait(item, robot)
+        gait = load_gait(args, robot, item)
         gait.check_limits(robot)
         label = gait.name
         if Path(item).suffix == ".json" and label in ("", "gait"):

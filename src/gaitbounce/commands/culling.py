@@ -12,6 +12,7 @@ from gaitbounce.commands import (
     finite_number,
     gait_cycle,
     int_at_least,
+    load_gait,
     load_robot,
     return_warning,
 )
@@ -27,17 +28,17 @@ def _add_check(parser: argparse.ArgumentParser) -> None:
         help="swept-check sampling step, deg (default: 1)",
     )
     add_cycle_option(parser)
-    add_urdf_option(parser)
+    add_urdf_option(parser, gait=True)
 
 
 def _run_check(args: argparse.Namespace) -> int:
     import numpy as np
 
     from gaitbounce.collision import agents, cull, exact
-    from gaitbounce.model.gait import N_VIAS, resolve_gait
+    from gaitbounce.model.gait import N_VIAS
 
     robot = load_robot(args)
-    gait = resolve_gait(args.gait, robot)
+    gait = load_gait(args, robot)
     step = exact.DEFAULT_STEP_DEG if args.step_deg is None else args.step_deg
     cycle, source = gait_cycle(args, [gait])
     closed = cycle == "closed"

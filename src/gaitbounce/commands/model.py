@@ -62,7 +62,7 @@ def _add_evaluate(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--plot", metavar="DIR", default=None, help="write bounce, spectrum and tip-path PNGs here"
     )
-    add_urdf_option(parser)
+    add_urdf_option(parser, gait=True)
 
 
 def _run_evaluate(args: argparse.Namespace) -> int:

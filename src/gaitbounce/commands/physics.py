@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from gaitbounce.commands import Command, add_urdf_option, finite_number, int_at_least, load_robot
+from gaitbounce.commands import (
+    Command,
+    add_urdf_option,
+    finite_number,
+    int_at_least,
+    load_gait,
+    load_robot,
+)
 from gaitbounce.files import number_text
 
 DEFAULT_SIMULATION_SOIL = "hard_floor"
@@ -42,7 +49,7 @@ def _add_simulate(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="Coulomb friction of rigid contacts (default 0.6; see docs/physics.md)",
     )
-    add_urdf_option(parser)
+    add_urdf_option(parser, gait=True)
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -50,14 +57,13 @@ def _add_simulate(parser: argparse.ArgumentParser) -> None:
 def _run_simulate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from gaitbounce.model.gait import resolve_gait
     from gaitbounce.model.soils import get_soil
     from gaitbounce.physics.report import prepare_folder, write_simulation
     from gaitbounce.physics.simulate import SimulationSettings, simulate
 
     prepare_folder(args.out)  # refuse a bad --out before minutes of simulation
     robot = load_robot(args)
-    gait = resolve_gait(args.gait, robot)
+    gait = load_gait(args, robot)
     gait.check_limits(robot)
     soil = get_soil(args.soil)
     settings = SimulationSettings(

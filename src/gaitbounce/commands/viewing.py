@@ -20,7 +20,9 @@ from gaitbounce.commands import (
     evaluate_gait_args,
     finite_number,
     gait_cycle,
+    load_gait,
     load_robot,
+    print_warning,
 )
 
 if TYPE_CHECKING:
@@ -53,7 +55,7 @@ def _add_view(parser: argparse.ArgumentParser) -> None:
     )
     add_soil_file_option(parser, "--soil")
     add_cycle_option(parser)
-    add_urdf_option(parser)
+    add_urdf_option(parser, gait=True)
     parser.add_argument(
         "--speed", type=finite_number, default=1.0, help="playback speed, 1 = real time (default 1)"
     )
@@ -84,7 +86,6 @@ def _add_view(parser: argparse.ArgumentParser) -> None:
 
 def _run_view(args: argparse.Namespace) -> int:
     from gaitbounce.model.evaluator import EvaluatorSettings
-    from gaitbounce.model.gait import resolve_gait
     from gaitbounce.model.soils import get_soil, load_soils
     from gaitbounce.viewer.motion import gait_motion
     from gaitbounce.viewer.scene import COMPARE_SPACING_M, check_speed
@@ -99,7 +100,7 @@ def _run_view(args: argparse.Namespace) -> int:
     if args.show_culling is not None:
         agents = [a.strip() for a in args.show_culling.split(",") if a.strip()]
         agents = agents[0] if len(agents) == 1 else agents
-    gaits = [resolve_gait(name, robot) for name in (args.gait, *args.compare)]
+    gaits = [load_gait(args, robot, name) for name in (args.gait, *args.compare)]
     for gait in gaits:
         if agents is None:
             gait.check_limits(robot)
@@ -125,18 +126,26 @@ def _run_view(args: argparse.Namespace) -> int:
 def _replay(robot: Robot, args: argparse.Namespace) -> GaitMotion:
     """The run of a `gaitbounce simulate` folder as a motion, at about 50 frames per second."""
     from gaitbounce.errors import ConfigError
-    from gaitbounce.physics.report import read_simulation, robot_identity
+    from gaitbounce.model.robot import robot_identity
+    from gaitbounce.physics.report import read_simulation
     from gaitbounce.viewer.motion import recorded_motion
 
     if args.compare or args.show_culling is not None:
         raise ConfigError("a simulated run is replayed alone (no --compare, no --show-culling)")
     run = read_simulation(args.gait)
     identity = run["summary"].get("robot", {})
-    if identity.get("urdf_sha256") != robot_identity(robot)["urdf_sha256"]:
+    here = robot_identity(robot)
+    if identity.get("urdf_sha256") != here["urdf_sha256"]:
         used = identity.get("urdf") or "the shipped URDF"
-        raise ConfigError(
-            f"{args.gait} was simulated with another robot ({used}); pass that URDF with --urdf"
+        now = here["urdf"] or "the shipped URDF"
+        text = (
+            f"{args.gait} was simulated with another robot ({used}, SHA-256 "
+            f"{str(identity.get('urdf_sha256'))[:12]}...), not {now} (SHA-256 "
+            f"{str(here['urdf_sha256'])[:12]}...)"
         )
+        if not getattr(args, "allow_other_robot", False):
+            raise ConfigError(f"{text}; pass that URDF with --urdf, or --allow-other-robot")
+        print_warning(f"{text}; replayed anyway (--allow-other-robot)")
     run["gait"].check_limits(robot)
     r = run["records"]
     interval = float(np.median(np.diff(r["time_s"])))
@@ -230,7 +239,7 @@ def _add_plot(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("gait", metavar="GAIT", help="gait JSON file or preset (swimming, probe)")
     add_soils_option(parser)
     add_cycle_option(parser)
-    add_urdf_option(parser)
+    add_urdf_option(parser, gait=True)
     parser.add_argument("--out", metavar="DIR", required=True, help="folder for the PNG figures")
 
 

@@ -10,8 +10,9 @@ atomically,
   each objective of the population (deterministic: same seed, same bytes);
 - `timings.csv`: wall time and evaluations per second per generation (kept out of
   `history.csv` so that history stays byte-identical between runs and across a resume);
-- `best_gait.json` (loadable by `gaitbounce evaluate`, `check`, `view`), `pareto.json` in the
-  Pareto mode, and figures: `convergence.png`, `best_bounce.png`, `best_spectra.png`,
+- `best_gait.json` (loadable by `gaitbounce evaluate`, `check`, `view`; it records the robot,
+  its URDF's name and SHA-256, as `pareto.json` does), `pareto.json` in the Pareto mode, and
+  figures: `convergence.png`, `best_bounce.png`, `best_spectra.png`,
   `pareto.png`; the gaits written and drawn are the genomes as evaluated (culled and clipped,
   `evaluated_genomes`), also in Baldwinian runs, whose population keeps them as bred;
 - the checkpoint (`gaitbounce.evolution.checkpoint`) every `checkpoint_every` generations and
@@ -56,6 +57,7 @@ from gaitbounce.files import csv_text, file_sha256, json_text
 from gaitbounce.model import objectives as obj
 from gaitbounce.model.evaluator import MODEL_VERSION, Evaluator
 from gaitbounce.model.gait import Gait, random_genomes
+from gaitbounce.model.robot import robot_identity
 
 if TYPE_CHECKING:
     from gaitbounce.model.robot import Robot
@@ -491,6 +493,7 @@ def _write_outputs(
     gait = Gait(
         evaluation.genomes[0],
         name=f"evolved-{config.objective}",
+        robot=robot_identity(setup.robot),
         metadata={
             "objective": config.objective,
             "seed": config.seed,
@@ -533,6 +536,7 @@ def _write_outputs(
             json_text(
                 {
                     "model_version": MODEL_VERSION,
+                    "robot": robot_identity(setup.robot),
                     "columns": list(entry.columns),
                     "generation": ga.generation,
                     "front": front_rows,

@@ -7,6 +7,9 @@ the left ("symmetric gaits"), so one 3-vector describes both arms. Decoding take
 via 0 is the start, via i the start plus deltas 1..i, in rad. A delta of (0, 0, 0) is an undefined
 via: it takes no time and changes nothing, so evolution can grow or shrink the number of vias.
 The trajectory through the vias (and back to the start) is `gaitbounce.model.trajectory`.
+
+A gait file records the robot it was made for (its URDF's robot name and SHA-256, `Gait.robot`);
+`resolve_gait` refuses a file made for another robot unless told otherwise (`check_robot`).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gaitbounce.errors import GaitError
-from gaitbounce.files import write_or_raise
+from gaitbounce.files import file_sha256, write_or_raise
 from gaitbounce.limits import MAX_GENE_ABS_DEG, read_text
 from gaitbounce.model.presets import PRESETS, design_preset
 
@@ -37,11 +40,13 @@ __all__ = [
     "PRESETS",
     "START_REGION_M",
     "Gait",
+    "check_robot",
     "decode_genomes",
     "encode_vias",
     "joint_limits_deg",
     "random_genomes",
     "resolve_gait",
+    "robot_record",
     "validate_genomes",
 ]
 
@@ -260,15 +265,20 @@ class Gait:
         genome: (27,) int64, degrees, read-only: start angles then 8 deltas x 3.
         name: a label, e.g. "swimming".
         metadata: read-only mapping of JSON-compatible extras (e.g. objective values).
+        robot: the robot the gait was made for, read-only {"name", "urdf", "urdf_sha256"}
+            (`gaitbounce.model.robot.robot_identity`), or None: not recorded (a gait file
+            written before gait files recorded it). `check_robot` compares it with a robot.
 
     Raises:
-        GaitError: the genome is malformed or the name is not a string.
+        GaitError: the genome is malformed, the name is not a string or the robot record is
+            malformed.
 
     """
 
     genome: np.ndarray
     name: str = "gait"
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    robot: Mapping[str, str | None] | None = None
 
     def __post_init__(self) -> None:
         genome = validate_genomes(self.genome, "genome")
@@ -282,6 +292,8 @@ class Gait:
         if not isinstance(self.metadata, Mapping):
             raise GaitError(f"metadata must be a mapping, got {type(self.metadata).__name__}")
         object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
+        if self.robot is not None:
+            object.__setattr__(self, "robot", MappingProxyType(robot_record(self.robot)))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Gait):
@@ -290,6 +302,7 @@ class Gait:
             np.array_equal(self.genome, other.genome)
             and self.name == other.name
             and dict(self.metadata) == dict(other.metadata)
+            and _plain(self.robot) == _plain(other.robot)
         )
 
     def __hash__(self) -> int:
@@ -311,12 +324,12 @@ class Gait:
 
     # ---------------------------------------------------------------- JSON
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict: {"name", "genome" (27 ints, deg), "metadata"}."""
-        return {
-            "name": self.name,
-            "genome": [int(v) for v in self.genome],
-            "metadata": dict(self.metadata),
-        }
+        """JSON-ready dict: {"name", "genome" (27 ints, deg), "robot" (when known), "metadata"}."""
+        data: dict[str, Any] = {"name": self.name, "genome": [int(v) for v in self.genome]}
+        if self.robot is not None:
+            data["robot"] = dict(self.robot)
+        data["metadata"] = dict(self.metadata)
+        return data
 
     def to_json(self, path: str | Path) -> None:
         """Write the gait as JSON atomically (temporary file in the same folder + `os.replace`).
@@ -338,7 +351,8 @@ class Gait:
         """Build a gait from a decoded JSON object, validating every field.
 
         Args:
-            data: mapping with "genome" (27 ints, deg) and optional "name", "metadata".
+            data: mapping with "genome" (27 ints, deg) and optional "name", "robot" (see
+                `robot_record`), "metadata".
             robot: when given, absolute via angles must lie within its joint limits.
             where: label for error messages (e.g. the file name).
 
@@ -349,9 +363,11 @@ class Gait:
         """
         if not isinstance(data, dict):
             raise GaitError(f"{where}: expected a JSON object, got {type(data).__name__}")
-        unknown = sorted(set(data) - {"name", "genome", "metadata"})
+        unknown = sorted(set(data) - {"name", "genome", "robot", "metadata"})
         if unknown:
-            raise GaitError(f"{where}: unknown key(s) {unknown}; allowed: name, genome, metadata")
+            raise GaitError(
+                f"{where}: unknown key(s) {unknown}; allowed: name, genome, robot, metadata"
+            )
         if "genome" not in data:
             raise GaitError(f"{where}: missing key 'genome' ({GENOME_LENGTH} integers, degrees)")
         genome = data["genome"]
@@ -376,7 +392,10 @@ class Gait:
         metadata = data.get("metadata", {})
         if not isinstance(metadata, dict):
             raise GaitError(f"{where}: metadata must be an object, got {metadata!r}")
-        gait = cls(np.array(genome, dtype=np.int64), name=name, metadata=metadata)
+        made_for = data.get("robot")
+        if made_for is not None:
+            made_for = robot_record(made_for, where)
+        gait = cls(np.array(genome, dtype=np.int64), name=name, metadata=metadata, robot=made_for)
         if robot is not None:
             _check_vias_within_limits(gait.vias_deg, robot, where)
         return gait
@@ -437,9 +456,11 @@ class Gait:
             from gaitbounce.model.robot import Robot
 
             robot = Robot.default()
+        from gaitbounce.model.robot import robot_identity
+
         vias_deg = design_preset(name, robot)
         genome = encode_vias(vias_deg)[0]
-        return cls(genome, name=name, metadata={"preset": name})
+        return cls(genome, name=name, metadata={"preset": name}, robot=robot_identity(robot))
 
 
 def _refuse_constant(name: str) -> float:
@@ -447,23 +468,128 @@ def _refuse_constant(name: str) -> float:
     raise ValueError(f"{name} is not a valid JSON number")
 
 
-def resolve_gait(arg: str | Path, robot: Robot | None = None) -> Gait:
+def resolve_gait(
+    arg: str | Path,
+    robot: Robot | None = None,
+    *,
+    allow_other_robot: bool = False,
+    warn: Callable[[str], None] | None = None,
+) -> Gait:
     """Turn a command-line GAIT argument into a gait: a JSON file path or a preset name.
 
+    A preset is designed for `robot`. A file is checked against `robot` (when given) with
+    `check_robot` before its joint limits: a gait made for another robot is refused unless
+    `allow_other_robot`; that case and a file that records no robot are passed to `warn`
+    (default: `warnings.warn`).
+
     Raises:
-        GaitError: neither an existing file nor a preset name (lists the presets), or the file
-            is invalid.
+        GaitError: neither an existing file nor a preset name (lists the presets), the file is
+            invalid, or it was made for another robot (without `allow_other_robot`).
 
     """
     text = str(arg)
     if text in PRESETS:
         return Gait.preset(text, robot)
     path = Path(text)
-    if path.is_file():
-        return Gait.from_json(path, robot)
-    raise GaitError(
-        f"{text!r} is neither a gait JSON file nor a preset; presets: {', '.join(PRESETS)}"
-    )
+    if not path.is_file():
+        raise GaitError(
+            f"{text!r} is neither a gait JSON file nor a preset; presets: {', '.join(PRESETS)}"
+        )
+    gait = Gait.from_json(path)
+    if robot is not None:
+        message = check_robot(gait, robot, str(path), allow_other_robot)
+        if message is not None:
+            if warn is None:
+                import warnings
+
+                warnings.warn(message, stacklevel=2)
+            else:
+                warn(message)
+        _check_vias_within_limits(gait.vias_deg, robot, str(path))
+    return gait
+
+
+# ------------------------------------------------------------------------------ the robot
+_SHA256_HEX = frozenset("0123456789abcdef")
+
+
+def robot_record(value: object, where: str = "gait") -> dict[str, str | None]:
+    """A gait's robot record checked: {"name", "urdf" (path or None), "urdf_sha256"}.
+
+    Raises:
+        GaitError: not an object, unknown keys, a name or path that is not a string, or a
+            SHA-256 that is not 64 lowercase hex digits.
+
+    """
+    if not isinstance(value, Mapping):
+        raise GaitError(f"{where}: robot must be an object, got {type(value).__name__}")
+    unknown = sorted(set(value) - {"name", "urdf", "urdf_sha256"})
+    if unknown:
+        raise GaitError(
+            f"{where}: robot: unknown key(s) {unknown}; allowed: name, urdf, urdf_sha256"
+        )
+    name, urdf, sha = value.get("name"), value.get("urdf"), value.get("urdf_sha256")
+    if not isinstance(name, str):
+        raise GaitError(f"{where}: robot.name must be a string (the URDF's robot name)")
+    if urdf is not None and not isinstance(urdf, str):
+        raise GaitError(f"{where}: robot.urdf must be a path string or null (the shipped URDF)")
+    if not (isinstance(sha, str) and len(sha) == 64 and set(sha) <= _SHA256_HEX):
+        raise GaitError(f"{where}: robot.urdf_sha256 must be 64 lowercase hex digits")
+    return {"name": name, "urdf": urdf, "urdf_sha256": sha}
+
+
+def check_robot(
+    gait: Gait, robot: Robot, where: str = "gait", allow_other_robot: bool = False
+) -> str | None:
+    """Compare the robot `gait` was made for with `robot` by their URDFs' SHA-256.
+
+    Returns:
+        None when they match; a warning (no "warning:" prefix) when the gait records no robot,
+        or records another one and `allow_other_robot` is set.
+
+    Raises:
+        GaitError: the gait records another robot and `allow_other_robot` is not set (names
+            both robots).
+
+    """
+    from gaitbounce.model.robot import robot_identity
+
+    here = robot_identity(robot)
+    if gait.robot is None:
+        return (
+            f"{where} records no robot (written before gait files recorded one): it cannot be "
+            f"checked against this robot, {_describe(here)}"
+        )
+    if gait.robot["urdf_sha256"] == here["urdf_sha256"]:
+        return None
+    text = f"{where} was made for robot {_describe(gait.robot)}, not for {_describe(here)}"
+    if allow_other_robot:
+        return f"{text}; used anyway (--allow-other-robot)"
+    raise GaitError(f"{text}; pass its URDF with --urdf, or --allow-other-robot to use it anyway")
+
+
+def _describe(identity: Mapping[str, str | None]) -> str:
+    """A robot record for messages: 'terminatorbot' (the shipped URDF, SHA-256 3f2a...)."""
+    from gaitbounce.model.robot import default_urdf_path
+
+    sha = str(identity["urdf_sha256"])
+    if identity["urdf"] is not None:
+        source = _printable(str(identity["urdf"]))
+    elif sha == file_sha256(default_urdf_path()):
+        source = "the shipped URDF"
+    else:
+        source = "a URDF given as text"
+    return f"{_printable(str(identity['name']))!r} ({source}, SHA-256 {sha[:12]}...)"
+
+
+def _printable(text: str, limit: int = 200) -> str:
+    """`text` with unprintable characters as "?", cut to `limit` characters (for messages)."""
+    clean = "".join(c if c.isprintable() else "?" for c in text)
+    return clean if len(clean) <= limit else clean[:limit] + "..."
+
+
+def _plain(robot: Mapping[str, str | None] | None) -> dict[str, str | None] | None:
+    return None if robot is None else dict(robot)
 
 
 def _check_vias_within_limits(vias_deg: np.ndarray, robot: Robot, where: str) -> None:

@@ -15,6 +15,7 @@ no per-sample Python loop. The URDF's checks and Pinocchio's model building live
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Iterable
 from dataclasses import astuple, dataclass
 from functools import cache
@@ -45,6 +46,7 @@ __all__ = [
     "Robot",
     "RobotParams",
     "default_urdf_path",
+    "robot_identity",
 ]
 
 
@@ -109,6 +111,25 @@ class ArmKinematics:
 def default_urdf_path() -> Path:
     """Return the path of the shipped TerminatorBot URDF."""
     return Path(str(resources.files("gaitbounce") / "data" / "terminatorbot.urdf"))
+
+
+def robot_identity(robot: Robot) -> dict[str, str | None]:
+    """The robot a file was made for: {"name", "urdf", "urdf_sha256"}.
+
+    "name" is the URDF's `<robot name>`, "urdf" the path it was read from (None: the shipped
+    URDF, or URDF given as text), "urdf_sha256" the SHA-256 of the URDF text the robot was
+    built from (UTF-8; for a file, that of its bytes). Gait files (`Gait.to_json`), run
+    outputs and simulations record it; a reader compares "urdf_sha256"
+    (`gaitbounce.model.gait.check_robot`).
+    """
+    text = robot.urdf_text if robot.urdf_text is not None else ""
+    data = text.encode("utf-8") if isinstance(text, str) else bytes(text)  # text or bytes given
+    path = robot.urdf_path
+    return {
+        "name": str(robot.model.name),
+        "urdf": None if path is None or path == default_urdf_path() else str(path),
+        "urdf_sha256": hashlib.sha256(data).hexdigest(),
+    }
 
 
 class Robot:
@@ -603,7 +624,9 @@ def _derive_params(model: pin.Model, collision: pin.GeometryModel, source: str) 
 def _default_robot_parts() -> tuple[str, str | None]:
     path = default_urdf_path()
     srdf = path.with_suffix(".srdf")
-    return path.read_text(), srdf.read_text() if srdf.is_file() else None
+    # Bytes decoded as they are (no newline translation): the URDF's hash is its file's.
+    text = path.read_bytes().decode("utf-8")
+    return text, srdf.read_text() if srdf.is_file() else None
 
 
 def _default_robot() -> Robot:

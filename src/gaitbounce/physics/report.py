@@ -11,7 +11,6 @@ each atomically and the JSON last, so that a folder with a JSON holds one comple
 
 from __future__ import annotations
 
-import hashlib
 import math
 from pathlib import Path
 from typing import Any
@@ -23,7 +22,7 @@ from gaitbounce.errors import SimulationError
 from gaitbounce.files import csv_text, json_text, non_finite_as_none, write_text
 from gaitbounce.limits import read_text
 from gaitbounce.model.evaluator import MODEL_VERSION
-from gaitbounce.model.robot import Robot, default_urdf_path
+from gaitbounce.model.robot import Robot, robot_identity
 from gaitbounce.physics.simulate import Simulation, settings_dict
 
 __all__ = [
@@ -209,17 +208,6 @@ def prepare_folder(out_dir: str | Path) -> Path:
     except OSError as err:
         raise SimulationError(f"cannot create {out}: {err}") from err
     return out
-
-
-def robot_identity(robot: Robot) -> dict[str, Any]:
-    """The robot a run used: its URDF's path (None: the shipped one) and SHA-256."""
-    text = robot.urdf_text if robot.urdf_text is not None else ""
-    data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
-    shipped = robot.urdf_path is None or robot.urdf_path == default_urdf_path()
-    return {
-        "urdf": None if shipped else str(robot.urdf_path),
-        "urdf_sha256": hashlib.sha256(data).hexdigest(),
-    }
 
 
 def write_simulation(sim: Simulation, out_dir: str | Path, robot: Robot) -> dict[str, Any]:
