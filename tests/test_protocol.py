@@ -86,6 +86,10 @@ def test_exact_mcnemar_matches_the_binomial_sum_by_hand():
     assert mcnemar_exact(2, 10) == mcnemar_exact(10, 2)
     assert mcnemar_exact(0, 0) == 1.0
     assert mcnemar_exact(5, 5) == pytest.approx(1.0)
+    # and scipy's exact binomial test on the discordant pairs of fixed tables
+    for b, c in ((10, 2), (16, 7), (3, 0), (450, 560), (0, 9)):
+        expected = scipy.stats.binomtest(min(b, c), b + c, 0.5).pvalue
+        assert mcnemar_exact(b, c) == pytest.approx(expected, rel=1e-9)
 
 
 def test_t_interval_matches_scipy():
