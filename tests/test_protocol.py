@@ -188,3 +188,39 @@ def test_an_evolved_classification_gait_scores_as_its_objective_says(tmp_path):
     recorded = json.loads((out / "best_gait.json").read_text())["metadata"]["fitness"]
     expected = classification_fitness(evaluator, evaluation, seed=0)  # the run's seed
     assert recorded == pytest.approx(list(expected), rel=1e-9)
+
+
+# ------------------------------------------------------------------ reproducibility
+def test_the_objective_and_the_classifier_do_not_depend_on_the_blas_thread_count(tmp_path):
+    """OpenBLAS splits products by thread count; one pinned thread gives the same bits under
+    OPENBLAS_NUM_THREADS=1 and 2 (the objective differed in its 16th digit before)."""
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "bits.py"
+    script.write_text(
+        "import numpy as np\n"
+        "from gaitbounce.model.robot import Robot\n"
+        "from gaitbounce.model.gait import Gait\n"
+        "from gaitbounce.model.evaluator import Evaluator\n"
+        "from gaitbounce.model.soils import default_soils\n"
+        "from gaitbounce.sensing.classify import classify_gait\n"
+        "from gaitbounce.sensing.noise import NoiseSettings\n"
+        "from gaitbounce.sensing.separability import classification_fitness\n"
+        "robot = Robot.default()\n"
+        "evaluator = Evaluator(robot, default_soils())\n"
+        "genomes = np.stack([Gait.preset(p, robot).genome for p in ('swimming', 'probe')])\n"
+        "evaluation = evaluator.evaluate(genomes, keep_intermediates=True)\n"
+        "fitness = classification_fitness(evaluator, evaluation, trials=4, seed=0)\n"
+        "result = classify_gait(evaluator, genomes[0], NoiseSettings(), 8, 0)\n"
+        "print(fitness.tobytes().hex(), result.correct.tobytes().hex())\n"
+    )
+    outputs = set()
+    for threads in ("1", "2"):
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": threads, "OMP_NUM_THREADS": threads}
+        run = subprocess.run(
+            [sys.executable, str(script)], env=env, capture_output=True, text=True, check=True
+        )
+        outputs.add(run.stdout)
+    assert len(outputs) == 1

@@ -33,6 +33,7 @@ import numpy as np
 
 from gaitbounce.errors import ConfigError
 from gaitbounce.model.evaluator import Evaluation, Evaluator
+from gaitbounce.sensing.blas import deterministic_blas
 from gaitbounce.sensing.noise import NoiseSettings, NoisyTrials, simulate_trials, trial_seed
 
 __all__ = [
@@ -299,6 +300,7 @@ def confusion_matrix(y_true: np.ndarray, y_pred: np.ndarray, n_classes: int) -> 
     return sk_confusion(y_true, y_pred, labels=np.arange(n_classes)).astype(np.int64)
 
 
+@deterministic_blas
 def classify_trials(
     train: NoisyTrials,
     test: NoisyTrials,
@@ -392,6 +394,7 @@ def classify_gait(
     return classify_trials(train, test, classifier=classifier, features=features)
 
 
+@deterministic_blas
 def fisher_ratio(spectra: np.ndarray) -> np.ndarray:
     """Fisher ratio of between-soil to within-soil scatter of trial spectra, per gait.
 

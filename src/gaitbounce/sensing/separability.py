@@ -28,6 +28,7 @@ import numpy as np
 
 from gaitbounce.errors import ConfigError
 from gaitbounce.model.evaluator import Evaluation, Evaluator
+from gaitbounce.sensing.blas import deterministic_blas
 from gaitbounce.sensing.classify import feature_map
 from gaitbounce.sensing.noise import NoiseSettings, simulate_trials, trial_seed
 
@@ -47,6 +48,7 @@ CLASSIFICATION_FEATURES = "spectrum"
 """Features the bound is computed on (`gaitbounce.sensing.classify.FEATURES`)."""
 
 
+@deterministic_blas
 def mahalanobis_distances(
     spectra: np.ndarray, features: str = CLASSIFICATION_FEATURES
 ) -> np.ndarray:
