@@ -27,7 +27,7 @@ from gaitbounce.evolution.nsga2 import non_dominated_sort
 from gaitbounce.evolution.reproduce import reproduce
 from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import Gait
-from gaitbounce.model.objectives import OBJECTIVE_SCALES
+from gaitbounce.model.objectives import OBJECTIVE_SCALES, in_user_units
 from gaitbounce.model.robot import Robot
 from gaitbounce.model.soils import default_soils
 
@@ -102,7 +102,7 @@ def test_outputs_are_complete_and_the_best_gait_is_loadable(reference, capsys):
     # the recorded objectives are what `evaluate` computes for the saved genome
     assert main(["evaluate", str(reference / "best_gait.json")]) == 0
     text = capsys.readouterr().out
-    expected = gait.metadata["objectives"]["discriminability"]
+    expected = gait.metadata["objectives"]["discriminability_rad2"]
     assert f"{expected:.4e}" in text
     timings = (reference / "timings.csv").read_text().splitlines()
     assert timings[0] == "generation,wall_s,evaluations_per_s" and len(timings) == 12
@@ -198,7 +198,7 @@ def test_pareto_mode_writes_a_non_dominated_front(tmp_path):
             assert not (np.all(fit[j] <= fit[i]) and np.any(fit[j] < fit[i]))
     row = doc["front"][0]
     scale = OBJECTIVE_SCALES["discriminability"]
-    assert row["fitness"][0] == pytest.approx(-row["objectives"]["discriminability"] / scale)
+    assert row["fitness"][0] == pytest.approx(-row["objectives"]["discriminability_rad2"] / scale)
     assert (out / "pareto.png").is_file() and (out / "best_gait.json").is_file()
 
 
@@ -314,6 +314,23 @@ def test_reproduce_writes_the_figures_the_table_and_a_closed_gait_per_kind_and_s
     ]
     rows = list(csv.DictReader((out / "table.csv").open()))
     assert len(rows) == 15
+    assert list(rows[0]) == [  # the unit in every column's name, as summary.json's keys
+        "gait",
+        "seed",
+        "discriminability_rad2",
+        "distance_mm",
+        "energy_j",
+        "efficiency_mm_per_j",
+        "probe_mm2",
+        "mean_pair_rad",
+        "min_pair_rad",
+        "mujoco_advance_mm",
+        "closest_soils",
+    ]
+    for row in rows:
+        numbers = summary["rows"][row["seed"]][row["gait"]]
+        assert row["distance_mm"] == f"{numbers['distance_mm']:.1f}"
+        assert row["discriminability_rad2"] == f"{numbers['discriminability_rad2']:.3e}"
     evaluator = Evaluator(Robot.default(), default_soils())
     for kind in ("efficiency", "disc+distance", "discriminability"):
         for seed in range(5):
@@ -401,10 +418,35 @@ def test_reproduce_resume_reuses_finished_runs_and_rejects_other_settings(tmp_pa
     assert "not empty" in capsys.readouterr().err
     assert main([*argv, "--resume", "--no-progress"]) == 0
     assert (out / "table.csv").read_bytes() == table
-    assert main([*argv, "--generations", "3", "--resume", "--no-progress"]) == 1
-    assert "settings differ" in capsys.readouterr().err
+    assert main([*argv, "--population", "14", "--resume", "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "its settings differ from this command's (population 12 recorded, 14 given)" in err
+    assert (out / "table.csv").read_bytes() == table
     assert main([*argv, "--seed", "1", "--no-progress"]) == 1
     assert "not both" in capsys.readouterr().err
+
+
+def test_reproduce_resume_with_more_generations_extends_every_run(tmp_path, capsys):
+    short, direct = tmp_path / "short", tmp_path / "direct"
+    argv = ["--seeds", "0", "--population", "12", "--no-figures", "--no-simulate", "--no-progress"]
+    assert main(["reproduce", "--out", str(short), *argv, "--generations", "1"]) == 0
+    assert main(["reproduce", "--resume", str(short), *argv, "--generations", "3"]) == 0
+    assert main(["reproduce", "--out", str(direct), *argv, "--generations", "3"]) == 0
+    for name in ("table.csv", "table.md", "summary.json"):
+        assert (short / name).read_bytes() == (direct / name).read_bytes(), name
+    for kind in ("efficiency", "disc_distance", "discriminability"):
+        for name in ("config.json", "history.csv", "best_gait.json"):
+            path = Path("runs") / kind / "seed-0" / name
+            assert (short / path).read_bytes() == (direct / path).read_bytes(), path
+    assert (
+        Gait.from_json(short / "runs" / "efficiency" / "seed-0" / "best_gait.json").metadata[
+            "generation"
+        ]
+        == 3
+    )
+    capsys.readouterr()
+    assert main(["reproduce", *argv]) == 1
+    assert capsys.readouterr().err == "error: --out DIR is required (or --resume DIR)\n"
 
 
 # ------------------------------------------------------------------ Baldwinian outputs
@@ -432,7 +474,7 @@ def test_baldwinian_runs_write_the_culled_gaits_they_scored(tmp_path, monkeypatc
     assert any((best.genome == g).all() for g in cull_genomes(robot, needs[:16]).genomes)
     _assert_closed(evaluator, best, "pareto")
     values = evaluator.evaluate(best.genome)
-    assert best.metadata["objectives"] == values.row(0)
+    assert best.metadata["objectives"] == in_user_units(values.row(0))
     names = [s.name for s in default_soils()]
     recorded = best.metadata["eq1_out_of_range_samples"]
     assert recorded == dict(zip(names, values.invalid_samples[:, 0].tolist(), strict=True))
@@ -441,7 +483,7 @@ def test_baldwinian_runs_write_the_culled_gaits_they_scored(tmp_path, monkeypatc
     np.testing.assert_array_equal(cull_genomes(robot, genomes).genomes, genomes)
     evaluation = evaluator.evaluate(genomes)
     for k, row in enumerate(front):
-        assert row["objectives"] == evaluation.row(k)
+        assert row["objectives"] == in_user_units(evaluation.row(k))
 
 
 # ------------------------------------------------------------------ model versions
@@ -507,11 +549,11 @@ def test_reproduce_resume_refuses_runs_of_another_model_version(tmp_path, capsys
 
 # ------------------------------------------------------------------ claim statistics
 def _rows(values):
-    """rows[seed][kind] from {kind: [(f_dB, distance_mm) per seed]}."""
+    """rows[seed][kind] from {kind: [(discriminability_rad2, distance_mm) per seed]}."""
     seeds = range(len(next(iter(values.values()))))
     return {
         s: {
-            kind: {"f_dB": v[s][0], "distance_mm": v[s][1], "probe_mm2": 25.0}
+            kind: {"discriminability_rad2": v[s][0], "distance_mm": v[s][1], "probe_mm2": 25.0}
             for kind, v in values.items()
         }
         for s in seeds
@@ -533,14 +575,15 @@ def test_claims_tie_values_within_the_tolerance_and_test_with_scipy_otherwise():
         }
     )
     seeds = (0, 1, 2)
-    test = paired_comparison(rows, seeds, "f_dB", "discriminability", "disc+distance")
+    disc = "discriminability_rad2"
+    test = paired_comparison(rows, seeds, disc, "discriminability", "disc+distance")
     assert (test["seeds_in_order"], test["seeds_tied"], test["mean_difference"]) == (0, 3, 0.0)
     assert math.isnan(test["p_value"])
     test = paired_comparison(rows, seeds, "distance_mm", "disc+distance", "discriminability")
     assert (test["seeds_in_order"], test["seeds_tied"]) == (0, 3)
-    test = paired_comparison(rows, seeds, "f_dB", "discriminability", "efficiency")
-    a = [rows[s]["discriminability"]["f_dB"] for s in seeds]
-    b = [rows[s]["efficiency"]["f_dB"] for s in seeds]
+    test = paired_comparison(rows, seeds, disc, "discriminability", "efficiency")
+    a = [rows[s]["discriminability"][disc] for s in seeds]
+    b = [rows[s]["efficiency"][disc] for s in seeds]
     assert (test["seeds_in_order"], test["seeds_tied"]) == (3, 0)
     assert test["p_value"] == pytest.approx(scipy.stats.ttest_rel(a, b).pvalue, rel=1e-12)
     # stars - circles: 2.9e-4, 2.9e-4, 2.75e-4 rad^2 (t = 57, p = 3e-4); efficiency - stars

@@ -21,6 +21,7 @@ from gaitbounce.evolution.sweep import (
     parse_sweep,
     run_sweep,
 )
+from gaitbounce.model.objectives import OBJECTIVE_COLUMNS, OBJECTIVE_UNITS, in_user_units
 
 pytest.importorskip("distributed", reason="the sweep tests need the 'sweep' extra (Dask)")
 
@@ -146,7 +147,8 @@ def test_a_run_folder_holding_other_settings_is_restarted_like_a_fresh_run(tmp_p
     alone = run_evolution(run.config, tmp_path / "alone", progress=False, figures=False)
     for name in COMPARED:
         assert (folder / name).read_bytes() == (alone.out_dir / name).read_bytes(), name
-    assert record["objectives"] == alone.objectives
+    assert record["objectives"] == in_user_units(alone.objectives)
+    assert record["objectives"]["distance_mm"] == alone.objectives["distance"] * 1e3
 
 
 # ------------------------------------------------------------------------------ clusters
@@ -178,16 +180,17 @@ seed = [1, 2]
             assert swept == (alone.out_dir / name).read_bytes(), f"{run.id}/{name}"
         row = summary[run.id]
         assert (row["objective"], row["seed"], row["status"]) == (objective, str(seed), "done")
-        for key, value in alone.objectives.items():
-            assert float(row[key]) == value
-        values[objective].append(alone.objectives[objective])
+        for key, value in in_user_units(alone.objectives).items():
+            assert float(row[key]) == value  # user units, the unit in the column's name
+        values[objective].append(in_user_units(alone.objectives)[OBJECTIVE_COLUMNS[objective]])
     by_config = {row["config"]: row for row in _read_csv(out / "summary_by_config.csv")}
     for objective, v in values.items():
         row = by_config[f"objective={objective}"]
         assert (row["runs"], row["done"]) == ("2", "2")
-        assert float(row[f"{objective}_mean"]) == pytest.approx((v[0] + v[1]) / 2, rel=1e-12)
+        column = OBJECTIVE_COLUMNS[objective]
+        assert float(row[f"{column}_mean"]) == pytest.approx((v[0] + v[1]) / 2, rel=1e-12)
         spread = abs(v[0] - v[1]) / np.sqrt(2.0)  # sample std (ddof = 1) of two values
-        assert float(row[f"{objective}_std"]) == pytest.approx(spread, rel=1e-9)
+        assert float(row[f"{column}_std"]) == pytest.approx(spread, rel=1e-9)
     assert (out / "summary.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     before = _snapshot(out / "runs")
@@ -286,7 +289,7 @@ seed = [0, 1, 2]
     for name in ("best_gait.json", "history.csv"):
         assert (killed_dir / name).read_bytes() == (alone.out_dir / name).read_bytes(), name
     done = json.loads((killed_dir / "done.json").read_text(encoding="utf-8"))
-    assert done["objectives"] == alone.objectives
+    assert done["objectives"] == in_user_units(alone.objectives)
     rows = {r["id"]: r for r in _read_csv(out / "summary.csv")}
     assert [rows[r.id]["status"] for r in spec.runs] == [status[r.id].status for r in spec.runs]
 
@@ -308,3 +311,31 @@ def test_a_run_folder_of_another_model_version_is_kept_and_recorded_as_failed(tm
     assert "records no model version" in record["error"]
     after = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
     assert {k: v for k, v in after.items() if k != "error.txt"} == before
+
+
+def test_a_finished_run_of_the_old_si_format_is_reused_and_summarised_in_user_units(tmp_path):
+    spec = parse_sweep({"fixed": {"population": 12, "generations": 1}, "grid": {"seed": [3, 4]}})
+    out = tmp_path / "sweep"
+    records = []
+    for run in spec.runs:
+        folder = out / "runs" / run.id
+        records.append(execute_run(run.id, run.settings, run.settings_sha256, str(folder)))
+        assert records[-1]["run_format"] == 2
+        assert sorted(records[-1]["objectives"]) == sorted(OBJECTIVE_COLUMNS.values())
+    old = dict(records[0])  # run 0's done.json as written before units were named: SI, bare keys
+    del old["run_format"]
+    old["objectives"] = {
+        key: records[0]["objectives"][OBJECTIVE_COLUMNS[key]] / factor
+        for key, (_, factor) in OBJECTIVE_UNITS.items()
+    }
+    (out / "runs" / spec.runs[0].id / "done.json").write_text(json.dumps(old))
+    # both finished: no cluster is needed (an unreachable scheduler is never asked)
+    result = run_sweep(spec, out, scheduler="tcp://127.0.0.1:9", progress=False)
+    assert result.skipped == 2 and result.count("done") == 2
+    rows = _read_csv(out / "summary.csv")
+    for row, record in zip(rows, records, strict=True):
+        for column, value in record["objectives"].items():
+            assert float(row[column]) == pytest.approx(value, rel=1e-15), column
+    by_config = _read_csv(out / "summary_by_config.csv")[0]
+    energies = [r["objectives"]["energy_j"] for r in records]
+    assert float(by_config["energy_j_mean"]) == pytest.approx(np.mean(energies), rel=1e-12)

@@ -114,7 +114,7 @@ def plot_spectra(
     path: str | Path,
     bins: int = 32,
 ) -> Path:
-    """Bounce spectrum F (the 128-bin vector of Eq. 5) per soil; the first `bins` bins shown.
+    """Bounce spectrum F (the 128-bin vector of Eq. 5) per soil, in rad; the first `bins` bins.
 
     Args:
         evaluation: an evaluation with intermediates.
@@ -138,9 +138,9 @@ def plot_spectra(
     fig, ax = plt.subplots(figsize=(7, 4))
     k = np.arange(bins)
     for label, f in zip(_labels(evaluation, soils), spectra, strict=True):
-        ax.plot(k, np.degrees(f[:bins]), marker=".", label=label)
+        ax.plot(k, f[:bins], marker=".", label=label)
     ax.set_xlabel("frequency (cycles per gait)")
-    ax.set_ylabel("amplitude (deg)")
+    ax.set_ylabel("amplitude |F| (rad; Eq. 5 sums its squared differences, rad^2)")
     ax.set_title("Bounce spectra per soil (F of Eq. 5)")
     return _finish(fig, ax, path)
 

@@ -35,6 +35,95 @@ def _add_budget(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
 
+FLAGS = {
+    "objective": "--objective",
+    "soils": "--soils",
+    "soil_file": "--soil-file",
+    "population": "--population",
+    "generations": "--generations",
+    "seed": "--seed",
+    "max_evaluations": "--max-evaluations",
+    "stall_generations": "--stall",
+    "checkpoint_every": "--checkpoint-every",
+    "urdf": "--urdf",
+    "allow_outside_meshes": "--allow-outside-meshes",
+}
+"""The command-line flag of each `RunConfig` setting `_overrides` reads."""
+
+
+def _add_resume(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument(
+        "--resume",
+        metavar="DIR",
+        nargs="?",
+        const="",
+        default=None,
+        help=f"continue the {what} in DIR (--resume DIR, or --out DIR --resume: the same on "
+        "evolve and reproduce); --generations, --max-evaluations or --stall may extend it",
+    )
+
+
+def _out_and_resume(args: argparse.Namespace) -> tuple[str, bool]:
+    """(output folder, resuming) from `--out DIR` and `--resume [DIR]`.
+
+    Raises:
+        ConfigError: no folder, or `--resume DIR` with another `--out`.
+
+    """
+    from pathlib import Path
+
+    from gaitbounce.errors import ConfigError
+
+    if args.resume:
+        if args.out and Path(args.out).resolve() != Path(args.resume).resolve():
+            raise ConfigError("--resume DIR continues the run in DIR; do not give another --out")
+        return args.resume, True
+    if not args.out:
+        raise ConfigError("--out DIR is required (or --resume DIR)")
+    return args.out, args.resume is not None
+
+
+def _flags(args: argparse.Namespace, keys=None) -> list[str]:
+    """The setting flags given on the command line (all, or those of `keys`), as argv."""
+    argv = []
+    for key, value in _overrides(args).items():
+        if value is None or (keys is not None and key not in keys):
+            continue
+        argv += [FLAGS[key]] if value is True else [FLAGS[key], str(value)]
+    if keys is None and args.config:
+        argv += ["--config", args.config]
+    return argv
+
+
+def _report_interrupt(stop: BaseException, again: list[str], resume: list[str]) -> int:
+    """Say what a Ctrl-C kept and the exact command that continues; the exit code (130)."""
+    import shlex
+    import sys
+
+    from gaitbounce.evolution.runner import RunInterrupted
+
+    if isinstance(stop, RunInterrupted) and stop.generation is not None:
+        kept = ", ".join(stop.written).replace("best_gait.json", "best_gait.json (the best so far)")
+        print(
+            f"interrupted after generation {stop.generation}: wrote {kept} in {stop.out_dir}",
+            file=sys.stderr,
+        )
+    elif isinstance(stop, RunInterrupted) and not stop.resumable:
+        print("interrupted before the run started: nothing written", file=sys.stderr)
+        print(f"start it again with: {shlex.join(again)}", file=sys.stderr)
+        return 130
+    elif isinstance(stop, RunInterrupted):
+        print(
+            f"interrupted before the first generation of the run in {stop.out_dir} finished: "
+            "nothing to keep yet",
+            file=sys.stderr,
+        )
+    else:
+        print("interrupted: every finished run is kept", file=sys.stderr)
+    print(f"resume with: {shlex.join(resume)}", file=sys.stderr)
+    return 130
+
+
 def _overrides(args: argparse.Namespace) -> dict:
     return {
         "objective": getattr(args, "objective", None),
@@ -63,9 +152,7 @@ def _add_evolve(parser: argparse.ArgumentParser) -> None:
         + "; ".join(f"{k}: {v.help}" for k, v in EVOLVE_OBJECTIVES.items()),
     )
     parser.add_argument("--out", metavar="DIR", default=None, help="output folder (required)")
-    parser.add_argument(
-        "--resume", metavar="DIR", default=None, help="continue the run in DIR from its checkpoint"
-    )
+    _add_resume(parser, "run")
     _add_budget(parser)
 
 
@@ -73,37 +160,47 @@ def _run_evolve(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from gaitbounce.errors import ConfigError
-    from gaitbounce.evolution.config import resolve_config
+    from gaitbounce.evolution.config import (
+        RESUME_CHANGEABLE,
+        load_run_config,
+        resolve_config,
+        with_overrides,
+    )
     from gaitbounce.evolution.runner import run_evolution
 
-    if args.resume:
-        if args.out and Path(args.out).resolve() != Path(args.resume).resolve():
-            raise ConfigError("--resume DIR continues the run in DIR; do not give another --out")
-        given = [k for k, v in _overrides(args).items() if v is not None]
-        if given or args.config or args.force:
-            names = [f"--{k.replace('_', '-')}" for k in given]
-            names += ["--config"] * bool(args.config) + ["--force"] * bool(args.force)
+    folder, resuming = _out_and_resume(args)
+    out = Path(folder)
+    overrides = _overrides(args)
+    ends = {k: v for k, v in overrides.items() if k in RESUME_CHANGEABLE and v is not None}
+    if resuming:
+        given = [FLAGS[k] for k, v in overrides.items() if v is not None and k not in ends]
+        given += ["--config"] * bool(args.config) + ["--force"] * bool(args.force)
+        if given:
             raise ConfigError(
-                f"--resume continues with the run's saved settings; drop {', '.join(names)}"
+                f"--resume continues with the run's saved settings (only --generations, "
+                f"--max-evaluations and --stall may change); drop {', '.join(given)}"
             )
-        out = Path(args.resume)
         if not (out / "config.json").is_file():
             raise ConfigError(f"nothing to resume in {out}: no config.json")
-        config = None
+        config = with_overrides(load_run_config(out), **ends) if ends else None
     else:
-        if not args.out:
-            raise ConfigError("--out DIR is required (or --resume DIR)")
-        out = Path(args.out)
-        config = resolve_config(args.config, _overrides(args))
-    result = run_evolution(
-        config,
-        out,
-        resume=bool(args.resume),
-        force=args.force,
-        progress=not args.no_progress,
-        figures=not args.no_figures,
-        log=print,
-    )
+        config = resolve_config(args.config, overrides)
+    tail = ["--no-figures"] * args.no_figures
+    ends_now = _flags(args, ends) if resuming else []  # a new run's config.json has them
+    resume = ["gaitbounce", "evolve", "--resume", folder, *ends_now, *tail]
+    again = ["gaitbounce", "evolve", "--out", folder, *_flags(args), *tail]
+    try:
+        result = run_evolution(
+            config,
+            out,
+            resume=resuming,
+            force=args.force,
+            progress=not args.no_progress,
+            figures=not args.no_figures,
+            log=print,
+        )
+    except KeyboardInterrupt as stop:
+        return _report_interrupt(stop, again, resume)
     o = result.objectives
     print(
         f"{result.reason} reached: generation {result.generation}, {result.evaluations} evaluations"
@@ -126,8 +223,8 @@ def _run_evolve(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------------------- reproduce
 def _add_reproduce(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", metavar="DIR", required=True, help="output folder")
-    parser.add_argument("--resume", action="store_true", help="continue interrupted runs in --out")
+    parser.add_argument("--out", metavar="DIR", default=None, help="output folder (required)")
+    _add_resume(parser, "experiment (its unfinished runs; missing ones start)")
     parser.add_argument(
         "--quick",
         action="store_true",
@@ -164,18 +261,26 @@ def _run_reproduce(args: argparse.Namespace) -> int:
     seeds = (
         DEFAULT_SEEDS if args.seed is None and args.seeds is None else (args.seeds or [args.seed])
     )
+    folder, resuming = _out_and_resume(args)
     base = resolve_config(args.config, overrides)
-    result = reproduce(
-        args.out,
-        base,
-        seeds=tuple(seeds),
-        resume=args.resume,
-        force=args.force,
-        progress=not args.no_progress,
-        figures=not args.no_figures,
-        log=print,
-        simulate=not args.no_simulate,
-    )
+    options = ["--seeds", *map(str, args.seeds)] if args.seeds else []
+    options += _flags(args) + ["--quick"] * args.quick + ["--no-simulate"] * args.no_simulate
+    options += ["--no-figures"] * args.no_figures
+    try:
+        result = reproduce(
+            folder,
+            base,
+            seeds=tuple(seeds),
+            resume=resuming,
+            force=args.force,
+            progress=not args.no_progress,
+            figures=not args.no_figures,
+            log=print,
+            simulate=not args.no_simulate,
+        )
+    except KeyboardInterrupt as stop:
+        resume = ["gaitbounce", "reproduce", "--resume", folder, *options]
+        return _report_interrupt(stop, resume, resume)
     print((result.out_dir / "table.md").read_text(encoding="utf-8"), end="")
     figs = "" if args.no_figures else "fig6_spectra.png, bounce_curves.png, "
     print(f"wrote {figs}table.md, table.csv, summary.json in {result.out_dir}")

@@ -30,14 +30,31 @@ from gaitbounce.model.soils import soil_names
 
 __all__ = [
     "CULL_CHOICES",
+    "RESUME_CHANGEABLE",
+    "RUN_FORMAT",
     "RunConfig",
     "check_model_version",
     "load_run_config",
     "resolve_config",
+    "resumed_config",
     "with_overrides",
 ]
 
 CULL_CHOICES = ("exact", "paper", "none")
+
+RUN_FORMAT = 2
+"""Version of the layout of a run's files, recorded as `run_format` in config.json (and a sweep's
+done.json). 1 (not recorded): objective values in SI units under bare names (`distance`, m), and
+history.csv's `*_best` columns the population's per-column extremes. 2: user units with the unit
+in every name (`gaitbounce.model.objectives.OBJECTIVE_COLUMNS`: `distance_mm`, ...) in
+history.csv, best_gait.json, pareto.json and done.json, and history.csv's `*_best` the values of
+the generation's best gait. `--resume` refuses a run of another format (its checkpoint holds
+history rows of the old layout)."""
+
+RESUME_CHANGEABLE = ("generations", "max_evaluations", "stall_generations")
+"""Settings a resume may change: when the run stops, not what it breeds. Every random draw comes
+from the restored generator, so a run extended to N generations equals a run of N from the
+start."""
 
 
 # ------------------------------------------------------------------------------ config
@@ -245,8 +262,50 @@ def load_run_config(out: Path) -> RunConfig:
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as err:
         raise ConfigError(f"{path}: malformed run config: {err}") from err
     check_model_version(doc, out)
+    found = doc.get("run_format", 1)
+    if found != RUN_FORMAT or isinstance(found, bool):
+        raise ModelVersionError(
+            f"cannot resume {out}: its files are in run format {found!r} (objective values in "
+            f"SI units without units in their names), and this gaitbounce writes run format "
+            f"{RUN_FORMAT} (user units named in every column); start a new run in another "
+            "folder (the old run's files are kept)"
+        )
     settings = {k: v for k, v in settings.items() if v is not None}
     return RunConfig.from_dict(settings, where=str(path))
+
+
+def resumed_config(saved: RunConfig, wanted: RunConfig | None, out: Path) -> RunConfig:
+    """The settings a resume of the run in `out` continues with.
+
+    `saved` (config.json's) when `wanted` is None; else `wanted`, which may differ from `saved`
+    only in `RESUME_CHANGEABLE` (to extend or shorten the run). A stall criterion may be raised
+    or dropped, not added or lowered: the stall counts of past generations are not recorded, so
+    the run could have stopped earlier under it. (Whether the run reached past a lower
+    `generations` or `max_evaluations` is checked against its checkpoint, by the runner.)
+
+    Raises:
+        ConfigError: another setting differs (the message names it), or a stall criterion
+            added or lowered.
+
+    """
+    if wanted is None:
+        return saved
+    kept = with_overrides(wanted, **{k: getattr(saved, k) for k in RESUME_CHANGEABLE})
+    if kept != saved:
+        a, b = saved.to_dict(), kept.to_dict()
+        differ = ", ".join(f"{k} {a[k]!r} recorded, {b[k]!r} given" for k in a if a[k] != b[k])
+        raise ConfigError(
+            f"cannot resume {out}: its settings differ from this command's ({differ}); a resume "
+            f"may change only {', '.join(RESUME_CHANGEABLE)}"
+        )
+    old, new = saved.stall_generations, wanted.stall_generations
+    if new is not None and (old is None or new < old):
+        raise ConfigError(
+            f"cannot resume {out} with stall_generations {new}: the run "
+            + ("had no stall criterion" if old is None else f"had {old}")
+            + "; a resume may raise or drop it, not add or lower it"
+        )
+    return wanted
 
 
 def check_model_version(doc: Mapping[str, Any], out: Path) -> None:

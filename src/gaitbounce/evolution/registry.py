@@ -52,6 +52,9 @@ class EvolveObjective:
         weight_keys: objective keys the `[weights]` table may name for this entry.
         seeded: the score also takes `seed=` (the run's seed): its noisy trials then differ
             from run to run as the search does.
+        describe: optional `fitness row (M,) -> text` of the entry's own measure in user terms
+            (e.g. "Fisher ratio 8634"), shown by the progress bar beside the best gait's
+            objectives; None when the fitness is only a scaled form of those objectives.
 
     """
 
@@ -62,6 +65,7 @@ class EvolveObjective:
     keep_intermediates: bool = False
     weight_keys: tuple[str, ...] = ()
     seeded: bool = False
+    describe: Callable[[np.ndarray], str] | None = None
 
     @property
     def pareto(self) -> bool:
@@ -137,6 +141,16 @@ def _robust_score(
     return robust_fitness(evaluator, evaluation)
 
 
+def _describe_fisher(fitness: np.ndarray) -> str:
+    from gaitbounce.sensing.classify import ROBUST_SCALE
+
+    return f"Fisher ratio {-float(fitness[0]) * ROBUST_SCALE:.4g}"
+
+
+def _describe_separation(fitness: np.ndarray) -> str:
+    return f"min Mahalanobis distance {-float(fitness[0]):.4g}"
+
+
 register_objective(
     EvolveObjective(
         name="robust",
@@ -147,6 +161,7 @@ register_objective(
         columns=("-fisher/1000",),
         score=_robust_score,
         keep_intermediates=True,
+        describe=_describe_fisher,
     )
 )
 
@@ -205,6 +220,7 @@ register_objective(
         score=_classification_score,
         keep_intermediates=True,
         seeded=True,
+        describe=_describe_separation,
     )
 )
 register_objective(
@@ -228,6 +244,7 @@ register_objective(
         score=_classification_independent_score,
         keep_intermediates=True,
         seeded=True,
+        describe=_describe_separation,
     )
 )
 register_objective(
@@ -238,6 +255,7 @@ register_objective(
         score=_classification_pareto_score,
         keep_intermediates=True,
         seeded=True,
+        describe=_describe_separation,
     )
 )
 register_objective(

@@ -17,8 +17,9 @@ budget and the settings):
   (rad); then each claim, whether it holds, and its evidence (paired t-test over the seeds,
   two-sided, and how many seeds show the ordering, values within `TIE_TOLERANCE` counting as
   ties); a claim that rests on the paired test is "untested (one seed)" with a single seed;
-- `table.csv`: one row per gait kind and seed; `summary.json`: every number above, the settings
-  and the gaits;
+- `table.csv`: one row per gait kind and seed, its columns named as the keys of `METRICS` (the
+  unit in the name: `discriminability_rad2`, `distance_mm`, ...); `summary.json`: every number
+  above under the same keys, the settings and the gaits;
 - `fig6_spectra.png` and `bounce_curves.png` for the first seed: its 18 bounce spectra
   (3 gaits x 6 soils, 128 bins each) projected on their first three principal components, and
   the bounce B(t) (Eq. 4) per gait and soil.
@@ -38,7 +39,12 @@ import scipy.stats
 
 from gaitbounce import files
 from gaitbounce.errors import ConfigError
-from gaitbounce.evolution.config import RunConfig, load_run_config, with_overrides
+from gaitbounce.evolution.config import (
+    RunConfig,
+    load_run_config,
+    resumed_config,
+    with_overrides,
+)
 from gaitbounce.evolution.runner import prepare_out_dir, run_evolution, setup_run
 from gaitbounce.files import csv_text, json_text, non_finite_as_none, number_text
 from gaitbounce.model.evaluator import MODEL_VERSION, Evaluation
@@ -69,7 +75,7 @@ DEFAULT_SEEDS = (0, 1, 2, 3, 4)
 """Seeds of the experiment: five, so that a paired test across seeds has four degrees of freedom."""
 
 METRICS = (
-    ("f_dB", "f_dB (rad^2)", "{:.3e}"),
+    ("discriminability_rad2", "f_dB (rad^2)", "{:.3e}"),
     ("distance_mm", "distance (mm/cycle)", "{:.1f}"),
     ("energy_j", "energy (J/cycle)", "{:.2f}"),
     ("efficiency_mm_per_j", "efficiency (mm/J)", "{:.1f}"),
@@ -77,7 +83,8 @@ METRICS = (
     ("mean_pair_rad", "mean pairwise spectral distance (rad)", "{:.4f}"),
     ("min_pair_rad", "min pairwise spectral distance (rad)", "{:.4f}"),
 )
-"""(key, column title, format) of the per-gait numbers."""
+"""(key, column title in table.md, format) of the per-gait numbers; the key, unit included, is
+the column of table.csv and the key of summary.json's rows."""
 
 SIMULATED_METRICS = (("mujoco_advance_mm", "MuJoCo advance, hard floor (mm/cycle)", "{:.1f}"),)
 """Columns added by `simulate=True`: each best gait played in MuJoCo (docs/physics.md)."""
@@ -162,7 +169,9 @@ def reproduce(
         base: settings shared by the runs (objective and seed are set per run); default
             `RunConfig()`.
         seeds: the seeds, at least one (the claims' tests need two or more).
-        resume: continue interrupted runs in `out_dir/runs/*`.
+        resume: continue the runs in `out_dir/runs/*` (those not there start); `base` may
+            differ from their settings in when they stop (`RESUME_CHANGEABLE`: more
+            generations extend every run).
         force: overwrite a non-empty `out_dir`'s run files.
         progress: progress bars on stderr.
         figures: write the comparison's PNG figures (Fig. 6 analogue, bounce curves).
@@ -176,7 +185,9 @@ def reproduce(
         The `ReproduceResult`.
 
     Raises:
-        ConfigError: bad settings or seeds, or a non-empty folder without resume / force.
+        ConfigError: bad settings or seeds, a non-empty folder without resume / force, or a
+            run whose settings differ from `base` in more than when it stops.
+        RunInterrupted: Ctrl-C during a run (its last finished generation is written).
 
     """
     out = Path(out_dir)
@@ -196,27 +207,28 @@ def reproduce(
             f"output folder {out} is not empty; use --resume to continue or --force to overwrite"
         )
     gaits: dict[str, dict[int, Gait]] = {label: {} for label, _, _ in GAIT_KINDS}
-    for seed in seeds:
+    plan = []
+    for seed in seeds:  # every run checked before any runs: a refusal changes no file
         for label, objective, _ in GAIT_KINDS:
             run_dir = out / "runs" / label.replace("+", "_") / f"seed-{seed}"
             config = with_overrides(base, objective=objective, seed=seed)
             again = resume and (run_dir / "config.json").is_file()
-            if again and load_run_config(run_dir) != config:
-                raise ConfigError(
-                    f"cannot resume {run_dir}: its settings differ from this command's"
-                )
-            if force and not again:
-                prepare_out_dir(run_dir, resume=False, force=True)
-            say(f"evolving the {label} gait ({objective}, seed {seed}) in {run_dir}")
-            result = run_evolution(
-                None if again else config,
-                run_dir,
-                resume=again,
-                force=force,
-                progress=progress,
-                figures=figures if run_figures is None else run_figures,
-            )
-            gaits[label][seed] = result.best
+            if again:  # the same settings, or more (or fewer) generations
+                resumed_config(load_run_config(run_dir), config, run_dir)
+            plan.append((seed, label, objective, run_dir, config, again))
+    for seed, label, objective, run_dir, config, again in plan:
+        if force and not again:
+            prepare_out_dir(run_dir, resume=False, force=True)
+        say(f"evolving the {label} gait ({objective}, seed {seed}) in {run_dir}")
+        result = run_evolution(
+            config,
+            run_dir,
+            resume=again,
+            force=force,
+            progress=progress,
+            figures=figures if run_figures is None else run_figures,
+        )
+        gaits[label][seed] = result.best
     if simulate:
         count = len(seeds) * len(GAIT_KINDS)
         say(f"simulating the {count} best gaits in MuJoCo ({SIMULATION_SOIL}, "
@@ -289,7 +301,7 @@ def _row(evaluation: Evaluation, k: int, names: tuple[str, ...]) -> dict[str, An
     o = evaluation.objectives
     valid = np.flatnonzero(evaluation.invalid_samples[:, k] == 0)
     row: dict[str, Any] = {
-        "f_dB": float(o["discriminability"][k]),
+        "discriminability_rad2": float(o["discriminability"][k]),
         "distance_mm": float(o["distance"][k]) * 1e3,
         "energy_j": float(o["energy"][k]),
         "efficiency_mm_per_j": float(o["efficiency"][k]) * 1e3,
@@ -433,7 +445,7 @@ def paper_claims(rows: dict[int, dict[str, dict[str, Any]]], seeds: tuple[int, .
             "the discriminability-only gait spreads them more than the disc+distance gait",
         ),
     ):
-        test = paired_comparison(rows, seeds, "f_dB", greater, lesser)
+        test = paired_comparison(rows, seeds, "discriminability_rad2", greater, lesser)
         holds, status = _status(test)
         claims.append({"claim": text, "holds": holds, "status": status, "test": test})
     distance = [rows[s]["discriminability"]["distance_mm"] for s in seeds]
@@ -514,7 +526,7 @@ def _write_tables(
     claims: list[dict[str, Any]],
     metrics: tuple[tuple[str, str, str], ...] = METRICS,
 ) -> None:
-    header = ["gait", "seed", *(title for _, title, _ in metrics), "closest soils"]
+    header = ["gait", "seed", *(key for key, _, _ in metrics), "closest_soils"]
     cells = [
         [
             label,
@@ -647,10 +659,10 @@ def plot_fig6(
         ax2.scatter([], [], marker="s", color=colours(ti), label=name)
     for label, _, marker in GAIT_KINDS[:g]:
         ax2.scatter([], [], marker=marker, color="k", label=f"{label} gait")
-    for ax in (ax3, ax2):
-        ax.set_xlabel(f"PC1 ({share[0]:.0%})")
-        ax.set_ylabel(f"PC2 ({share[1]:.0%})")
-    ax3.set_zlabel(f"PC3 ({share[2]:.0%})")
+    for ax in (ax3, ax2):  # projections of spectra in rad on unit vectors: rad
+        ax.set_xlabel(f"PC1 (rad; {share[0]:.0%} of the variance)")
+        ax.set_ylabel(f"PC2 (rad; {share[1]:.0%})")
+    ax3.set_zlabel(f"PC3 (rad; {share[2]:.0%})")
     ax3.set_title("Bounce spectra, 3-D PCA (Fig. 6 analogue)")
     title = "PC1 vs PC2 (grey line: soils in Eq. 5 order"
     ax2.set_title(title + ("; hollow: beyond Eq. 1's range)" if not valid.all() else ")"))

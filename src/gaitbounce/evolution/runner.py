@@ -4,10 +4,12 @@
 (`gaitbounce.collision.cull.make_culler`) and the GA (`GeneticAlgorithm`) together and writes,
 atomically,
 
-- `config.json`: the model version (`MODEL_VERSION`; `--resume` refuses a run of another one),
-  every setting after resolution, the seed, package versions, the URDF's SHA-256;
-- `history.csv`: per generation the evaluations so far, best / mean / std of the fitness and of
-  each objective of the population (deterministic: same seed, same bytes);
+- `config.json`: the model version (`MODEL_VERSION`) and the run format (`RUN_FORMAT`;
+  `--resume` refuses a run of another of either), every setting after resolution, the seed,
+  package versions, the URDF's SHA-256;
+- `history.csv`: per generation the evaluations so far, the fitness, and each objective in user
+  units for the best gait and over the population (`gaitbounce.evolution.history`;
+  deterministic: same seed, same bytes);
 - `timings.csv`: wall time and evaluations per second per generation (kept out of
   `history.csv` so that history stays byte-identical between runs and across a resume);
 - `best_gait.json` (loadable by `gaitbounce evaluate`, `check`, `view`; it records the robot,
@@ -21,7 +23,11 @@ atomically,
 
 `run_evolution(..., resume=True)` reloads `config.json` and the checkpoint and continues; since
 every random draw comes from the one restored generator and evaluation is deterministic, the
-resumed run's `history.csv` and `best_gait.json` equal the uninterrupted run's byte for byte.
+resumed run's `history.csv` and `best_gait.json` equal the uninterrupted run's byte for byte. A
+resume may change when the run stops (`RESUME_CHANGEABLE`: more generations extend a finished
+run, and the extended run equals one that had asked for them from the start). Ctrl-C (SIGINT)
+stops a run after writing the last finished generation: its checkpoint, `best_gait.json` (the
+best gait so far), history, timings, `pareto.json` and figures; it then raises `RunInterrupted`.
 The settings and their resolution are in `gaitbounce.evolution.config`, the `--objective`
 choices in `gaitbounce.evolution.registry`.
 """
@@ -34,7 +40,7 @@ import re
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -49,10 +55,18 @@ from gaitbounce.evolution.checkpoint import (
     read_checkpoint,
     write_checkpoint,
 )
-from gaitbounce.evolution.config import RunConfig, load_run_config
+from gaitbounce.evolution.config import RUN_FORMAT, RunConfig, load_run_config, resumed_config
 from gaitbounce.evolution.ga import GeneticAlgorithm, Termination, minimize
+from gaitbounce.evolution.history import (
+    TIMINGS_HEADER,
+    history_header,
+    history_row,
+    leaders,
+    progress_text,
+    write_figures,
+)
 from gaitbounce.evolution.operators import StartMutation
-from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES, OBJECTIVE_SENSES, EvolveObjective
+from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES, EvolveObjective
 from gaitbounce.files import csv_text, file_sha256, json_text
 from gaitbounce.model import objectives as obj
 from gaitbounce.model.evaluator import MODEL_VERSION, Evaluator
@@ -65,6 +79,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "OUTPUT_FILES",
+    "TIMINGS_HEADER",
+    "RunInterrupted",
     "RunResult",
     "RunSetup",
     "config_document",
@@ -86,11 +102,6 @@ OUTPUT_FILES = (
     "best_spectra.png",
     "pareto.png",
 )
-
-
-def _num(value: float) -> str:
-    """Shortest round-trip text of a float (deterministic), 'nan' / 'inf' spelled out."""
-    return repr(float(value))
 
 
 def package_versions() -> dict[str, str]:
@@ -186,44 +197,13 @@ def config_document(config: RunConfig, setup: RunSetup) -> dict[str, Any]:
 
     return {
         "model_version": MODEL_VERSION,
+        "run_format": RUN_FORMAT,
         "settings": config.to_dict(),
         "objective_columns": list(setup.entry.columns),
         "soils": [asdict(s) for s in setup.soils],
         "urdf_sha256": file_sha256(setup.urdf_path),
         "versions": package_versions(),
     }
-
-
-# ------------------------------------------------------------------------------ history
-def history_header(entry: EvolveObjective) -> list[str]:
-    """Columns of history.csv."""
-    head = ["generation", "evaluations"]
-    if entry.pareto:
-        head.append("front_size")
-    else:
-        head += ["fitness_best", "fitness_mean", "fitness_std"]
-    for key in obj.OBJECTIVE_KEYS:
-        head += [f"{key}_best", f"{key}_mean", f"{key}_std"]
-    return head
-
-
-def history_row(ga: GeneticAlgorithm, entry: EvolveObjective) -> list[str]:
-    """One history.csv row for the GA's current population."""
-    assert ga.fitness is not None
-    row = [str(ga.generation), str(ga.evaluations)]
-    if entry.pareto:
-        row.append(str(len(ga.front())))
-    else:
-        f = ga.fitness[:, 0]
-        row += [_num(np.min(f)), _num(np.mean(f)), _num(np.std(f))]
-    for key in obj.OBJECTIVE_KEYS:
-        v = np.asarray(ga.info[key], dtype=float)
-        best = np.max(v) if OBJECTIVE_SENSES[key] == "max" else np.min(v)
-        row += [_num(best), _num(np.mean(v)), _num(np.std(v))]
-    return row
-
-
-TIMINGS_HEADER = ["generation", "wall_s", "evaluations_per_s"]
 
 
 # ------------------------------------------------------------------------------ the run
@@ -234,13 +214,14 @@ class RunResult:
     Attributes:
         out_dir: the output folder.
         best: the best gait (also in best_gait.json).
-        objectives: its raw objective values (discriminability rad^2, distance m, probe m^2,
-            energy J).
+        objectives: its raw objective values in SI (discriminability rad^2, distance m, probe
+            m^2, energy J, efficiency m/J; best_gait.json holds them in user units).
         generation: last generation index.
         evaluations: fitness evaluations done.
         reason: termination criterion ("generations", "evaluations", "stall").
         resumed_from: generation the run resumed from, or None for a fresh run.
-        front: in the Pareto mode, the non-dominated gaits' objective rows (else empty).
+        front: in the Pareto mode, the non-dominated gaits as in pareto.json (genome,
+            objectives in user units, fitness; else empty).
 
     """
 
@@ -252,6 +233,47 @@ class RunResult:
     reason: str
     resumed_from: int | None = None
     front: tuple[dict[str, Any], ...] = ()
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) stopped `run_evolution`; what the run had finished is written.
+
+    A `KeyboardInterrupt`, so that code that does not know it still stops as on any Ctrl-C.
+
+    Attributes:
+        out_dir: the run's folder.
+        generation: the last finished generation, whose checkpoint, best_gait.json, history.csv,
+            timings.csv (and pareto.json, figures) were written; None when the interrupt came
+            before the first generation finished (nothing but config.json, if that, is written).
+        resumable: out_dir holds a config.json, so `--resume` continues the run (from the
+            checkpoint, or from the start when there is none).
+        written: the files written after the interrupt, in order.
+
+    """
+
+    def __init__(
+        self, out_dir: Path, generation: int | None, resumable: bool, written: tuple[str, ...]
+    ) -> None:
+        where = "before the first generation" if generation is None else f"at {generation}"
+        super().__init__(f"run in {out_dir} interrupted {where}")
+        self.out_dir = out_dir
+        self.generation = generation
+        self.resumable = resumable
+        self.written = written
+
+
+class _Finished:
+    """The state of the last finished generation, to write when Ctrl-C interrupts the next one.
+
+    `last` is replaced by one assignment per generation, so an interrupt at any instant finds
+    either the previous generation's complete state or the new one's, never a mix (the GA's own
+    arrays are replaced, not changed in place, from one generation to the next).
+    """
+
+    def __init__(self) -> None:
+        self.setup: RunSetup | None = None
+        self.last: tuple[tuple[dict[str, np.ndarray], dict[str, Any]], int, int] | None = None
+        self.resumed_from: int | None = None
 
 
 def prepare_out_dir(out: Path, resume: bool, force: bool) -> None:
@@ -322,8 +344,9 @@ def run_evolution(
     """Run (or resume) an evolution and write every output file atomically.
 
     Args:
-        config: the run's settings; ignored (may be None) with `resume`, which reads
-            out_dir/config.json.
+        config: the run's settings. With `resume`: None continues with out_dir/config.json's;
+            a config may differ from those only in `RESUME_CHANGEABLE` (e.g. more generations
+            extend the run; config.json is then rewritten with them).
         out_dir: output folder (created).
         resume: continue the run in `out_dir` from its last checkpoint (or from the start when
             it was killed before the first one).
@@ -336,17 +359,49 @@ def run_evolution(
         The `RunResult`.
 
     Raises:
-        ConfigError: bad settings, a non-empty folder without resume/force, or a resume whose
-            URDF no longer matches the recorded hash.
+        ConfigError: bad settings, a non-empty folder without resume/force, a resume whose URDF
+            or soils no longer match config.json, whose settings differ in more than when to
+            stop, or whose run is already past the new `generations` / `max_evaluations`.
+        ModelVersionError: a resume of a run of another model version or run format.
+        RunInterrupted: Ctrl-C; the last finished generation's outputs are written first.
 
     """
     out = Path(out_dir)
     say = log or (lambda _msg: None)
     prepare_out_dir(out, resume, force)
+    saved = None
     if resume:
-        config = load_run_config(out)
+        saved = load_run_config(out)
+        config = resumed_config(saved, config, out)
     if config is None:
         raise ConfigError("a config is required unless resuming")
+    finished = _Finished()
+    history: list[list[str]] = []
+    timings: list[list[str]] = []
+    try:
+        return _run(
+            out, config, saved, history, timings, finished, progress=progress,
+            figures=figures, say=say,
+        )  # fmt: skip
+    except RunInterrupted:
+        raise
+    except KeyboardInterrupt as err:
+        raise _interrupted(out, config, finished, history, timings, figures) from err
+
+
+def _run(
+    out: Path,
+    config: RunConfig,
+    saved: RunConfig | None,
+    history: list[list[str]],
+    timings: list[list[str]],
+    finished: _Finished,
+    *,
+    progress: bool,
+    figures: bool,
+    say: Callable[[str], None],
+) -> RunResult:
+    resume = saved is not None
     setup = setup_run(config)
     doc = config_document(config, setup)
     if resume:
@@ -367,18 +422,16 @@ def run_evolution(
 
     entry = setup.entry
     checkpoint = read_checkpoint(out) if resume else None
-    history: list[list[str]] = []
-    timings: list[list[str]] = []
-    resumed_from = None
     if checkpoint is not None:
         arrays, state_doc = checkpoint
         ga = GeneticAlgorithm.from_state(
             arrays, state_doc["ga"], setup.initialize, setup.mutate_start, setup.cull
         )
-        history = [list(map(str, r)) for r in state_doc["history"]]
-        timings = [list(map(str, r)) for r in state_doc["timings"]]
-        resumed_from = ga.generation
-        say(f"resuming {out} from generation {ga.generation} ({ga.evaluations} evaluations)")
+        history[:] = [list(map(str, r)) for r in state_doc["history"]]
+        timings[:] = [list(map(str, r)) for r in state_doc["timings"]]
+        _check_not_past(out, config, ga, history)
+        finished.resumed_from = ga.generation
+        finished.last = (ga.state(), len(history), len(timings))
     else:
         ga = GeneticAlgorithm(
             config.ga,
@@ -388,6 +441,12 @@ def run_evolution(
             setup.cull,
             n_objectives=len(entry.columns),
         )
+    if resume and config != saved:  # a new end: config.json as a run asking for it from the start
+        recorded["settings"] = config.to_dict()
+        files.write_text(out / "config.json", json_text(recorded))
+    finished.setup = setup
+    if checkpoint is not None:
+        say(f"resuming {out} from generation {ga.generation} ({ga.evaluations} evaluations)")
     termination = Termination(
         max_generations=config.generations,
         max_evaluations=config.max_evaluations,
@@ -411,14 +470,16 @@ def run_evolution(
         now = time.perf_counter()
         rate = (g.evaluations - last[1]) / max(now - last[0], 1e-9)
         last[0], last[1] = now, g.evaluations
-        history.append(history_row(g, entry))
+        lead = leaders(g, entry)  # one sort each for the row and the progress line
+        history.append(history_row(g, entry, lead))
         timings.append([str(g.generation), f"{wall0 + now - clock0:.3f}", f"{rate:.1f}"])
+        finished.last = (g.state(), len(history), len(timings))
         if g.generation % config.checkpoint_every == 0 or termination.reason(g) is not None:
             write_checkpoint(out, g, history, timings)
             files.write_text(out / "history.csv", csv_text(history_header(entry), history))
         if bar is not None:
             bar.n = g.generation
-            bar.set_postfix_str(_postfix(g, entry, rate), refresh=False)
+            bar.set_postfix_str(progress_text(g, entry, rate, lead), refresh=False)
             bar.refresh()
 
     try:
@@ -426,9 +487,61 @@ def run_evolution(
     finally:
         if bar is not None:
             bar.close()
-    return _write_outputs(
-        out, config, setup, ga, result.reason, history, timings, resumed_from, figures
-    )
+    run = _write_outputs(out, config, setup, ga, result.reason, history, timings)
+    if figures:
+        write_figures(out, setup.evaluator, setup.soils, run.best, history, entry, ga)
+    return replace(run, resumed_from=finished.resumed_from)
+
+
+def _check_not_past(
+    out: Path, config: RunConfig, ga: GeneticAlgorithm, history: list[list[str]]
+) -> None:
+    """Refuse a resume whose new end the run passed already (it would have stopped earlier)."""
+    if config.generations is not None and ga.generation > config.generations:
+        raise ConfigError(
+            f"cannot resume {out} with generations {config.generations}: the run has reached "
+            f"generation {ga.generation} already; give at least {ga.generation}"
+        )
+    before = int(history[-2][1]) if len(history) >= 2 else 0  # evaluations one generation back
+    if config.max_evaluations is not None and config.max_evaluations <= before:
+        raise ConfigError(
+            f"cannot resume {out} with max_evaluations {config.max_evaluations}: the run had "
+            f"done {before} evaluations by generation {ga.generation - 1} and went on; give more "
+            f"than {before}"
+        )
+
+
+def _interrupted(
+    out: Path,
+    config: RunConfig,
+    finished: _Finished,
+    history: list[list[str]],
+    timings: list[list[str]],
+    figures: bool,
+) -> RunInterrupted:
+    """Write the last finished generation's checkpoint and outputs after a Ctrl-C.
+
+    A second Ctrl-C while the figures are drawn skips them; one before stops the writing (every
+    file is written atomically, so each is complete or absent).
+    """
+    resumable = (out / "config.json").is_file()
+    setup = finished.setup
+    if finished.last is None or setup is None:
+        return RunInterrupted(out, None, resumable, ())
+    (arrays, meta), rows, steps = finished.last
+    ga = GeneticAlgorithm.from_state(arrays, meta, setup.initialize, setup.mutate_start, setup.cull)
+    kept, times = history[:rows], timings[:steps]
+    write_checkpoint(out, ga, kept, times)
+    run = _write_outputs(out, config, setup, ga, "interrupted", kept, times)
+    written = ["best_gait.json", "history.csv", "timings.csv", "the checkpoint"]
+    written += ["pareto.json"] * setup.entry.pareto
+    if figures:
+        try:
+            write_figures(out, setup.evaluator, setup.soils, run.best, kept, setup.entry, ga)
+            written.append("figures")
+        except KeyboardInterrupt:
+            pass
+    return RunInterrupted(out, ga.generation, resumable, tuple(written))
 
 
 def _progress_bar(total: int, initial: int, enabled: bool):
@@ -445,15 +558,6 @@ def _progress_bar(total: int, initial: int, enabled: bool):
         dynamic_ncols=True,
         leave=True,
     )
-
-
-def _postfix(ga: GeneticAlgorithm, entry: EvolveObjective, rate: float) -> str:
-    d = float(np.max(ga.info["discriminability"]))
-    if entry.pareto:
-        best = f"front={len(ga.front())} disc={d:.3e}"
-    else:
-        best = f"best={float(np.min(ga.fitness[:, 0])):.4g}"  # type: ignore[index]
-    return f"gen={ga.generation} evals/s={rate:.0f} {best}"
 
 
 def evaluated_genomes(setup: RunSetup, ga: GeneticAlgorithm, rows: np.ndarray) -> np.ndarray:
@@ -480,9 +584,8 @@ def _write_outputs(
     reason: str,
     history: list[list[str]],
     timings: list[list[str]],
-    resumed_from: int | None,
-    figures: bool,
 ) -> RunResult:
+    """best_gait.json, history.csv, timings.csv and, in the Pareto mode, pareto.json."""
     entry = setup.entry
     assert ga.population is not None and ga.fitness is not None
     best = ga.best_index()
@@ -501,7 +604,7 @@ def _write_outputs(
             "evaluations": ga.evaluations,
             "cycle": config.evaluator.cycle,
             "model_version": MODEL_VERSION,
-            "objectives": values,
+            "objectives": obj.in_user_units(values),
             "fitness": [float(v) for v in ga.fitness[best]],
             "soils": [s.name for s in setup.soils],
             "eq1_out_of_range_samples": {
@@ -527,7 +630,9 @@ def _write_outputs(
             front_rows.append(
                 {
                     "genome": [int(v) for v in genome],
-                    "objectives": {k: float(ga.info[k][i]) for k in obj.OBJECTIVE_KEYS},
+                    "objectives": obj.in_user_units(
+                        {k: float(ga.info[k][i]) for k in obj.OBJECTIVE_KEYS}
+                    ),
                     "fitness": [float(v) for v in ga.fitness[i]],
                 }
             )
@@ -543,8 +648,6 @@ def _write_outputs(
                 }
             ),
         )
-    if figures:
-        _figures(out, setup, gait, history, entry, ga)
     return RunResult(
         out_dir=out,
         best=gait,
@@ -552,73 +655,5 @@ def _write_outputs(
         generation=ga.generation,
         evaluations=ga.evaluations,
         reason=reason,
-        resumed_from=resumed_from,
         front=tuple(front_rows),
     )
-
-
-def _figures(
-    out: Path,
-    setup: RunSetup,
-    gait: Gait,
-    history: list[list[str]],
-    entry: EvolveObjective,
-    ga: GeneticAlgorithm,
-) -> None:
-    from gaitbounce.plots import plot_bounce, plot_spectra, pyplot, save_figure
-
-    evaluation = setup.evaluator.evaluate_gait(gait)
-    plot_bounce(evaluation, setup.soils, 0, out / "best_bounce.png")
-    plot_spectra(evaluation, setup.soils, 0, out / "best_spectra.png")
-    plot_convergence(history, history_header(entry), out / "convergence.png")
-    if entry.pareto:
-        plt = pyplot()
-        fig, ax = plt.subplots(figsize=(6.5, 4.5))
-        d = ga.info["discriminability"] * 1e4
-        dist = ga.info["distance"] * 1e3
-        sc = ax.scatter(dist, d, c=ga.info["energy"], cmap="viridis", s=18)
-        front = ga.front()
-        ax.scatter(
-            dist[front], d[front], facecolors="none", edgecolors="red", s=60, label="non-dominated"
-        )
-        fig.colorbar(sc, ax=ax, label="energy (J per cycle, Eq. 8)")
-        ax.set_xlabel("distance (mm per cycle, Eq. 6)")
-        ax.set_ylabel("discriminability (1e-4 rad^2, Eq. 5)")
-        ax.set_title(f"Final population, generation {ga.generation}")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize="small")
-        fig.tight_layout()
-        save_figure(fig, out / "pareto.png")
-
-
-def plot_convergence(history: list[list[str]], header: list[str], path: str | Path) -> Path:
-    """Best and mean of each objective per generation (history.csv) as a 2 x 3 figure."""
-    from gaitbounce.plots import pyplot, save_figure
-
-    col = {name: i for i, name in enumerate(header)}
-    rows = (
-        np.array([[float(v) for v in r] for r in history])
-        if history
-        else np.zeros((0, len(header)))
-    )
-    gen = rows[:, col["generation"]] if len(rows) else np.zeros(0)
-    plt = pyplot()
-    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
-    for ax in axes.ravel()[len(obj.OBJECTIVE_KEYS) :]:
-        ax.set_visible(False)
-    for ax, key in zip(axes.ravel(), obj.OBJECTIVE_KEYS, strict=False):
-        unit, scale = obj.OBJECTIVE_UNITS[key]
-        if len(rows):
-            ax.plot(gen, rows[:, col[f"{key}_best"]] * scale, label="best")
-            mean = rows[:, col[f"{key}_mean"]] * scale
-            std = rows[:, col[f"{key}_std"]] * scale
-            ax.plot(gen, mean, label="mean")
-            ax.fill_between(gen, mean - std, mean + std, alpha=0.2)
-        ax.set_title(f"{key} ({unit}, {OBJECTIVE_SENSES[key]})")
-        ax.grid(True, alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("generation")
-    axes[0, 0].legend(fontsize="small")
-    fig.suptitle("Population best and mean (band: +-1 std) of each objective per generation")
-    fig.tight_layout()
-    return save_figure(fig, path)

@@ -33,7 +33,7 @@ Resume works at run granularity and is safe at any instant:
   3 by default), and the retry resumes from the checkpoint.
 
 Outputs, written atomically: `sweep.json` (the expanded runs), `summary.csv` (per run: id, grid
-values, status, the best gait's raw objectives, the error), `summary_by_config.csv` (per
+values, status, the best gait's objectives in user units, the error), `summary_by_config.csv` (per
 configuration, i.e. grid point without the seed: runs, finished runs, mean and sample standard
 deviation of each objective across seeds) and `summary.png` (those means +- one standard
 deviation, every seed as a dot). The output folder must be visible at the same path to every
@@ -63,7 +63,7 @@ import numpy as np
 
 from gaitbounce import files
 from gaitbounce.errors import ConfigError, GaitbounceError, ModelVersionError
-from gaitbounce.evolution.config import RunConfig, load_run_config
+from gaitbounce.evolution.config import RUN_FORMAT, RunConfig, load_run_config
 from gaitbounce.evolution.registry import OBJECTIVE_SENSES
 from gaitbounce.evolution.runner import run_evolution
 from gaitbounce.files import csv_text, json_text
@@ -350,9 +350,10 @@ def execute_run(
         figures: write the run's PNG figures.
 
     Returns:
-        A JSON-ready dict: id, status ("done" or "failed"), objectives (raw values of the best
-        gait), generation, evaluations, reason, resumed_from, restarted (why a folder holding
-        other settings was started afresh, or None), wall_s (s), error.
+        A JSON-ready dict: id, status ("done" or "failed"), model_version, run_format,
+        objectives (the best gait's, in user units: `OBJECTIVE_COLUMNS`), generation,
+        evaluations, reason, resumed_from, restarted (why a folder holding other settings was
+        started afresh, or None), wall_s (s), error.
 
     """
     out = Path(run_dir)
@@ -387,8 +388,9 @@ def execute_run(
             "id": run_id,
             "status": "done",
             "model_version": MODEL_VERSION,
+            "run_format": RUN_FORMAT,
             "settings_sha256": settings_sha256,
-            "objectives": dict(result.objectives),
+            "objectives": obj.in_user_units(result.objectives),
             "generation": result.generation,
             "evaluations": result.evaluations,
             "reason": result.reason,
@@ -467,8 +469,15 @@ class RunOutcome:
 
     @property
     def objectives(self) -> dict[str, float]:
-        """Raw objective values of the run's best gait (empty unless done)."""
-        return dict(self.record.get("objectives") or {})
+        """The run's best gait's objectives in user units, keyed as `OBJECTIVE_COLUMNS`.
+
+        Empty unless done. A done.json of run format 1 (SI values under bare names, written
+        before `RUN_FORMAT` 2) is converted.
+        """
+        values = dict(self.record.get("objectives") or {})
+        if self.record.get("run_format", 1) == 1 and set(values) <= set(obj.OBJECTIVE_KEYS):
+            return obj.in_user_units(values)
+        return values
 
     @property
     def error(self) -> str | None:
@@ -714,17 +723,19 @@ def write_summary(spec: SweepSpec, result: SweepResult) -> None:
     """Write summary.csv, summary_by_config.csv and summary.png into the sweep folder.
 
     summary.csv has one row per run: id, configuration, the grid values, status, generation,
-    evaluations, termination reason, the best gait's raw objectives (discriminability rad^2
-    (Eq. 5), distance m per cycle (Eq. 6), probe m^2 (Eq. 7), energy J (Eq. 8)) and the error.
+    evaluations, termination reason, the best gait's objectives in user units, the unit in each
+    column's name (`OBJECTIVE_COLUMNS`: discriminability_rad2 (Eq. 5), distance_mm per cycle
+    (Eq. 6), probe_mm2 (Eq. 7), energy_j per cycle (Eq. 8), efficiency_mm_per_j) and the error.
     summary_by_config.csv has per configuration (grid point without the seed) the number of
-    runs and finished runs and, per objective, the mean and the sample standard deviation
-    (ddof = 1; empty for fewer than two finished runs) across seeds. Values are written as
-    shortest round-trip floats, so the files are deterministic.
+    runs and finished runs and, per objective, `<column>_mean` and `<column>_std`, the sample
+    standard deviation (ddof = 1; empty for fewer than two finished runs) across seeds. Values
+    are written as shortest round-trip floats, so the files are deterministic.
     """
     out = result.out_dir
     keys = list(spec.axes)
     header = ["id", "config", *keys, "status", "generation", "evaluations", "reason"]
-    header += [*obj.OBJECTIVE_KEYS, "error"]
+    columns = [obj.OBJECTIVE_COLUMNS[k] for k in obj.OBJECTIVE_KEYS]
+    header += [*columns, "error"]
     rows = []
     for o in result.outcomes:
         rec = o.record
@@ -738,7 +749,7 @@ def write_summary(spec: SweepSpec, result: SweepResult) -> None:
                 _blank(rec.get("generation")),
                 _blank(rec.get("evaluations")),
                 _blank(rec.get("reason")),
-                *(repr(float(values[k])) if k in values else "" for k in obj.OBJECTIVE_KEYS),
+                *(repr(float(values[k])) if k in values else "" for k in columns),
                 o.error or "",
             ]
         )
@@ -746,7 +757,7 @@ def write_summary(spec: SweepSpec, result: SweepResult) -> None:
     groups = _groups(result)
     group_keys = [k for k in keys if k != "seed"]
     head = ["config", *group_keys, "runs", "done"]
-    for k in obj.OBJECTIVE_KEYS:
+    for k in columns:
         head += [f"{k}_mean", f"{k}_std"]
     rows = []
     for label, members in groups.items():
@@ -754,7 +765,7 @@ def write_summary(spec: SweepSpec, result: SweepResult) -> None:
         row = [label, *(_value_text(first.point[k], ",") for k in group_keys)]
         done = [m for m in members if m.status == "done"]
         row += [str(len(members)), str(len(done))]
-        for k in obj.OBJECTIVE_KEYS:
+        for k in columns:
             mean, std = _mean_std([m.objectives[k] for m in done])
             row += [mean, std]
         rows.append(row)
@@ -805,14 +816,14 @@ def plot_summary(groups: Mapping[str, Sequence[RunOutcome]], path: str | Path) -
     for ax in axes.ravel()[len(obj.OBJECTIVE_KEYS) :]:
         ax.set_visible(False)
     for ax, key in zip(axes.ravel(), obj.OBJECTIVE_KEYS, strict=False):
-        unit, scale = obj.OBJECTIVE_UNITS[key]
+        unit, _ = obj.OBJECTIVE_UNITS[key]
+        column = obj.OBJECTIVE_COLUMNS[key]
         for i, label in enumerate(labels):
             v = np.array(
-                [o.objectives[key] for o in groups[label] if o.status == "done"], dtype=float
+                [o.objectives[column] for o in groups[label] if o.status == "done"], dtype=float
             )
             if len(v) == 0:
                 continue
-            v = v * scale
             ax.scatter(np.full(len(v), i), v, s=14, color="0.45", zorder=3)
             std = float(np.std(v, ddof=1)) if len(v) > 1 else 0.0
             ax.errorbar(

@@ -43,6 +43,7 @@ from gaitbounce.errors import ConfigError, GaitbounceError
 __all__ = [
     "DEFAULT_ENERGY_CONTACT_J_PER_RAD",
     "DEFAULT_ENERGY_NONCONTACT_J_PER_RAD",
+    "OBJECTIVE_COLUMNS",
     "OBJECTIVE_KEYS",
     "OBJECTIVE_SCALES",
     "OBJECTIVE_SETS",
@@ -51,6 +52,7 @@ __all__ = [
     "distance",
     "efficiency",
     "energy",
+    "in_user_units",
     "probe",
     "scalar_fitness",
     "valid_pairs",
@@ -66,6 +68,38 @@ OBJECTIVE_UNITS: dict[str, tuple[str, float]] = {
     "efficiency": ("mm per J", 1e3),
 }
 """How each objective is shown to a user: (unit, factor from its SI value)."""
+
+OBJECTIVE_COLUMNS: dict[str, str] = {
+    "discriminability": "discriminability_rad2",
+    "distance": "distance_mm",
+    "probe": "probe_mm2",
+    "energy": "energy_j",
+    "efficiency": "efficiency_mm_per_j",
+}
+"""The name of each objective in files, unit included, for its value in `OBJECTIVE_UNITS`' unit
+(history.csv, best_gait.json, pareto.json, a sweep's summary.csv; distance and energy are per
+cycle)."""
+
+
+def in_user_units(values: Mapping[str, float]) -> dict[str, float]:
+    """Objective values (SI, keyed as `OBJECTIVE_KEYS`) in user units, keyed as `OBJECTIVE_COLUMNS`.
+
+    Keys other than the five objectives are refused, so that a value never leaves without its
+    unit.
+
+    Raises:
+        GaitbounceError: a key that is not an objective.
+
+    """
+    unknown = sorted(set(values) - set(OBJECTIVE_KEYS))
+    if unknown:
+        raise GaitbounceError(f"not objectives: {unknown}; known: {list(OBJECTIVE_KEYS)}")
+    return {
+        OBJECTIVE_COLUMNS[key]: float(values[key]) * OBJECTIVE_UNITS[key][1]
+        for key in OBJECTIVE_KEYS
+        if key in values
+    }
+
 
 DEFAULT_ENERGY_NONCONTACT_J_PER_RAD = 0.1
 """e_n, J/rad: moving an arm through the air. About 0.1 N m of gearmotor torque for a 95 g arm
