@@ -140,7 +140,7 @@ def plot_spectra(
     for label, f in zip(_labels(evaluation, soils), spectra, strict=True):
         ax.plot(k, f[:bins], marker=".", label=label)
     ax.set_xlabel("frequency (cycles per gait)")
-    ax.set_ylabel("amplitude |F| (rad; Eq. 5 sums its squared differences, rad^2)")
+    ax.set_ylabel("amplitude |F| (rad)")
     ax.set_title("Bounce spectra per soil (F of Eq. 5)")
     return _finish(fig, ax, path)
 

@@ -151,7 +151,9 @@ def _add_evolve(parser: argparse.ArgumentParser) -> None:
         help="what to evolve for (default disc+distance): "
         + "; ".join(f"{k}: {v.help}" for k, v in EVOLVE_OBJECTIVES.items()),
     )
-    parser.add_argument("--out", metavar="DIR", default=None, help="output folder (required)")
+    parser.add_argument(
+        "--out", metavar="DIR", default=None, help="output folder (or: --resume DIR)"
+    )
     _add_resume(parser, "run")
     _add_budget(parser)
 
@@ -223,7 +225,9 @@ def _run_evolve(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------------------- reproduce
 def _add_reproduce(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", metavar="DIR", default=None, help="output folder (required)")
+    parser.add_argument(
+        "--out", metavar="DIR", default=None, help="output folder (or: --resume DIR)"
+    )
     _add_resume(parser, "experiment (its unfinished runs; missing ones start)")
     parser.add_argument(
         "--quick",
