@@ -192,10 +192,18 @@ def test_ctrl_c_before_the_first_generation_keeps_nothing_but_says_how_to_go_on(
         patch.setattr(Evaluator, "evaluate", interrupt)
         assert main(argv) == 130
     err = capsys.readouterr().err
-    assert "before the first generation of the run in" in err and "nothing to keep yet" in err
+    assert "before a new generation of the run in" in err and "nothing new to keep" in err
     assert sorted(p.name for p in out.iterdir()) == ["config.json"]
     assert main(shlex.split(_resume_line(err))[1:]) == 0
     _same_run(out, reference)
+    finished = _snapshot(out)
+    with monkeypatch.context() as patch:  # while a resume reads config.json: nothing changes
+        patch.setattr(runner, "load_run_config", interrupt)
+        assert main(["evolve", "--resume", str(out), "--no-progress"]) == 130
+    err = capsys.readouterr().err
+    assert f"before a new generation of the run in {out} finished: nothing new to keep" in err
+    assert _resume_line(err) == f"gaitbounce evolve --resume {shlex.quote(str(out))}"
+    assert _snapshot(out) == finished
 
 
 def test_ctrl_c_in_reproduce_keeps_finished_runs_and_the_printed_command_resumes(tmp_path):

@@ -95,27 +95,33 @@ def _flags(args: argparse.Namespace, keys=None) -> list[str]:
     return argv
 
 
-def _report_interrupt(stop: BaseException, again: list[str], resume: list[str]) -> int:
-    """Say what a Ctrl-C kept and the exact command that continues; the exit code (130)."""
+def _report_interrupt(
+    stop: BaseException, resumable: bool, again: list[str], resume: list[str]
+) -> int:
+    """Say what a Ctrl-C kept and the exact command that goes on; the exit code (130).
+
+    `resumable`: whether `resume` works when `stop` does not say (a Ctrl-C outside a run).
+    """
     import shlex
     import sys
 
     from gaitbounce.evolution.runner import RunInterrupted
 
-    if isinstance(stop, RunInterrupted) and stop.generation is not None:
-        kept = ", ".join(stop.written).replace("best_gait.json", "best_gait.json (the best so far)")
+    run = stop if isinstance(stop, RunInterrupted) else None
+    if run is not None and run.generation is not None:
+        kept = ", ".join(run.written).replace("best_gait.json", "best_gait.json (the best so far)")
         print(
-            f"interrupted after generation {stop.generation}: wrote {kept} in {stop.out_dir}",
+            f"interrupted after generation {run.generation}: wrote {kept} in {run.out_dir}",
             file=sys.stderr,
         )
-    elif isinstance(stop, RunInterrupted) and not stop.resumable:
+    elif not (run.resumable if run is not None else resumable):
         print("interrupted before the run started: nothing written", file=sys.stderr)
         print(f"start it again with: {shlex.join(again)}", file=sys.stderr)
         return 130
-    elif isinstance(stop, RunInterrupted):
+    elif run is not None:
         print(
-            f"interrupted before the first generation of the run in {stop.out_dir} finished: "
-            "nothing to keep yet",
+            f"interrupted before a new generation of the run in {run.out_dir} finished: "
+            "nothing new to keep",
             file=sys.stderr,
         )
     else:
@@ -202,7 +208,7 @@ def _run_evolve(args: argparse.Namespace) -> int:
             log=print,
         )
     except KeyboardInterrupt as stop:
-        return _report_interrupt(stop, again, resume)
+        return _report_interrupt(stop, (out / "config.json").is_file(), again, resume)
     o = result.objectives
     print(
         f"{result.reason} reached: generation {result.generation}, {result.evaluations} evaluations"
@@ -284,7 +290,7 @@ def _run_reproduce(args: argparse.Namespace) -> int:
         )
     except KeyboardInterrupt as stop:
         resume = ["gaitbounce", "reproduce", "--resume", folder, *options]
-        return _report_interrupt(stop, resume, resume)
+        return _report_interrupt(stop, True, resume, resume)  # missing runs start afresh
     print((result.out_dir / "table.md").read_text(encoding="utf-8"), end="")
     figs = "" if args.no_figures else "fig6_spectra.png, bounce_curves.png, "
     print(f"wrote {figs}table.md, table.csv, summary.json in {result.out_dir}")

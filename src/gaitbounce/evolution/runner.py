@@ -368,17 +368,17 @@ def run_evolution(
     """
     out = Path(out_dir)
     say = log or (lambda _msg: None)
-    prepare_out_dir(out, resume, force)
-    saved = None
-    if resume:
-        saved = load_run_config(out)
-        config = resumed_config(saved, config, out)
-    if config is None:
-        raise ConfigError("a config is required unless resuming")
     finished = _Finished()
     history: list[list[str]] = []
     timings: list[list[str]] = []
     try:
+        prepare_out_dir(out, resume, force)
+        saved = None
+        if resume:
+            saved = load_run_config(out)
+            config = resumed_config(saved, config, out)
+        if config is None:
+            raise ConfigError("a config is required unless resuming")
         return _run(
             out, config, saved, history, timings, finished, progress=progress,
             figures=figures, say=say,
@@ -513,7 +513,7 @@ def _check_not_past(
 
 def _interrupted(
     out: Path,
-    config: RunConfig,
+    config: RunConfig | None,
     finished: _Finished,
     history: list[list[str]],
     timings: list[list[str]],
@@ -526,7 +526,7 @@ def _interrupted(
     """
     resumable = (out / "config.json").is_file()
     setup = finished.setup
-    if finished.last is None or setup is None:
+    if finished.last is None or setup is None or config is None:
         return RunInterrupted(out, None, resumable, ())
     (arrays, meta), rows, steps = finished.last
     ga = GeneticAlgorithm.from_state(arrays, meta, setup.initialize, setup.mutate_start, setup.cull)
