@@ -31,6 +31,13 @@ def _add_budget(parser: argparse.ArgumentParser) -> None:
     add_soils_option(parser)
     add_urdf_option(parser)
     parser.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
+    parser.add_argument(
+        "--workers",
+        type=int_at_least(1),
+        default=1,
+        metavar="N",
+        help="processes evaluating each generation (1); the results do not depend on N",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
@@ -193,7 +200,9 @@ def _run_evolve(args: argparse.Namespace) -> int:
         config = with_overrides(load_run_config(out), **ends) if ends else None
     else:
         config = resolve_config(args.config, overrides)
-    tail = ["--no-figures"] * args.no_figures
+    tail = ["--no-figures"] * args.no_figures + ["--workers", str(args.workers)] * (
+        args.workers > 1
+    )
     ends_now = _flags(args, ends) if resuming else []  # a new run's config.json has them
     resume = ["gaitbounce", "evolve", "--resume", folder, *ends_now, *tail]
     again = ["gaitbounce", "evolve", "--out", folder, *_flags(args), *tail]
@@ -206,6 +215,7 @@ def _run_evolve(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             figures=not args.no_figures,
             log=print,
+            workers=args.workers,
         )
     except KeyboardInterrupt as stop:
         return _report_interrupt(stop, (out / "config.json").is_file(), again, resume)
@@ -275,7 +285,9 @@ def _run_reproduce(args: argparse.Namespace) -> int:
     base = resolve_config(args.config, overrides)
     options = ["--seeds", *map(str, args.seeds)] if args.seeds else []
     options += _flags(args) + ["--quick"] * args.quick + ["--no-simulate"] * args.no_simulate
-    options += ["--no-figures"] * args.no_figures
+    options += ["--no-figures"] * args.no_figures + ["--workers", str(args.workers)] * (
+        args.workers > 1
+    )
     try:
         result = reproduce(
             folder,
@@ -287,6 +299,7 @@ def _run_reproduce(args: argparse.Namespace) -> int:
             figures=not args.no_figures,
             log=print,
             simulate=not args.no_simulate,
+            workers=args.workers,
         )
     except KeyboardInterrupt as stop:
         resume = ["gaitbounce", "reproduce", "--resume", folder, *options]

@@ -161,6 +161,7 @@ def reproduce(
     run_figures: bool | None = None,
     log: Callable[[str], None] | None = None,
     simulate: bool = False,
+    workers: int = 1,
 ) -> ReproduceResult:
     """Evolve the three gait kinds for every seed and write the table, claims and figures.
 
@@ -180,6 +181,7 @@ def reproduce(
         simulate: also play each best gait in MuJoCo on the hard floor (`SIMULATION_CYCLES`
             cycles, `gaitbounce.physics`) and report its advance beside Eq. 6 (about 1-2 s a
             gait), with the claims it tests.
+        workers: processes per run (`run_evolution`); the results do not depend on it.
 
     Returns:
         The `ReproduceResult`.
@@ -227,6 +229,7 @@ def reproduce(
             force=force,
             progress=progress,
             figures=figures if run_figures is None else run_figures,
+            workers=workers,
         )
         gaits[label][seed] = result.best
     if simulate:

@@ -71,6 +71,7 @@ from gaitbounce.files import csv_text, file_sha256, json_text
 from gaitbounce.model import objectives as obj
 from gaitbounce.model.evaluator import MODEL_VERSION, Evaluator
 from gaitbounce.model.gait import Gait, random_genomes
+from gaitbounce.model.parallel import ParallelEvaluator, check_workers
 from gaitbounce.model.robot import robot_identity
 
 if TYPE_CHECKING:
@@ -340,6 +341,7 @@ def run_evolution(
     progress: bool = True,
     figures: bool = True,
     log: Callable[[str], None] | None = None,
+    workers: int = 1,
 ) -> RunResult:
     """Run (or resume) an evolution and write every output file atomically.
 
@@ -354,20 +356,24 @@ def run_evolution(
         progress: show a tqdm progress bar on stderr.
         figures: write the PNG figures.
         log: where to print one-line messages (None: silent).
+        workers: processes that evaluate and score each generation (`ParallelEvaluator`);
+            the results are the same bit for bit whatever the number (the scores are per gait).
 
     Returns:
         The `RunResult`.
 
     Raises:
-        ConfigError: bad settings, a non-empty folder without resume/force, a resume whose URDF
-            or soils no longer match config.json, whose settings differ in more than when to
-            stop, or whose run is already past the new `generations` / `max_evaluations`.
+        ConfigError: bad settings or workers, a non-empty folder without resume/force, a resume
+            whose URDF or soils no longer match config.json, whose settings differ in more than
+            when to stop, or whose run is already past the new `generations` /
+            `max_evaluations`.
         ModelVersionError: a resume of a run of another model version or run format.
         RunInterrupted: Ctrl-C; the last finished generation's outputs are written first.
 
     """
     out = Path(out_dir)
     say = log or (lambda _msg: None)
+    check_workers(workers)
     finished = _Finished()
     history: list[list[str]] = []
     timings: list[list[str]] = []
@@ -381,7 +387,7 @@ def run_evolution(
             raise ConfigError("a config is required unless resuming")
         return _run(
             out, config, saved, history, timings, finished, progress=progress,
-            figures=figures, say=say,
+            figures=figures, say=say, workers=workers,
         )  # fmt: skip
     except RunInterrupted:
         raise
@@ -400,6 +406,7 @@ def _run(
     progress: bool,
     figures: bool,
     say: Callable[[str], None],
+    workers: int,
 ) -> RunResult:
     resume = saved is not None
     setup = setup_run(config)
@@ -453,11 +460,12 @@ def _run(
         stall_generations=config.stall_generations,
     )
 
-    def problem(genomes: np.ndarray):
-        evaluation = setup.evaluator.evaluate(genomes, keep_intermediates=entry.keep_intermediates)
-        extra = {"seed": config.seed} if entry.seeded else {}
+    extra = {"seed": config.seed} if entry.seeded else {}
+
+    def task(evaluator: Evaluator, genomes: np.ndarray):
+        evaluation = evaluator.evaluate(genomes, keep_intermediates=entry.keep_intermediates)
         fitness = np.asarray(
-            entry.score(evaluation, config.weights, setup.evaluator, **extra), dtype=float
+            entry.score(evaluation, config.weights, evaluator, **extra), dtype=float
         )
         return fitness, evaluation.genomes, evaluation.objectives
 
@@ -482,9 +490,11 @@ def _run(
             bar.set_postfix_str(progress_text(g, entry, rate, lead), refresh=False)
             bar.refresh()
 
+    parallel = ParallelEvaluator(setup.evaluator, workers, min_chunk=1, task=task)
     try:
-        result = minimize(ga, problem, termination, callback)
+        result = minimize(ga, parallel.run, termination, callback)
     finally:
+        parallel.close()
         if bar is not None:
             bar.close()
     run = _write_outputs(out, config, setup, ga, result.reason, history, timings)

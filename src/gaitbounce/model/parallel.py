@@ -5,14 +5,19 @@ chunk per worker and joins the objective values in order. The result equals `Eva
 on the whole population bit for bit (each genome's value is computed from that genome alone, by
 the same operations whatever the batch), so runs do not depend on the `workers` setting.
 Workers are forked once and keep their copy of the evaluator; only the integer genomes and the
-objective arrays cross process boundaries (no pickle of user data from disk).
+objective arrays cross process boundaries (no pickle of user data from disk). `run` applies any
+per-gait task (e.g. evaluate and score, as `gaitbounce evolve --workers N` does) in the same way.
+Workers ignore Ctrl-C: the main process stops them.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from typing import Any
 
 import numpy as np
 
@@ -20,14 +25,42 @@ from gaitbounce.errors import ConfigError
 from gaitbounce.model.evaluator import Evaluation, Evaluator
 from gaitbounce.model.gait import validate_genomes
 
-__all__ = ["ParallelEvaluator"]
+__all__ = ["ParallelEvaluator", "check_workers"]
+
+Task = Callable[[Evaluator, np.ndarray], tuple[Any, ...]]
+"""`(evaluator, genomes (n, 27)) -> tuple of (n, ...) arrays or dicts of them`, per gait."""
 
 _WORKER_EVALUATOR: Evaluator | None = None
+_WORKER_TASK: Task | None = None
 
 
-def _init_worker(evaluator: Evaluator) -> None:
-    global _WORKER_EVALUATOR
-    _WORKER_EVALUATOR = evaluator
+def _init_worker(evaluator: Evaluator, task: Task | None = None) -> None:
+    global _WORKER_EVALUATOR, _WORKER_TASK
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the main process's to handle
+    _WORKER_EVALUATOR, _WORKER_TASK = evaluator, task
+
+
+def _run_chunk(genomes: np.ndarray) -> tuple[Any, ...]:
+    assert _WORKER_EVALUATOR is not None and _WORKER_TASK is not None
+    return _WORKER_TASK(_WORKER_EVALUATOR, genomes)
+
+
+def check_workers(workers: object) -> None:
+    """Raise ConfigError unless `workers` is an integer in [1, 4 x the CPU count]."""
+    limit = 4 * (os.cpu_count() or 1)
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= limit:
+        raise ConfigError(f"workers must be an integer in [1, {limit}], got {workers!r}")
+
+
+def _join(parts: list[tuple[Any, ...]]) -> tuple[Any, ...]:
+    """Concatenate chunk results field by field (arrays, or dicts of arrays, along axis 0)."""
+    joined: list[Any] = []
+    for field in zip(*parts, strict=True):
+        if isinstance(field[0], dict):
+            joined.append({k: np.concatenate([f[k] for f in field]) for k in field[0]})
+        else:
+            joined.append(np.concatenate([np.asarray(f) for f in field]))
+    return tuple(joined)
 
 
 def _evaluate_chunk(
@@ -45,6 +78,8 @@ class ParallelEvaluator:
         evaluator: the evaluator to copy into each worker (its cull function included).
         workers: number of processes, >= 1 (1 evaluates in this process).
         min_chunk: populations smaller than `workers * min_chunk` are evaluated in-process.
+        task: what `run` applies to each chunk (a `Task`); its result for a gait must depend
+            on that gait alone, so that chunking does not change it.
 
     Use as a context manager, or call `close()`, to end the workers.
 
@@ -53,20 +88,25 @@ class ParallelEvaluator:
 
     """
 
-    def __init__(self, evaluator: Evaluator, workers: int = 2, min_chunk: int = 64) -> None:
-        limit = 4 * (os.cpu_count() or 1)
-        if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= limit:
-            raise ConfigError(f"workers must be an integer in [1, {limit}], got {workers!r}")
+    def __init__(
+        self,
+        evaluator: Evaluator,
+        workers: int = 2,
+        min_chunk: int = 64,
+        task: Task | None = None,
+    ) -> None:
+        check_workers(workers)
         self.evaluator = evaluator
         self.workers = workers
         self.min_chunk = min_chunk
+        self.task = task
         self._pool: ProcessPoolExecutor | None = None
         if workers > 1:  # this process evaluates one chunk itself, workers - 1 forked helpers
             self._pool = ProcessPoolExecutor(
                 max_workers=workers - 1,
                 mp_context=multiprocessing.get_context("fork"),
                 initializer=_init_worker,
-                initargs=(evaluator,),
+                initargs=(evaluator, task),
             )
 
     def evaluate(self, genomes: object) -> Evaluation:
@@ -86,6 +126,23 @@ class ParallelEvaluator:
             soil_names=tuple(soil.name for soil in self.evaluator.soils),
             invalid_samples=np.concatenate([part[2] for part in parts], axis=1),
         )
+
+    def run(self, genomes: np.ndarray) -> tuple[Any, ...]:
+        """`task(evaluator, genomes)` on the whole population, computed chunk by chunk.
+
+        Raises:
+            ConfigError: no task was given.
+
+        """
+        if self.task is None:
+            raise ConfigError("ParallelEvaluator.run needs the task given to the constructor")
+        if self._pool is None or len(genomes) < self.workers * self.min_chunk:
+            return self.task(self.evaluator, genomes)
+        chunks = np.array_split(genomes, self.workers)
+        futures = [self._pool.submit(_run_chunk, chunk) for chunk in chunks[1:]]
+        parts = [self.task(self.evaluator, chunks[0])]
+        parts += [future.result() for future in futures]
+        return _join(parts)
 
     def close(self) -> None:
         """End the worker processes."""

@@ -1,0 +1,39 @@
+"""`evolve --workers N`: generations evaluated and scored on N processes give the same run."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from gaitbounce.cli import main
+
+RUN = ["--seed", "2", "--population", "12", "--generations", "3", "--no-progress", "--no-figures"]
+SAME = ("config.json", "history.csv", "best_gait.json")
+
+
+@pytest.mark.parametrize("objective", ["disc+distance", "robust", "pareto"])
+def test_two_workers_give_the_one_process_run_bit_for_bit(tmp_path, objective):
+    one, two = tmp_path / "one", tmp_path / "two"
+    assert main(["evolve", "--out", str(one), "--objective", objective, *RUN]) == 0
+    argv = ["evolve", "--out", str(two), "--objective", objective, *RUN, "--workers", "2"]
+    child = subprocess.run(  # a fresh process: the workers are forked from the CLI itself
+        [sys.executable, "-m", "gaitbounce", *argv], capture_output=True, text=True, timeout=300
+    )
+    assert child.returncode == 0, child.stderr
+    names = SAME + ("pareto.json",) * (objective == "pareto")
+    for name in names:
+        assert (two / name).read_bytes() == (one / name).read_bytes(), name
+    npz = sorted((one / "checkpoint").glob("*.npz"))
+    assert npz and [p.read_bytes() for p in npz] == [
+        (two / "checkpoint" / p.name).read_bytes() for p in npz
+    ]
+
+
+def test_a_bad_worker_count_is_one_line_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["evolve", "--out", str(out), *RUN, "--workers", "100000"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "workers must be an integer in [1, " in err[0]
+    assert not out.exists()
