@@ -18,6 +18,8 @@ Complete and valid means:
   decode with `matplotlib.image.imread`, `best_gait.json` must load with `Gait.from_json`;
 - `history.csv` parses with the reference's header, every row has as many columns, and its rows
   are a prefix of the reference's rows (the run is deterministic);
+- `evaluations.csv` is a prefix of the reference's rows, and holds at least the evaluations of
+  the checkpoint (it is written before it);
 - `timings.csv` has its header, 3 finite columns and generations 0, 1, 2, ... in order;
 - `checkpoint/state.json` parses, names an npz that exists and matches its SHA-256, and its
   history is a prefix of the reference's; every `state-GGGGGG.npz` loads with
@@ -79,7 +81,7 @@ MAX_PROCESSES = 45
 
 WRITTEN_ONCE = ("config.json", "best_gait.json", "convergence.png", "best_bounce.png")
 WRITTEN_ONCE += ("best_spectra.png",)
-FINAL = (*WRITTEN_ONCE, "history.csv", "timings.csv")
+FINAL = (*WRITTEN_ONCE, "history.csv", "evaluations.csv", "timings.csv")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 TEMP_NAME = re.compile(r"^\.(?P<target>.+)\.[A-Za-z0-9_]{8}\.tmp$")
 NPZ_NAME = re.compile(r"^state-\d{6}\.npz$")
@@ -133,6 +135,7 @@ def check_folder(out: Path, ref: Path) -> dict:
     if not out.exists():
         return info
     ref_history = _csv_rows(ref / "history.csv")
+    ref_table = _csv_rows(ref / "evaluations.csv")
     for path in out.iterdir():
         name = path.name
         if _is_temp(name, OUTPUT_FILES):
@@ -152,6 +155,9 @@ def check_folder(out: Path, ref: Path) -> dict:
             assert rows[0] == ref_history[0] and len(rows) >= 2
             assert all(len(r) == len(rows[0]) for r in rows)
             assert rows == ref_history[: len(rows)], "history.csv is not the reference's prefix"
+        elif name == "evaluations.csv":
+            rows = _csv_rows(path)
+            assert rows == ref_table[: len(rows)], "evaluations.csv is not the reference's prefix"
         elif name == "timings.csv":
             rows = _csv_rows(path)
             assert rows[0] == TIMINGS_HEADER and len(rows) >= 2
@@ -181,12 +187,15 @@ def check_folder(out: Path, ref: Path) -> dict:
             info["generation"] = generation
             if "history.csv" in info["files"]:  # written after the checkpoint it belongs to
                 assert len(_csv_rows(out / "history.csv")) - 1 <= generation + 1
+            # written before the checkpoint: it holds the checkpoint's evaluations at least
+            table = _csv_rows(out / "evaluations.csv")
+            assert len(table) - 1 >= int(doc["history"][-1][1])
     return info
 
 
 def compare_with_reference(out: Path, ref: Path) -> None:
     """The finished run in `out` equals the reference (all but wall-clock times)."""
-    for name in (*WRITTEN_ONCE, "history.csv"):
+    for name in (*WRITTEN_ONCE, "history.csv", "evaluations.csv"):
         assert (out / name).read_bytes() == (ref / name).read_bytes(), f"{name} differs"
     timings = _csv_rows(out / "timings.csv")
     assert [int(r[0]) for r in timings[1:]] == list(range(GENERATIONS + 1))

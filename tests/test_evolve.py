@@ -35,6 +35,7 @@ SMALL = ["--population", "12", "--generations", "6", "--no-progress"]
 COMPARED = (
     "config.json",
     "history.csv",
+    "evaluations.csv",
     "best_gait.json",
     "convergence.png",
     "best_bounce.png",
@@ -172,7 +173,9 @@ def test_sigkill_twice_then_resume_matches_the_uninterrupted_run(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     assert "resuming" in done.stdout
-    _compare_runs(reference, out, ("config.json", "history.csv", "best_gait.json"))
+    _compare_runs(
+        reference, out, ("config.json", "history.csv", "evaluations.csv", "best_gait.json")
+    )
 
 
 def test_resuming_a_finished_run_changes_nothing(tmp_path, reference):

@@ -23,6 +23,7 @@ RUN = ["--seed", "3", "--population", "12", "--checkpoint-every", "3", "--no-pro
 COMPARED = (
     "config.json",
     "history.csv",
+    "evaluations.csv",
     "best_gait.json",
     "convergence.png",
     "best_bounce.png",

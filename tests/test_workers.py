@@ -10,7 +10,7 @@ import pytest
 from gaitbounce.cli import main
 
 RUN = ["--seed", "2", "--population", "12", "--generations", "3", "--no-progress", "--no-figures"]
-SAME = ("config.json", "history.csv", "best_gait.json")
+SAME = ("config.json", "history.csv", "evaluations.csv", "best_gait.json")
 
 
 @pytest.mark.parametrize("objective", ["disc+distance", "robust", "pareto"])

@@ -10,6 +10,8 @@ atomically,
 - `history.csv`: per generation the evaluations so far, the fitness, and each objective in user
   units for the best gait and over the population (`gaitbounce.evolution.history`;
   deterministic: same seed, same bytes);
+- `evaluations.csv`: one row per evaluated gait (generation, individual, genes, objectives in
+  user units, fitness; `gaitbounce.evolution.evaluations`), written before each checkpoint;
 - `timings.csv`: wall time and evaluations per second per generation (kept out of
   `history.csv` so that history stays byte-identical between runs and across a resume);
 - `best_gait.json` (loadable by `gaitbounce evaluate`, `check`, `view`; it records the robot,
@@ -56,6 +58,12 @@ from gaitbounce.evolution.checkpoint import (
     write_checkpoint,
 )
 from gaitbounce.evolution.config import RUN_FORMAT, RunConfig, load_run_config, resumed_config
+from gaitbounce.evolution.evaluations import (
+    EVALUATIONS_FILE,
+    evaluation_rows,
+    evaluations_header,
+    read_evaluations,
+)
 from gaitbounce.evolution.ga import GeneticAlgorithm, Termination, minimize
 from gaitbounce.evolution.history import (
     TIMINGS_HEADER,
@@ -95,6 +103,7 @@ __all__ = [
 OUTPUT_FILES = (
     "config.json",
     "history.csv",
+    "evaluations.csv",
     "timings.csv",
     "best_gait.json",
     "pareto.json",
@@ -273,7 +282,9 @@ class _Finished:
 
     def __init__(self) -> None:
         self.setup: RunSetup | None = None
-        self.last: tuple[tuple[dict[str, np.ndarray], dict[str, Any]], int, int] | None = None
+        self.last: tuple[tuple[dict[str, np.ndarray], dict[str, Any]], int, int, int] | None
+        self.last = None  # (GA state, rows of history, timings, evaluations)
+        self.evaluations: list[list[str]] = []  # evaluations.csv rows
         self.resumed_from: int | None = None
 
 
@@ -437,8 +448,10 @@ def _run(
         history[:] = [list(map(str, r)) for r in state_doc["history"]]
         timings[:] = [list(map(str, r)) for r in state_doc["timings"]]
         _check_not_past(out, config, ga, history)
+        table = finished.evaluations
+        table[:] = read_evaluations(out, entry, ga.generation, ga.evaluations)
         finished.resumed_from = ga.generation
-        finished.last = (ga.state(), len(history), len(timings))
+        finished.last = (ga.state(), len(history), len(timings), len(table))
     else:
         ga = GeneticAlgorithm(
             config.ga,
@@ -469,6 +482,14 @@ def _run(
         )
         return fitness, evaluation.genomes, evaluation.objectives
 
+    parallel = ParallelEvaluator(setup.evaluator, workers, min_chunk=1, task=task)
+    evaluated: list[Any] = []  # (genomes, objectives, fitness) of this generation, until told
+
+    def problem(genomes: np.ndarray):
+        fitness, genes, values = parallel.run(genomes)
+        evaluated[:] = [genes, values, fitness]
+        return fitness, genes, values
+
     wall0 = float(timings[-1][1]) if timings else 0.0
     clock0 = time.perf_counter()
     last = [clock0, ga.evaluations]
@@ -481,8 +502,11 @@ def _run(
         lead = leaders(g, entry)  # one sort each for the row and the progress line
         history.append(history_row(g, entry, lead))
         timings.append([str(g.generation), f"{wall0 + now - clock0:.3f}", f"{rate:.1f}"])
-        finished.last = (g.state(), len(history), len(timings))
+        finished.evaluations += evaluation_rows(g.generation, *evaluated)
+        finished.last = (g.state(), len(history), len(timings), len(finished.evaluations))
         if g.generation % config.checkpoint_every == 0 or termination.reason(g) is not None:
+            # before the checkpoint: a resume finds at least the checkpoint's rows
+            files.write_text(out / EVALUATIONS_FILE, csv_text(header, finished.evaluations))
             write_checkpoint(out, g, history, timings)
             files.write_text(out / "history.csv", csv_text(history_header(entry), history))
         if bar is not None:
@@ -490,9 +514,9 @@ def _run(
             bar.set_postfix_str(progress_text(g, entry, rate, lead), refresh=False)
             bar.refresh()
 
-    parallel = ParallelEvaluator(setup.evaluator, workers, min_chunk=1, task=task)
+    header = evaluations_header(entry)
     try:
-        result = minimize(ga, parallel.run, termination, callback)
+        result = minimize(ga, problem, termination, callback)
     finally:
         parallel.close()
         if bar is not None:
@@ -538,12 +562,14 @@ def _interrupted(
     setup = finished.setup
     if finished.last is None or setup is None or config is None:
         return RunInterrupted(out, None, resumable, ())
-    (arrays, meta), rows, steps = finished.last
+    (arrays, meta), rows, steps, count = finished.last
     ga = GeneticAlgorithm.from_state(arrays, meta, setup.initialize, setup.mutate_start, setup.cull)
     kept, times = history[:rows], timings[:steps]
+    table = csv_text(evaluations_header(setup.entry), finished.evaluations[:count])
+    files.write_text(out / EVALUATIONS_FILE, table)
     write_checkpoint(out, ga, kept, times)
     run = _write_outputs(out, config, setup, ga, "interrupted", kept, times)
-    written = ["best_gait.json", "history.csv", "timings.csv", "the checkpoint"]
+    written = ["best_gait.json", "history.csv", "evaluations.csv", "timings.csv", "the checkpoint"]
     written += ["pareto.json"] * setup.entry.pareto
     if figures:
         try:
