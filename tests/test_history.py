@@ -125,8 +125,9 @@ def test_the_progress_bar_shows_the_best_gaits_objectives_in_user_units(tmp_path
     assert "best=" not in last and f"{fitness:.4g}" not in last and f"{fitness:.3f}" not in last
     fisher = EVOLVE_OBJECTIVES["robust"].describe
     assert fisher is not None and fisher(np.array([-8.634])) == "Fisher ratio 8634"
-    error = EVOLVE_OBJECTIVES["classification"].describe
-    assert error is not None and error(np.array([0.0123])) == "error bound 0.0123"
+    separation = EVOLVE_OBJECTIVES["classification"].describe  # the fitness is -D_min
+    assert separation is not None
+    assert separation(np.array([-2.345])) == "min Mahalanobis distance 2.345"
 
 
 def test_a_run_of_the_old_si_file_format_is_refused_on_resume_and_kept(tmp_path, run, capsys):

@@ -13,7 +13,7 @@ RUN = ["--seed", "2", "--population", "12", "--generations", "3", "--no-progress
 SAME = ("config.json", "history.csv", "evaluations.csv", "best_gait.json")
 
 
-@pytest.mark.parametrize("objective", ["disc+distance", "robust", "pareto"])
+@pytest.mark.parametrize("objective", ["disc+distance", "robust", "classification", "pareto"])
 def test_two_workers_give_the_one_process_run_bit_for_bit(tmp_path, objective):
     one, two = tmp_path / "one", tmp_path / "two"
     assert main(["evolve", "--out", str(one), "--objective", objective, *RUN]) == 0
