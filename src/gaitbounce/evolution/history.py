@@ -5,7 +5,9 @@ history.csv has one row per generation:
 - `generation`, `evaluations` (so far);
 - scalar mode: `fitness_best`, `fitness_mean`, `fitness_std` of the fitness the GA minimises
   (the chosen objective set divided by `OBJECTIVE_SCALES`, dimensionless); Pareto mode:
-  `front_size`, the non-dominated gaits;
+  `front_size`, the non-dominated gaits, and `hypervolume`, the front's hypervolume in the
+  fitness columns (dimensionless) bounded by the objective's reference point
+  (`EvolveObjective.reference`, recorded in config.json; none for an objective without one);
 - per objective, under its name with its unit (`OBJECTIVE_COLUMNS`, e.g. `distance_mm`):
   `<name>_best`, the value of the generation's best gait (the one best_gait.json would hold:
   the lowest fitness, or in the Pareto mode the front's compromise gait,
@@ -25,6 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gaitbounce.evolution.ga import GeneticAlgorithm
+from gaitbounce.evolution.hypervolume import hypervolume
 from gaitbounce.evolution.registry import OBJECTIVE_SENSES, EvolveObjective
 from gaitbounce.files import number_text
 from gaitbounce.model import objectives as obj
@@ -36,6 +39,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "TIMINGS_HEADER",
+    "Leaders",
     "extreme_column",
     "history_header",
     "history_row",
@@ -66,7 +70,7 @@ def history_header(entry: EvolveObjective) -> list[str]:
     """Columns of history.csv (see the module docstring)."""
     head = ["generation", "evaluations"]
     if entry.pareto:
-        head.append("front_size")
+        head += ["front_size"] + ["hypervolume"] * (entry.reference is not None)
     else:
         head += ["fitness_best", "fitness_mean", "fitness_std"]
     for key in obj.OBJECTIVE_KEYS:
@@ -75,23 +79,36 @@ def history_header(entry: EvolveObjective) -> list[str]:
     return head
 
 
-def leaders(ga: GeneticAlgorithm, entry: EvolveObjective) -> tuple[int, int]:
-    """(index of the best gait, front size or 0 in the scalar mode) of the population.
+Leaders = tuple[int, int, float | None]
 
-    One non-dominated sort each, shared by `history_row` and `progress_text`.
+
+def leaders(ga: GeneticAlgorithm, entry: EvolveObjective) -> Leaders:
+    """(index of the best gait, front size, front hypervolume) of the population.
+
+    Front size 0 and hypervolume None in the scalar mode (hypervolume None also without a
+    reference point). One non-dominated sort each, shared by `history_row` and `progress_text`.
     """
-    return ga.best_index(), len(ga.front()) if entry.pareto else 0
+    if not entry.pareto:
+        return ga.best_index(), 0, None
+    assert ga.fitness is not None
+    front = ga.front()
+    volume = None
+    if entry.reference is not None:
+        volume = hypervolume(ga.fitness[front], entry.reference)
+    return ga.best_index(), len(front), volume
 
 
 def history_row(
-    ga: GeneticAlgorithm, entry: EvolveObjective, lead: tuple[int, int] | None = None
+    ga: GeneticAlgorithm, entry: EvolveObjective, lead: Leaders | None = None
 ) -> list[str]:
     """One history.csv row for the GA's current population (`lead`: its `leaders`)."""
     assert ga.fitness is not None
-    best, front_size = leaders(ga, entry) if lead is None else lead
+    best, front_size, volume = leaders(ga, entry) if lead is None else lead
     row = [str(ga.generation), str(ga.evaluations)]
     if entry.pareto:
         row.append(str(front_size))
+        if volume is not None:
+            row.append(_num(volume))
     else:
         f = ga.fitness[:, 0]
         row += [_num(f[best]), _num(np.mean(f)), _num(np.std(f))]
@@ -114,7 +131,7 @@ def objectives_text(values: Mapping[str, float], keys: Sequence[str] = obj.OBJEC
 
 
 def progress_text(
-    ga: GeneticAlgorithm, entry: EvolveObjective, rate: float, lead: tuple[int, int] | None = None
+    ga: GeneticAlgorithm, entry: EvolveObjective, rate: float, lead: Leaders | None = None
 ) -> str:
     """The progress bar's line: generation, speed and the best gait's numbers in user units.
 
@@ -125,11 +142,11 @@ def progress_text(
     the population's `leaders`, when known.
     """
     assert ga.fitness is not None
-    best, front_size = leaders(ga, entry) if lead is None else lead
+    best, front_size, volume = leaders(ga, entry) if lead is None else lead
     values = {k: float(ga.info[k][best]) for k in obj.OBJECTIVE_KEYS}
     head = f"gen={ga.generation} evals/s={rate:.0f}"
     if entry.pareto:
-        head += f" front={front_size}"
+        head += f" front={front_size}" + (f" hv={volume:.4g}" if volume is not None else "")
     own = f" {entry.describe(ga.fitness[best])}," if entry.describe is not None else ""
     return f"{head} best:{own} {objectives_text(values, entry.weight_keys or SHOWN_BY_DEFAULT)}"
 

@@ -22,6 +22,7 @@ from gaitbounce.model.evaluator import Evaluation, Evaluator
 __all__ = [
     "EVOLVE_OBJECTIVES",
     "OBJECTIVE_SENSES",
+    "PARETO_REFERENCE",
     "EvolveObjective",
     "register_objective",
 ]
@@ -34,6 +35,11 @@ OBJECTIVE_SENSES = {
     "efficiency": "max",
 }
 """Whether each raw objective of `Evaluation.objectives` is better large or small."""
+
+PARETO_REFERENCE = (0.0, 0.0, 10.0)
+"""Hypervolume reference of the built-in fronts, in their fitness columns: no separation (0),
+no forward progress (0) and 10 J per cycle (twice the most a random gait spends, 4.8 J): the
+front's gaits that discriminate, walk forward and spend less than 10 J count."""
 
 
 # ------------------------------------------------------------------------------ registry
@@ -52,6 +58,9 @@ class EvolveObjective:
         weight_keys: objective keys the `[weights]` table may name for this entry.
         seeded: the score also takes `seed=` (the run's seed): its noisy trials then differ
             from run to run as the search does.
+        reference: Pareto mode: the reference point of the front's hypervolume, one value
+            per column (`gaitbounce.evolution.hypervolume`; history.csv's `hypervolume`);
+            None: none recorded.
         describe: optional `fitness row (M,) -> text` of the entry's own measure in user terms
             (e.g. "Fisher ratio 8634"), shown by the progress bar beside the best gait's
             objectives; None when the fitness is only a scaled form of those objectives.
@@ -65,6 +74,7 @@ class EvolveObjective:
     keep_intermediates: bool = False
     weight_keys: tuple[str, ...] = ()
     seeded: bool = False
+    reference: tuple[float, ...] | None = None
     describe: Callable[[np.ndarray], str] | None = None
 
     @property
@@ -254,6 +264,7 @@ register_objective(
         columns=("-min_mahalanobis", "-distance/scale", "energy/scale"),
         score=_classification_pareto_score,
         keep_intermediates=True,
+        reference=PARETO_REFERENCE,
         seeded=True,
         describe=_describe_separation,
     )
@@ -264,5 +275,6 @@ register_objective(
         help="NSGA-II front of discriminability vs distance vs energy",
         columns=("-discriminability/scale", "-distance/scale", "energy/scale"),
         score=_pareto_score,
+        reference=PARETO_REFERENCE,
     )
 )

@@ -210,6 +210,9 @@ def config_document(config: RunConfig, setup: RunSetup) -> dict[str, Any]:
         "run_format": RUN_FORMAT,
         "settings": config.to_dict(),
         "objective_columns": list(setup.entry.columns),
+        "hypervolume_reference": (
+            None if setup.entry.reference is None else list(setup.entry.reference)
+        ),
         "soils": [asdict(s) for s in setup.soils],
         "urdf_sha256": file_sha256(setup.urdf_path),
         "versions": package_versions(),
