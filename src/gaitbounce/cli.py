@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import os
 import sys
 import traceback
@@ -66,10 +67,46 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"gaitbounce {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    loudness = parser.add_mutually_exclusive_group()
+    loudness.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="log what runs do on stderr (-v: checkpoints and stages, -vv: every generation)",
+    )
+    loudness.add_argument(
+        "-q", "--quiet", action="store_true", help="no progress bars, log errors only"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, help_text, add, _ in commands():
         add(sub.add_parser(name, help=help_text, description=help_text))
     return parser
+
+
+class _StderrHandler(logging.StreamHandler):
+    """A handler writing to whatever `sys.stderr` is at each record (so capture works)."""
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        pass
+
+
+def configure_logging(verbosity: int) -> None:
+    """Send the `gaitbounce` loggers to stderr: -1 errors, 0 warnings, 1 info, 2+ debug."""
+    level = {-1: logging.ERROR, 0: logging.WARNING, 1: logging.INFO}.get(verbosity, logging.DEBUG)
+    logger = logging.getLogger("gaitbounce")
+    logger.setLevel(level)
+    if not any(getattr(h, "_gaitbounce", False) for h in logger.handlers):
+        handler = _StderrHandler()
+        handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+        handler._gaitbounce = True  # type: ignore[attr-defined]  # added once per process
+        logger.addHandler(handler)
+        logger.propagate = False
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -80,6 +117,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     run = {name: run for name, _, _, run in commands()}[args.command]
+    configure_logging(-1 if args.quiet else args.verbose)
+    if args.quiet and hasattr(args, "no_progress"):
+        args.no_progress = True
     try:
         return run(args)
     except GaitbounceError as err:

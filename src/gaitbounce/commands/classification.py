@@ -133,11 +133,13 @@ def _add_classify(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="write confusion.png and report.json here",
     )
+    parser.add_argument(
+        "--json", action="store_true", help="print the report as JSON (report.json's content)"
+    )
 
 
 def _run_classify(args: argparse.Namespace) -> int:
     from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
-    from gaitbounce.plots import plot_confusion
     from gaitbounce.sensing.ceiling import wilson_interval
     from gaitbounce.sensing.classify import classify_gait
 
@@ -155,6 +157,24 @@ def _run_classify(args: argparse.Namespace) -> int:
     )  # fmt: skip
     total = args.trials * len(soils)
     low, high = wilson_interval(round(result.accuracy * total), total)
+    report = {
+        "gait": gait.name,
+        "cycle": cycle,
+        **result.to_dict(),
+        "accuracy_ci95": [low, high],
+        "noise_deg": noise.sensor_noise_deg,
+        "soil_variability": noise.soil_variability,
+        "soil_model": noise.soil_model,
+        "timing_jitter_s": noise.timing_jitter_s,
+        "cycles": noise.cycles,
+        "train_trials": args.trials,
+        "seed": args.seed,
+        "seed_space": "test",
+    }
+    if args.json:  # the report alone on stdout (and the files written, with --out)
+        written = _write_classify(args, gait.name, noise, result, report) if args.out else []
+        print(json.dumps({**report, "written": [str(p) for p in written]}, indent=2))
+        return 0
     print(f"gait: {gait.name}  ({cycle_text(cycle, source)})")
     print(
         f"noise: {noise.described()}; {args.trials} training + {args.trials} test trials per "
@@ -170,32 +190,21 @@ def _run_classify(args: argparse.Namespace) -> int:
     for name, recall in zip(result.soil_names, result.per_soil_recall, strict=True):
         print(f"  {name.ljust(width)}  {recall:.3f}")
     if args.out:
-        out = Path(args.out)
-        report = {
-            "gait": gait.name,
-            "cycle": cycle,
-            **result.to_dict(),
-            "accuracy_ci95": [low, high],
-            "noise_deg": noise.sensor_noise_deg,
-            "soil_variability": noise.soil_variability,
-            "soil_model": noise.soil_model,
-            "timing_jitter_s": noise.timing_jitter_s,
-            "cycles": noise.cycles,
-            "train_trials": args.trials,
-            "seed": args.seed,
-            "seed_space": "test",
-        }
-        written = [
-            plot_confusion(
-                result,
-                f"{gait.name}, sensor noise {noise.sensor_noise_deg:g} deg",
-                out / "confusion.png",
-            ),
-            write_or_raise(out / "report.json", json.dumps(report, indent=2) + "\n"),
-        ]
-        for path in written:
+        for path in _write_classify(args, gait.name, noise, result, report):
             print(f"wrote {path}")
     return 0
+
+
+def _write_classify(args: argparse.Namespace, name: str, noise, result, report: dict) -> list:
+    """confusion.png and report.json in --out; the paths written."""
+    from gaitbounce.plots import plot_confusion
+
+    out = Path(args.out)
+    title = f"{name}, sensor noise {noise.sensor_noise_deg:g} deg"
+    return [
+        plot_confusion(result, title, out / "confusion.png"),
+        write_or_raise(out / "report.json", json.dumps(report, indent=2) + "\n"),
+    ]
 
 
 # ------------------------------------------------------------------------------- study

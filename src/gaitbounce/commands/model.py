@@ -10,6 +10,7 @@ from gaitbounce.commands import (
     add_soils_option,
     add_urdf_option,
     evaluate_gait_args,
+    gait_cycle,
     out_of_range_lines,
     pose_warning,
     return_warning,
@@ -63,6 +64,9 @@ def _add_evaluate(parser: argparse.ArgumentParser) -> None:
         "--plot", metavar="DIR", default=None, help="write bounce, spectrum and tip-path PNGs here"
     )
     add_urdf_option(parser, gait=True)
+    parser.add_argument(
+        "--json", action="store_true", help="print the result as one JSON object (user units)"
+    )
 
 
 def _run_evaluate(args: argparse.Namespace) -> int:
@@ -70,6 +74,8 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     values = evaluation.row(0)
     traj = evaluation.trajectory
     assert traj is not None  # evaluate_gait keeps the intermediates
+    if args.json:
+        return _print_evaluation_json(args, robot, gait, soils, evaluation, kind)
     print(f"gait: {gait.name}  ({kind}, {traj.duration_s[0]:.2f} s, {traj.lengths[0]} samples)")
     print("soils: " + ", ".join(soil.name for soil in soils))
     print(f"discriminability (Eq. 5)  {values['discriminability']:.4e} rad^2")
@@ -92,6 +98,45 @@ def _run_evaluate(args: argparse.Namespace) -> int:
 
         for path in plot_gait(evaluation, robot, soils, gait.name, args.plot):
             print(f"wrote {path}")
+    return 0
+
+
+def _print_evaluation_json(args, robot, gait, soils, evaluation, kind: str) -> int:
+    """`evaluate --json`: the text output's numbers as one JSON object on stdout."""
+    from gaitbounce.files import json_text
+    from gaitbounce.model.objectives import in_user_units
+
+    cycle, source = gait_cycle(args, [gait])  # what `kind` says, as two fields
+    traj = evaluation.trajectory
+    warnings = [
+        w
+        for w in (
+            pose_warning(robot, gait),
+            return_warning(robot, evaluation.genomes[0]) if traj.closed else None,
+        )
+        if w
+    ]
+    written = []
+    if args.plot:
+        from gaitbounce.plots import plot_gait
+
+        written = [str(p) for p in plot_gait(evaluation, robot, soils, gait.name, args.plot)]
+    doc = {
+        "gait": gait.name,
+        "cycle": cycle,
+        "cycle_source": source,
+        "duration_s": float(traj.duration_s[0]),
+        "samples": int(traj.lengths[0]),
+        "soils": [soil.name for soil in soils],
+        "objectives": in_user_units(evaluation.row(0)),
+        "eq1_out_of_range_samples": {
+            soil.name: int(n)
+            for soil, n in zip(soils, evaluation.invalid_samples[:, 0], strict=True)
+        },
+        "warnings": warnings,
+        "written": written,
+    }
+    print(json_text(doc), end="")
     return 0
 
 

@@ -37,6 +37,7 @@ choices in `gaitbounce.evolution.registry`.
 from __future__ import annotations
 
 import json
+import logging
 import platform
 import re
 import sys
@@ -99,6 +100,8 @@ __all__ = [
     "setup_run",
     "stale_temp_files",
 ]
+
+LOG = logging.getLogger(__name__)
 
 OUTPUT_FILES = (
     "config.json",
@@ -470,6 +473,10 @@ def _run(
     finished.setup = setup
     if checkpoint is not None:
         say(f"resuming {out} from generation {ga.generation} ({ga.evaluations} evaluations)")
+    LOG.info(
+        "run in %s: objective %s, population %d, up to generation %d, %d worker(s)",
+        out, config.objective, config.ga.population, config.generations, workers,
+    )  # fmt: skip
     termination = Termination(
         max_generations=config.generations,
         max_evaluations=config.max_evaluations,
@@ -511,7 +518,10 @@ def _run(
             # before the checkpoint: a resume finds at least the checkpoint's rows
             files.write_text(out / EVALUATIONS_FILE, csv_text(header, finished.evaluations))
             write_checkpoint(out, g, history, timings)
+            LOG.info("checkpoint of generation %d (%d evaluations) in %s", g.generation,
+                     g.evaluations, out)  # fmt: skip
             files.write_text(out / "history.csv", csv_text(history_header(entry), history))
+        LOG.debug("generation %d: %s", g.generation, progress_text(g, entry, rate, lead))
         if bar is not None:
             bar.n = g.generation
             bar.set_postfix_str(progress_text(g, entry, rate, lead), refresh=False)
