@@ -157,12 +157,24 @@ def _overrides(args: argparse.Namespace) -> dict:
 def _add_evolve(parser: argparse.ArgumentParser) -> None:
     from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES
 
+    def objective(text: str) -> str:
+        from gaitbounce.evolution.plugin import is_plugin_name
+
+        if text in EVOLVE_OBJECTIVES or is_plugin_name(text):
+            return text
+        raise argparse.ArgumentTypeError(
+            f"invalid choice: {text!r} (choose from {', '.join(EVOLVE_OBJECTIVES)}, or give a "
+            "plug-in MODULE:FUNCTION)"
+        )
+
     parser.add_argument(
         "--objective",
-        choices=list(EVOLVE_OBJECTIVES),
+        type=objective,
         default=None,
+        metavar="NAME",
         help="what to evolve for (default disc+distance): "
-        + "; ".join(f"{k}: {v.help}" for k, v in EVOLVE_OBJECTIVES.items()),
+        + "; ".join(f"{k}: {v.help}" for k, v in EVOLVE_OBJECTIVES.items())
+        + "; or MODULE:FUNCTION, a plug-in (docs/evolution.md)",
     )
     parser.add_argument(
         "--out", metavar="DIR", default=None, help="output folder (or: --resume DIR)"

@@ -23,6 +23,7 @@ import numpy as np
 
 from gaitbounce.errors import ConfigError, ModelVersionError, SoilError
 from gaitbounce.evolution.ga import GASettings
+from gaitbounce.evolution.plugin import is_plugin_name, load_plugin, plugin_source
 from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES
 from gaitbounce.limits import read_text
 from gaitbounce.model.evaluator import MODEL_VERSION, EvaluatorSettings
@@ -63,7 +64,8 @@ class RunConfig:
     """Every setting of an evolution run (see the module docstring for the TOML form).
 
     Attributes:
-        objective: a key of `EVOLVE_OBJECTIVES`.
+        objective: a key of `EVOLVE_OBJECTIVES`, or a plug-in 'module:function'
+            (`gaitbounce.evolution.plugin`).
         soils: soil keys or names in Eq. 5 order; None = the six default soils.
         soil_file: optional TOML or CSV soil file whose soils join the shipped library (needs
             `soils`, which names the ones compared).
@@ -99,9 +101,13 @@ class RunConfig:
     evaluator: EvaluatorSettings = field(default_factory=EvaluatorSettings)
 
     def __post_init__(self) -> None:
+        if is_plugin_name(self.objective) and self.objective not in EVOLVE_OBJECTIVES:
+            load_plugin(self.objective)
         if not isinstance(self.objective, str) or self.objective not in EVOLVE_OBJECTIVES:
+            builtin = [k for k in EVOLVE_OBJECTIVES if not is_plugin_name(k)]
             raise ConfigError(
-                f"objective must be one of {', '.join(EVOLVE_OBJECTIVES)}, got {self.objective!r}"
+                f"objective must be one of {', '.join(builtin)} or a plug-in 'module:function', "
+                f"got {self.objective!r}"
             )
         for name, low in (("generations", 0), ("seed", 0), ("checkpoint_every", 1)):
             _check_int(name, getattr(self, name), low)
@@ -271,7 +277,30 @@ def load_run_config(out: Path) -> RunConfig:
             "folder (the old run's files are kept)"
         )
     settings = {k: v for k, v in settings.items() if v is not None}
+    _load_recorded_plugin(doc, out)
     return RunConfig.from_dict(settings, where=str(path))
+
+
+def _load_recorded_plugin(doc: Mapping[str, Any], out: Path) -> None:
+    """Import a run's plug-in objective again (also from the folder config.json records).
+
+    Raises:
+        ConfigError: it cannot be imported, or its file is not the one the run started with.
+
+    """
+    name = doc["settings"].get("objective")
+    source = doc.get("objective_source")
+    if not is_plugin_name(name) or not isinstance(source, Mapping):
+        return
+    recorded = str(source.get("path") or "")
+    load_plugin(name, [Path(recorded).parent] if recorded else [])
+    now = plugin_source(name) or {}
+    if now.get("sha256") != source.get("sha256"):
+        raise ConfigError(
+            f"cannot resume {out}: objective {name!r} is not the one the run started with "
+            f"({recorded or '?'} SHA-256 {source.get('sha256')}, now {now.get('path')} "
+            f"SHA-256 {now.get('sha256')})"
+        )
 
 
 def resumed_config(saved: RunConfig, wanted: RunConfig | None, out: Path) -> RunConfig:

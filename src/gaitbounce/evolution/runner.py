@@ -75,6 +75,7 @@ from gaitbounce.evolution.history import (
     write_figures,
 )
 from gaitbounce.evolution.operators import StartMutation
+from gaitbounce.evolution.plugin import plugin_source
 from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES, EvolveObjective
 from gaitbounce.files import csv_text, file_sha256, json_text
 from gaitbounce.model import objectives as obj
@@ -213,6 +214,7 @@ def config_document(config: RunConfig, setup: RunSetup) -> dict[str, Any]:
         "run_format": RUN_FORMAT,
         "settings": config.to_dict(),
         "objective_columns": list(setup.entry.columns),
+        "objective_source": plugin_source(config.objective),
         "hypervolume_reference": (
             None if setup.entry.reference is None else list(setup.entry.reference)
         ),
