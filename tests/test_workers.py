@@ -13,15 +13,21 @@ RUN = ["--seed", "2", "--population", "12", "--generations", "3", "--no-progress
 SAME = ("config.json", "history.csv", "evaluations.csv", "best_gait.json")
 
 
+def _evolve(*argv: str) -> None:
+    done = subprocess.run(  # a fresh process each: the workers are forked from the CLI itself,
+        [sys.executable, "-m", "gaitbounce", "evolve", *argv],  # and both runs see the same
+        capture_output=True,  # BLAS threads (the classification objectives' last bits depend
+        text=True,  # on OPENBLAS_NUM_THREADS; a test process may have changed it)
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+
+
 @pytest.mark.parametrize("objective", ["disc+distance", "robust", "classification", "pareto"])
 def test_two_workers_give_the_one_process_run_bit_for_bit(tmp_path, objective):
     one, two = tmp_path / "one", tmp_path / "two"
-    assert main(["evolve", "--out", str(one), "--objective", objective, *RUN]) == 0
-    argv = ["evolve", "--out", str(two), "--objective", objective, *RUN, "--workers", "2"]
-    child = subprocess.run(  # a fresh process: the workers are forked from the CLI itself
-        [sys.executable, "-m", "gaitbounce", *argv], capture_output=True, text=True, timeout=300
-    )
-    assert child.returncode == 0, child.stderr
+    _evolve("--out", str(one), "--objective", objective, *RUN)
+    _evolve("--out", str(two), "--objective", objective, *RUN, "--workers", "2")
     names = SAME + ("pareto.json",) * (objective == "pareto")
     for name in names:
         assert (two / name).read_bytes() == (one / name).read_bytes(), name
