@@ -244,6 +244,7 @@ register_objective(
         score=_classification_cycle_score,
         keep_intermediates=True,
         seeded=True,
+        describe=_describe_separation,
     )
 )
 register_objective(
