@@ -134,7 +134,7 @@ def test_cli_evaluate_refuses_another_robots_gait_and_allows_it_with_a_warning(
     run, long_forearm, tmp_path
 ):
     best = run / "best_gait.json"
-    recorded = json.loads(best.read_text())["metadata"]["objectives"]["discriminability"]
+    recorded = json.loads(best.read_text())["metadata"]["objectives"]["discriminability_rad2"]
     done = _cli("evaluate", str(best))
     assert done.returncode == 1 and done.stdout == ""
     assert done.stderr.count("\n") == 1
