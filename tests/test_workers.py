@@ -14,10 +14,10 @@ SAME = ("config.json", "history.csv", "evaluations.csv", "best_gait.json")
 
 
 def _evolve(*argv: str) -> None:
-    done = subprocess.run(  # a fresh process each: the workers are forked from the CLI itself,
-        [sys.executable, "-m", "gaitbounce", "evolve", *argv],  # and both runs see the same
-        capture_output=True,  # BLAS threads (the classification objectives' last bits depend
-        text=True,  # on OPENBLAS_NUM_THREADS; a test process may have changed it)
+    done = subprocess.run(  # a fresh process each, as a user runs them: the workers are forked
+        [sys.executable, "-m", "gaitbounce", "evolve", *argv],  # from the CLI itself
+        capture_output=True,
+        text=True,
         timeout=300,
     )
     assert done.returncode == 0, done.stderr
