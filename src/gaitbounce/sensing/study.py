@@ -354,15 +354,17 @@ def _plot_study(summary: dict[str, Any], path: Path) -> Path:
             ax.errorbar(shift, mean, yerr=[mean - lo, hi - mean], marker="o", ms=4, capsize=2,
                         label=row["gait"])  # fmt: skip
         ceiling = summary["ceiling_accuracy"][name]["accuracy"]
-        ax.axhline(ceiling, color="black", linestyle="-.", linewidth=1, label="information ceiling")
-        ax.annotate(f"ceiling {ceiling:.3f}", (levels[0], ceiling), xytext=(2, -10),
-                    textcoords="offset points", fontsize=8)  # fmt: skip
         walking = summary["ceiling_accuracy_walking"][name]["accuracy"]
+        ax.axhline(ceiling, color="black", linestyle="-.", linewidth=1, label="information ceiling")
+        text = (
+            f"ceiling {ceiling:.3f}" if walking == ceiling else f"ceiling, one patch {ceiling:.3f}"
+        )
+        ax.annotate(text, (levels[0], ceiling), xytext=(2, -10), textcoords="offset points",
+                    fontsize=8)  # fmt: skip
         if walking != ceiling:
-            ax.axhline(walking, color="black", linestyle=":", linewidth=1,
-                       label="ceiling, a new patch every cycle")  # fmt: skip
-            ax.annotate(f"walking {walking:.3f}", (levels[-1], walking), xytext=(-60, 4),
-                        textcoords="offset points", fontsize=8)  # fmt: skip
+            ax.axhline(walking, color="black", linestyle=":", linewidth=1)
+            ax.annotate(f"ceiling, a new patch every cycle {walking:.3f}", (levels[-1], walking),
+                        xytext=(-170, 4), textcoords="offset points", fontsize=8)  # fmt: skip
         ax.axhline(summary["chance"], color="grey", linestyle="--", label="chance")
         ax.axvline(summary["default_noise_deg"], color="grey", linestyle=":", linewidth=1)
         ax.set_xscale("symlog", linthresh=0.25)
