@@ -80,7 +80,10 @@ def test_the_robot_record_round_trips_and_enters_equality(robot, tmp_path):
         ({"name": "x", "urdf": None, "urdf_sha256": "AB" * 32}, "64 lowercase hex"),
         ({"name": 3, "urdf": None, "urdf_sha256": "ab" * 32}, "robot.name must be a string"),
         ({"name": "x", "urdf": 1, "urdf_sha256": "ab" * 32}, "robot.urdf must be a path"),
-        ({"name": "x", "urdf_sha256": "ab" * 32, "mass": 1}, r"unknown key\(s\) \['mass'\]"),
+        (
+            {"name": "x", "urdf_sha256": "ab" * 32, "mass": 1},
+            "robot: unknown key 'mass'; allowed: name, urdf, urdf_sha256",
+        ),
         (["x"], "robot must be an object"),
     ],
 )

@@ -176,7 +176,8 @@ def test_scalar_fitness_signs_and_scales():
     ("name", "weights", "message"),
     [
         ("speed", None, "unknown objective set"),
-        ("efficiency", {"probe": 1.0}, "may only name"),
+        ("efficiency", {"probe": 1.0}, "unknown weight 'probe'; valid: efficiency"),
+        ("disc+distance", {"distanse": 1.0}, r"'distanse' \(did you mean 'distance'\?\)"),
         ("disc+distance", {"distance": -1.0}, ">= 0"),
         ("disc+distance", {"distance": float("nan")}, ">= 0"),
     ],

@@ -380,7 +380,7 @@ def test_missing_field_is_rejected(tmp_path):
 
 
 def test_unknown_field_is_rejected(tmp_path):
-    with pytest.raises(SoilError, match=r"unknown field\(s\) \['k_phi'\]"):
+    with pytest.raises(SoilError, match=r"unknown field 'k_phi' \(did you mean 'k_phi_kN'\?\)"):
         load_soils(toml_with(tmp_path, "k_phi_kN = 1500.0", "k_phi_kN = 1500.0\nk_phi = 1.5e6"))
 
 

@@ -53,7 +53,11 @@ def _snapshot(folder: Path) -> dict[str, tuple[bytes, int]]:
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("[grid]\nseed = [0]\n[extra]\nx = 1\n", "unknown top-level key(s) ['extra']"),
+        (
+            "[grid]\nseed = [0]\n[extra]\nx = 1\n",
+            "unknown top-level key 'extra'; valid: fixed, grid",
+        ),
+        ("[grid]\nseeds = [0]\n", "unknown grid key 'seeds' (did you mean 'seed'?)"),
         ("[fixed]\npopulation = 16\n", "needs a [grid] table"),
         ("[grid]\n", "needs a [grid] table"),
         ("[grid]\nseed = []\n", "grid.seed is empty"),
@@ -70,7 +74,10 @@ def _snapshot(folder: Path) -> dict[str, tuple[bytes, int]]:
         ("[grid]\nobjective = ['fastest']\n", "objective must be one of"),
         ("[grid.ga]\nmutation_step_deg = [0, 4]\n", "ga.mutation_step_deg = 0 is out of range"),
         ("[fixed]\ngenerations = -1\n[grid]\nseed = [0]\n", "generations must be an integer >= 0"),
-        ("[fixed]\nspeed = 2\n[grid]\nseed = [0]\n", "unknown key(s) ['speed']"),
+        (
+            "[fixed]\nspeed = 2\n[grid]\nseed = [0]\n",
+            "unknown key 'speed' (did you mean 'seed'?); valid: objective,",
+        ),
         ("[grid]\nseed = [0\n", "malformed TOML"),
     ],
 )

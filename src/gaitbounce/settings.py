@@ -6,7 +6,7 @@ from collections.abc import Mapping
 from dataclasses import fields
 from typing import Any, TypeVar
 
-from gaitbounce.errors import ConfigError
+from gaitbounce.errors import ConfigError, unknown_text
 
 __all__ = ["from_mapping"]
 
@@ -14,7 +14,10 @@ T = TypeVar("T")
 
 
 def from_mapping(cls: type[T], values: object, what: str) -> T:
-    """`cls(**values)`, rejecting a non-mapping and unknown keys with the valid keys listed.
+    """`cls(**values)`, rejecting a non-mapping and unknown keys.
+
+    An unknown key is reported with the closest valid one and the valid ones listed
+    (`errors.unknown_text`).
 
     Args:
         cls: a dataclass whose `__post_init__` validates the values.
@@ -28,8 +31,8 @@ def from_mapping(cls: type[T], values: object, what: str) -> T:
     if not isinstance(values, Mapping):
         raise ConfigError(f"{what} settings must be a table, got {type(values).__name__}")
     known = [f.name for f in fields(cls)]  # type: ignore[arg-type]
-    unknown = sorted(repr(key) for key in set(values) - set(known))
+    unknown = [key for key in values if key not in known]
     if unknown:
-        raise ConfigError(f"unknown {what} setting(s) {unknown}; valid: {known}")
+        raise ConfigError(unknown_text(f"{what} setting", unknown, known))
     kwargs: dict[str, Any] = dict(values)
     return cls(**kwargs)

@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from gaitbounce.collision.exact import collides_exact, finite_joints
-from gaitbounce.errors import ConfigError
+from gaitbounce.errors import ConfigError, unknown_text
 from gaitbounce.model.robot import Robot
 
 __all__ = [
@@ -120,9 +120,8 @@ def resolve_agents(agents: str | Sequence[str]) -> tuple[str, ...]:
         names = {"paper": PAPER_AGENTS, "all": AGENTS}.get(name, (name,))
         for n in names:
             if n not in AGENT_FUNCTIONS:
-                raise ConfigError(
-                    f"unknown culling agent {n!r}; choose from {', '.join(AGENTS)}, paper, all"
-                )
+                choices = (*AGENTS, "paper", "all")
+                raise ConfigError(unknown_text("culling agent", [n], choices, "choose from"))
             if n not in out:
                 out.append(n)
     if not out:

@@ -21,7 +21,14 @@ from typing import Any
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError, ModelVersionError, SoilError
+from gaitbounce.errors import (
+    ConfigError,
+    ModelVersionError,
+    SoilError,
+    choice_text,
+    did_you_mean,
+    unknown_text,
+)
 from gaitbounce.evolution.ga import GASettings
 from gaitbounce.evolution.plugin import is_plugin_name, load_plugin, plugin_source
 from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES
@@ -106,8 +113,8 @@ class RunConfig:
         if not isinstance(self.objective, str) or self.objective not in EVOLVE_OBJECTIVES:
             builtin = [k for k in EVOLVE_OBJECTIVES if not is_plugin_name(k)]
             raise ConfigError(
-                f"objective must be one of {', '.join(builtin)} or a plug-in 'module:function', "
-                f"got {self.objective!r}"
+                f"objective must be one of {', '.join(builtin)} or a plug-in 'module:function'; "
+                f"got {self.objective!r}{did_you_mean(self.objective, builtin)}"
             )
         for name, low in (("generations", 0), ("seed", 0), ("checkpoint_every", 1)):
             _check_int(name, getattr(self, name), low)
@@ -115,7 +122,7 @@ class RunConfig:
             if getattr(self, name) is not None:
                 _check_int(name, getattr(self, name), 1)
         if self.cull not in CULL_CHOICES:
-            raise ConfigError(f"cull must be one of {list(CULL_CHOICES)}, got {self.cull!r}")
+            raise ConfigError(choice_text("cull", self.cull, CULL_CHOICES))
         if not isinstance(self.cull_swept, bool):
             raise ConfigError(f"cull_swept must be true or false, got {self.cull_swept!r}")
         if self.soils is not None:
@@ -142,11 +149,11 @@ class RunConfig:
         entry = EVOLVE_OBJECTIVES[self.objective]
         if not isinstance(self.weights, Mapping):
             raise ConfigError(f"weights must be a table, got {self.weights!r}")
-        bad = sorted(set(self.weights) - set(entry.weight_keys))
+        bad = [key for key in self.weights if key not in entry.weight_keys]
         if bad:
             raise ConfigError(
-                f"weights for objective {self.objective!r} may only name "
-                f"{list(entry.weight_keys)}, got {bad}"
+                f"weights for objective {self.objective!r}: "
+                + unknown_text("weight", bad, entry.weight_keys)
             )
         for key, w in self.weights.items():
             if isinstance(w, bool) or not isinstance(w, int | float) or not math.isfinite(w):
@@ -202,9 +209,9 @@ class RunConfig:
             "stall_generations "
             "checkpoint_every cull cull_swept urdf allow_outside_meshes weights ga evaluator"
         ).split()
-        unknown = sorted(set(data) - set(known))
+        unknown = [key for key in data if key not in known]
         if unknown:
-            raise ConfigError(f"{where}: unknown key(s) {unknown}; valid: {known}")
+            raise ConfigError(f"{where}: {unknown_text('key', unknown, known)}")
         values = {k: v for k, v in data.items() if k not in ("population", "ga", "evaluator")}
         for table in ("ga", "evaluator", "weights"):
             if table in data and not isinstance(data[table], Mapping):

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError, GaitbounceError
+from gaitbounce.errors import ConfigError, GaitbounceError, choice_text
 from gaitbounce.evolution.nsga2 import non_dominated_sort, nsga_positions
 from gaitbounce.evolution.operators import (
     CROSSOVERS,
@@ -117,9 +117,7 @@ class GASettings:
             object.__setattr__(self, name, value)
         for name, allowed in (("selection", SELECTIONS), ("crossover", CROSSOVERS)):
             if getattr(self, name) not in allowed:
-                raise ConfigError(
-                    f"ga.{name} must be one of {list(allowed)}, got {getattr(self, name)!r}"
-                )
+                raise ConfigError(choice_text(f"ga.{name}", getattr(self, name), allowed))
         if not isinstance(self.lamarckian, bool):
             raise ConfigError(f"ga.lamarckian must be true or false, got {self.lamarckian!r}")
 

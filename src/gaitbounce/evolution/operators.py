@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from gaitbounce.errors import ConfigError
+from gaitbounce.errors import ConfigError, unknown_text
 from gaitbounce.model.gait import (
     DELTA_RANGE_DEG,
     N_VIAS,
@@ -221,7 +221,7 @@ def crossover(
 
     """
     if kind not in _CROSSOVER_FUNCTIONS:
-        raise ConfigError(f"unknown crossover {kind!r}; valid: {list(_CROSSOVER_FUNCTIONS)}")
+        raise ConfigError(unknown_text("crossover", [kind], _CROSSOVER_FUNCTIONS))
     c1, c2 = _CROSSOVER_FUNCTIONS[kind](a, b, rng)
     keep = (rng.random(len(a)) >= rate)[:, None]
     return np.where(keep, a, c1), np.where(keep, b, c2)

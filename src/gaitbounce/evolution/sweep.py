@@ -62,7 +62,7 @@ from typing import Any
 import numpy as np
 
 from gaitbounce import files
-from gaitbounce.errors import ConfigError, GaitbounceError, ModelVersionError
+from gaitbounce.errors import ConfigError, GaitbounceError, ModelVersionError, unknown_text
 from gaitbounce.evolution.config import RUN_FORMAT, RunConfig, load_run_config
 from gaitbounce.evolution.registry import OBJECTIVE_SENSES
 from gaitbounce.evolution.runner import run_evolution
@@ -193,9 +193,9 @@ def parse_sweep(
     """
     if not isinstance(data, Mapping):
         raise ConfigError(f"{source}: expected a table, got {type(data).__name__}")
-    unknown = sorted(set(data) - {"fixed", "grid"})
+    unknown = [key for key in data if key not in ("fixed", "grid")]
     if unknown:
-        raise ConfigError(f"{source}: unknown top-level key(s) {unknown}; valid: ['fixed', 'grid']")
+        raise ConfigError(f"{source}: {unknown_text('top-level key', unknown, ('fixed', 'grid'))}")
     fixed = data.get("fixed", {})
     if not isinstance(fixed, Mapping):
         raise ConfigError(f"{source}: [fixed] must be a table, got {fixed!r}")
@@ -250,7 +250,7 @@ def _axes(grid: Mapping[str, Any], source: str) -> dict[str, list[Any]]:
         elif key in TOP_KEYS:
             found[key] = _axis(key, value, source)
         else:
-            raise ConfigError(f"{source}: unknown grid key {key!r}; valid: {valid}")
+            raise ConfigError(f"{source}: {unknown_text('grid key', [key], valid)}")
     order = {k: i for i, k in enumerate(TOP_KEYS)}
     # Readable ids: the top-level keys in TOP_KEYS order, then sub-table keys, the seed last.
     ranked = sorted(

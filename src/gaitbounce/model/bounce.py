@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError
+from gaitbounce.errors import ConfigError, choice_text
 from gaitbounce.model.kernel import MIN_LEVER_M
 
 if TYPE_CHECKING:
@@ -128,7 +128,7 @@ def bounce(
         b_nc = bounce_noncompliant(tip, body_radius_m, body_length_m)
         value = np.maximum(b_nc - sink / lever, 0.0)  # D_tip = l + y, the lever of Eq. 3
     else:
-        raise ConfigError(f"bounce_model must be one of {list(BOUNCE_MODELS)}, got {model!r}")
+        raise ConfigError(choice_text("bounce_model", model, BOUNCE_MODELS))
     return np.where(in_contact, value, 0.0)
 
 

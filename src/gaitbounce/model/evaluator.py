@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError, GaitError
+from gaitbounce.errors import ConfigError, GaitError, choice_text
 from gaitbounce.limits import check_population, check_soil_batch, check_soil_count
 from gaitbounce.model import objectives as obj
 from gaitbounce.model.bounce import BOUNCE_MODELS, bounce, contact
@@ -125,13 +125,11 @@ class EvaluatorSettings:
                 )
             object.__setattr__(self, field, value)
         if self.bounce_model not in BOUNCE_MODELS:
-            raise ConfigError(
-                f"bounce_model must be one of {list(BOUNCE_MODELS)}, got {self.bounce_model!r}"
-            )
+            raise ConfigError(choice_text("bounce_model", self.bounce_model, BOUNCE_MODELS))
         if self.cycle not in CYCLES:
-            raise ConfigError(f"cycle must be one of {list(CYCLES)}, got {self.cycle!r}")
+            raise ConfigError(choice_text("cycle", self.cycle, CYCLES))
         if self.contact not in CONTACTS:
-            raise ConfigError(f"contact must be one of {list(CONTACTS)}, got {self.contact!r}")
+            raise ConfigError(choice_text("contact", self.contact, CONTACTS))
 
     @property
     def closed(self) -> bool:

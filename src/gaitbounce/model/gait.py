@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gaitbounce.errors import GaitError
+from gaitbounce.errors import GaitError, did_you_mean, unknown_text
 from gaitbounce.files import file_sha256, write_or_raise
 from gaitbounce.limits import MAX_GENE_ABS_DEG, read_text
 from gaitbounce.model.presets import PRESETS, design_preset
@@ -363,11 +363,10 @@ class Gait:
         """
         if not isinstance(data, dict):
             raise GaitError(f"{where}: expected a JSON object, got {type(data).__name__}")
-        unknown = sorted(set(data) - {"name", "genome", "robot", "metadata"})
+        keys = ("name", "genome", "robot", "metadata")
+        unknown = [key for key in data if key not in keys]
         if unknown:
-            raise GaitError(
-                f"{where}: unknown key(s) {unknown}; allowed: name, genome, robot, metadata"
-            )
+            raise GaitError(f"{where}: {unknown_text('key', unknown, keys, 'allowed')}")
         if "genome" not in data:
             raise GaitError(f"{where}: missing key 'genome' ({GENOME_LENGTH} integers, degrees)")
         genome = data["genome"]
@@ -451,7 +450,7 @@ class Gait:
 
         """
         if name not in PRESETS:
-            raise GaitError(f"unknown gait preset {name!r}; valid presets: {', '.join(PRESETS)}")
+            raise GaitError(unknown_text("gait preset", [name], PRESETS, "valid presets"))
         if robot is None:
             from gaitbounce.model.robot import Robot
 
@@ -492,9 +491,15 @@ def resolve_gait(
         return Gait.preset(text, robot)
     path = Path(text)
     if not path.is_file():
-        raise GaitError(
-            f"{text!r} is neither a gait JSON file nor a preset; presets: {', '.join(PRESETS)}"
-        )
+        presets = ", ".join(PRESETS)
+        if path.is_dir():
+            raise GaitError(f"{text!r} is a folder, not a gait JSON file; presets: {presets}")
+        if path.suffix or len(path.parts) > 1:  # meant as a file: "best_gait.json", "runs/x/b"
+            raise GaitError(
+                f"gait file {text!r} not found; a GAIT is a gait JSON file or a preset: {presets}"
+            )
+        hint = did_you_mean(text, PRESETS)
+        raise GaitError(f"no gait file or preset {text!r}{hint} found; presets: {presets}")
     gait = Gait.from_json(path)
     if robot is not None:
         message = check_robot(gait, robot, str(path), allow_other_robot)
@@ -523,11 +528,10 @@ def robot_record(value: object, where: str = "gait") -> dict[str, str | None]:
     """
     if not isinstance(value, Mapping):
         raise GaitError(f"{where}: robot must be an object, got {type(value).__name__}")
-    unknown = sorted(set(value) - {"name", "urdf", "urdf_sha256"})
+    keys = ("name", "urdf", "urdf_sha256")
+    unknown = [key for key in value if key not in keys]
     if unknown:
-        raise GaitError(
-            f"{where}: robot: unknown key(s) {unknown}; allowed: name, urdf, urdf_sha256"
-        )
+        raise GaitError(f"{where}: robot: {unknown_text('key', unknown, keys, 'allowed')}")
     name, urdf, sha = value.get("name"), value.get("urdf"), value.get("urdf_sha256")
     if not isinstance(name, str):
         raise GaitError(f"{where}: robot.name must be a string (the URDF's robot name)")

@@ -38,7 +38,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError, GaitbounceError
+from gaitbounce.errors import ConfigError, GaitbounceError, unknown_text
 
 __all__ = [
     "DEFAULT_ENERGY_CONTACT_J_PER_RAD",
@@ -327,13 +327,13 @@ def scalar_fitness(
 
     """
     if name not in OBJECTIVE_SETS:
-        raise ConfigError(f"unknown objective set {name!r}; valid: {', '.join(OBJECTIVE_SETS)}")
+        raise ConfigError(unknown_text("objective set", [name], OBJECTIVE_SETS))
     terms = OBJECTIVE_SETS[name]
     weights = dict(weights or {})
-    unknown = sorted(set(weights) - set(terms))
+    unknown = [key for key in weights if key not in terms]
     if unknown:
         raise ConfigError(
-            f"weights for objective set {name!r} may only name {sorted(terms)}, got {unknown}"
+            f"weights for objective set {name!r}: {unknown_text('weight', unknown, terms)}"
         )
     total = None
     for key, sign in terms.items():

@@ -65,7 +65,7 @@ from typing import TYPE_CHECKING, SupportsFloat, cast
 
 import numpy as np
 
-from gaitbounce.errors import GaitbounceError, SoilError
+from gaitbounce.errors import GaitbounceError, SoilError, did_you_mean, unknown_text
 from gaitbounce.limits import check_soil_count, read_text
 
 if TYPE_CHECKING:
@@ -239,9 +239,10 @@ def _parse_toml(text: str, label: str) -> list[tuple[dict[str, object], str]]:
         raise SoilError(f"{label}: malformed TOML: {err}") from err
     except (ValueError, RecursionError) as err:  # a 5000-digit integer, nesting too deep
         raise SoilError(f"{label}: unusable TOML: {err}") from err
-    extra = sorted(set(document) - {"soil"})
+    extra = [key for key in document if key != "soil"]
     if extra:
-        raise SoilError(f"{label}: unknown top-level key(s) {extra}; expected only [[soil]] tables")
+        text = unknown_text("top-level key", extra, ["soil"], "expected only [[soil]] tables, key")
+        raise SoilError(f"{label}: {text}")
     tables = document.get("soil", [])
     if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
         raise SoilError(f"{label}: 'soil' must be an array of tables, written [[soil]]")
@@ -288,9 +289,9 @@ def _soil_from_record(record: dict[str, object], where: str) -> tuple[str, Soil]
     key = record.get("key")
     if isinstance(key, str):
         where = f"{where} ({key!r})"
-    unknown = sorted(set(record) - set(_ALLOWED_FIELDS))
+    unknown = [name for name in record if name not in _ALLOWED_FIELDS]
     if unknown:
-        raise SoilError(f"{where}: unknown field(s) {unknown}; allowed: {list(_ALLOWED_FIELDS)}")
+        raise SoilError(f"{where}: {unknown_text('field', unknown, _ALLOWED_FIELDS, 'allowed')}")
     rigid = record.get("rigid", False)
     if not isinstance(rigid, bool):
         raise SoilError(f"{where}: rigid must be true or false, got {rigid!r}")
@@ -379,7 +380,9 @@ def get_soil(name_or_key: str, library: Mapping[str, Soil] | None = None) -> Soi
     for key, soil in library.items():
         if token in (key.lower(), soil.name.strip().lower()):
             return soil
-    raise SoilError(f"unknown soil {name_or_key!r}; valid keys: {', '.join(library)}")
+    names = [*library, *(soil.name for soil in library.values())]
+    close = did_you_mean(name_or_key, names)
+    raise SoilError(f"unknown soil {name_or_key!r}{close}; valid keys: {', '.join(library)}")
 
 
 def soil_names(names: Sequence[str] | str) -> tuple[str, ...]:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError, GaitError
+from gaitbounce.errors import ConfigError, GaitError, choice_text
 from gaitbounce.limits import MAX_BATCH_SAMPLES, MAX_SAMPLES_PER_GAIT, MAX_SOIL_BATCH_SAMPLES
 from gaitbounce.model.kernel import period_count, sample_count
 
@@ -127,7 +127,7 @@ def sample_trajectory(
         if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
             raise GaitError(f"{name} must be a finite number > 0 {unit}, got {value!r}")
     if cycle not in CYCLES:
-        raise GaitError(f"cycle must be one of {list(CYCLES)}, got {cycle!r}")
+        raise GaitError(choice_text("cycle", cycle, CYCLES))
     closed = cycle == "closed"
     if closed:
         vias = close_vias(vias)

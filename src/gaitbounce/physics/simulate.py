@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError, SimulationError
+from gaitbounce.errors import ConfigError, SimulationError, choice_text
 from gaitbounce.model.bounce import BOUNCE_MODELS, base_poses, bounce, contact
 from gaitbounce.model.evaluator import CONTACTS, Evaluator, EvaluatorSettings
 from gaitbounce.model.gait import Gait
@@ -122,11 +122,9 @@ class SimulationSettings:
         if not 0.0 < self.soil_rebound <= 1.0:
             raise ConfigError(f"soil_rebound must be in (0, 1], got {self.soil_rebound!r}")
         if self.contact not in CONTACTS:
-            raise ConfigError(f"contact must be one of {list(CONTACTS)}, got {self.contact!r}")
+            raise ConfigError(choice_text("contact", self.contact, CONTACTS))
         if self.bounce_model not in BOUNCE_MODELS:
-            raise ConfigError(
-                f"bounce_model must be one of {list(BOUNCE_MODELS)}, got {self.bounce_model!r}"
-            )
+            raise ConfigError(choice_text("bounce_model", self.bounce_model, BOUNCE_MODELS))
 
     @classmethod
     def from_mapping(cls, values: object) -> SimulationSettings:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError
+from gaitbounce.errors import ConfigError, choice_text
 from gaitbounce.model.evaluator import Evaluation, Evaluator
 from gaitbounce.sensing.blas import deterministic_blas
 from gaitbounce.sensing.noise import NoiseSettings, NoisyTrials, simulate_trials, trial_seed
@@ -197,7 +197,7 @@ def make_classifier(name: str = "paper") -> TerrainClassifier | _SklearnClassifi
 
     """
     if name not in CLASSIFIERS:
-        raise ConfigError(f"classifier must be one of {list(CLASSIFIERS)}, got {name!r}")
+        raise ConfigError(choice_text("classifier", name, CLASSIFIERS))
     return TerrainClassifier() if name == "paper" else _SklearnClassifier(name)
 
 
@@ -215,7 +215,7 @@ def feature_map(spectra: np.ndarray, kind: str = "spectrum") -> np.ndarray:
         return np.log10(x + LOG_FLOOR_RAD)
     if kind == "psd":
         return x * x
-    raise ConfigError(f"features must be one of {list(FEATURES)}, got {kind!r}")
+    raise ConfigError(choice_text("features", kind, FEATURES))
 
 
 def vote(scores: np.ndarray, groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -54,7 +54,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError
+from gaitbounce.errors import ConfigError, choice_text
 from gaitbounce.model.bounce import bounce
 from gaitbounce.model.evaluator import Evaluation, Evaluator
 from gaitbounce.model.gait import validate_genomes
@@ -114,7 +114,7 @@ def trial_seed(space: str, seed: int) -> np.random.SeedSequence:
 
     """
     if space not in SEED_SPACES:
-        raise ConfigError(f"seed space must be one of {list(SEED_SPACES)}, got {space!r}")
+        raise ConfigError(choice_text("seed space", space, SEED_SPACES))
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
     return np.random.SeedSequence(entropy=SEED_SPACES[space], spawn_key=(int(seed),))
@@ -149,9 +149,7 @@ class NoiseSettings:
 
     def __post_init__(self) -> None:
         if self.soil_model not in SOIL_MODELS:
-            raise ConfigError(
-                f"soil_model must be one of {list(SOIL_MODELS)}, got {self.soil_model!r}"
-            )
+            raise ConfigError(choice_text("soil_model", self.soil_model, SOIL_MODELS))
         c = self.cycles
         if isinstance(c, bool) or not isinstance(c, int | np.integer) or not 1 <= c <= MAX_CYCLES:
             raise ConfigError(f"cycles must be an integer in 1..{MAX_CYCLES}, got {c!r}")

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError
+from gaitbounce.errors import ConfigError, unknown_text
 from gaitbounce.files import json_text, non_finite_as_none, write_or_raise
 from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import Gait
@@ -139,11 +139,11 @@ def run_study(
         )
     every = noise_models(base)
     names = list(every) if models is None else list(models)
-    unknown = sorted(set(names) - set(every))
-    if unknown or not names or len(set(names)) != len(names):
-        raise ConfigError(
-            f"noise models must be distinct names among {list(every)}, at least one; got {names}"
-        )
+    unknown = [name for name in names if name not in every]
+    if unknown:
+        raise ConfigError(unknown_text("noise model", unknown, every))
+    if not names or len(set(names)) != len(names):
+        raise ConfigError(f"noise models must be distinct names, at least one; got {names}")
     at = list(levels).index(default_noise_deg)
     reference = next((k for k, (label, _) in enumerate(gaits) if label == "swimming"), 0)
     genomes = np.stack([gait.genome for _, gait in gaits])

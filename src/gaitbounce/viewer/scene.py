@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gaitbounce.errors import ViewerError
+from gaitbounce.errors import ViewerError, unknown_text
 from gaitbounce.viewer.motion import GaitMotion, base_poses
 
 if TYPE_CHECKING:
@@ -128,7 +128,7 @@ class GaitScene:
         from pinocchio.visualize import MeshcatVisualizer
 
         if view not in CAMERA_VIEWS:
-            raise ViewerError(f"unknown camera view {view!r}; valid: {', '.join(CAMERA_VIEWS)}")
+            raise ViewerError(unknown_text("camera view", [view], CAMERA_VIEWS))
         if not motions:
             raise ViewerError("nothing to show: give at least one gait")
         self.robot = robot
