@@ -2,7 +2,10 @@
 
 The subcommands live in `gaitbounce.commands`, one module per concept; each module's `COMMANDS`
 lists `(name, help, add_arguments, run)`. A command that
-fails prints one line `error: ...` on stderr and exits non-zero; `--debug` shows the traceback.
+fails prints one line `error: ...` on stderr and exits non-zero (2 for a usage error: the line
+then ends with the `--help` to read, and a misspelt command, choice or option gets a "did you
+mean"); `--debug`, before or after the command, shows the traceback, and `-v`/`-q` (before or
+after it, counted together) set how much the `gaitbounce` loggers say on stderr.
 """
 
 from __future__ import annotations
@@ -17,19 +20,51 @@ from collections.abc import Sequence
 
 from gaitbounce._version import __version__
 from gaitbounce.commands import Command
-from gaitbounce.errors import GaitbounceError
+from gaitbounce.errors import GaitbounceError, did_you_mean
 
 EXIT_ERROR = 1
 EXIT_USAGE = 2
+DEBUG_HELP = "show the traceback of an error"
 
 
 class _Parser(argparse.ArgumentParser):
-    """ArgumentParser whose usage errors follow the package's one-line `error:` convention."""
+    """ArgumentParser whose usage errors follow the package's one-line `error:` convention.
+
+    No usage block: one line naming the problem, a "did you mean" for a misspelt command or
+    choice, and the `--help` that lists what is valid.
+    """
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.print_usage(sys.stderr)
-        print(f"error: {message}", file=sys.stderr)
+        print(f"error: {message}; see `{self.prog} --help`", file=sys.stderr)
         raise SystemExit(EXIT_USAGE)
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        """Parse `args`; an option this (sub)command does not know is a usage error.
+
+        It is reported here, where the command's options are known, with the closest one.
+        """
+        parsed, extras = super().parse_known_args(args, namespace)
+        if extras:
+            options = [o for a in self._actions for o in a.option_strings if o.startswith("--")]
+            word = extras[0].partition("=")[0]
+            hint = did_you_mean(word, options) if word.startswith("--") else ""
+            self.error(f"unrecognized argument{'s' * (len(extras) > 1)} {' '.join(extras)}{hint}")
+        return parsed, extras
+
+    def _check_value(self, action: argparse.Action, value: object) -> None:
+        if action.choices is None or value in action.choices:
+            return
+        choices = ", ".join(str(c) for c in action.choices)
+        hint = did_you_mean(value, action.choices)
+        if isinstance(action, argparse._SubParsersAction):
+            raise argparse.ArgumentError(
+                None, f"unknown command {value!r}{hint}; the commands are {choices}"
+            )
+        raise argparse.ArgumentError(
+            action, f"invalid choice {value!r}{hint}; choose from {choices}"
+        )
 
 
 # Modules under gaitbounce.commands, in the order their commands appear in --help.
@@ -66,22 +101,54 @@ def build_parser() -> argparse.ArgumentParser:
         description="Evolve gaits whose gait bounce tells soils apart (Larson et al.).",
     )
     parser.add_argument("--version", action="version", version=f"gaitbounce {__version__}")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    parser.add_argument("--debug", action="store_true", help=DEBUG_HELP)
+    _add_loudness(parser, "verbose", "quiet", default=0)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name, help_text, add, _ in commands():
+        command = sub.add_parser(name, help=help_text, description=help_text)
+        add(command)
+        # after the command too; SUPPRESS keeps a `--debug` given before it
+        command.add_argument(
+            "--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP
+        )
+        _add_loudness(command, "verbose_after", "quiet_after", default=argparse.SUPPRESS)
+    return parser
+
+
+def _add_loudness(
+    parser: argparse.ArgumentParser, verbose: str, quiet: str, default: object
+) -> None:
+    """-v/--verbose (counted) and -q/--quiet, exclusive, stored in `verbose` and `quiet`."""
     loudness = parser.add_mutually_exclusive_group()
     loudness.add_argument(
         "-v",
         "--verbose",
         action="count",
-        default=0,
+        dest=verbose,
+        default=default,
         help="log what runs do on stderr (-v: checkpoints and stages, -vv: every generation)",
     )
     loudness.add_argument(
-        "-q", "--quiet", action="store_true", help="no progress bars, log errors only"
+        "-q",
+        "--quiet",
+        action="store_true",
+        dest=quiet,
+        default=default if default is argparse.SUPPRESS else False,
+        help="no progress bars, log errors only",
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name, help_text, add, _ in commands():
-        add(sub.add_parser(name, help=help_text, description=help_text))
-    return parser
+
+
+def _verbosity(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """-1 for -q, else the number of -v, before and after the command (-v CMD -v = -vv)."""
+    verbose = args.verbose + vars(args).pop("verbose_after", 0)
+    quiet = args.quiet or vars(args).pop("quiet_after", False)
+    args.verbose, args.quiet = verbose, quiet
+    if verbose and quiet:
+        commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        commands.choices[args.command].error(
+            "argument -q/--quiet: not allowed with argument -v/--verbose"
+        )
+    return -1 if quiet else verbose
 
 
 class _StderrHandler(logging.StreamHandler):
@@ -117,7 +184,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     run = {name: run for name, _, _, run in commands()}[args.command]
-    configure_logging(-1 if args.quiet else args.verbose)
+    configure_logging(_verbosity(parser, args))
     if args.quiet and hasattr(args, "no_progress"):
         args.no_progress = True
     try:
