@@ -392,8 +392,13 @@ def test_classify_cli_prints_accuracy_and_writes_report_and_figure(tmp_path, cap
 
 
 def test_classify_cli_rejects_bad_noise_with_one_line_error(capsys):
-    assert main(["classify", "swimming", "--noise-deg", "-1"]) == 1
-    assert capsys.readouterr().err.strip().startswith("error: sensor_noise_deg")
+    with pytest.raises(SystemExit) as info:
+        main(["classify", "swimming", "--noise-deg", "-1"])
+    assert info.value.code == 2
+    assert capsys.readouterr().err.splitlines() == [
+        "error: argument --noise-deg: expected a number in [0, 10000] deg, got -1; "
+        "see `gaitbounce classify --help`"
+    ]
 
 
 def test_classify_study_writes_the_protocol_json_csv_markdown_and_plot(tmp_path, robot):

@@ -433,7 +433,10 @@ def test_cull_stats_command_reports_the_shares(capsys):
     assert stats["gaits"] == 16
     assert 16 <= stats["defined_vias"] <= 16 * N_VIAS
     assert stats["paper_free_exact_collides"] <= stats["paper_kept_vias"]
-    assert main(["cull-stats", "--n", "0"]) == 1
+    with pytest.raises(SystemExit) as info:  # a usage error, stating the minimum
+        main(["cull-stats", "--n", "0"])
+    assert info.value.code == 2
+    assert "argument --n: expected an integer >= 1, got 0" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------------ clearance and swept bound

@@ -242,8 +242,8 @@ def test_config_file_and_flags_resolve_in_order(tmp_path):
     [
         (["--population", "many"], 2, "expected an integer"),
         (["--objective", "speed"], 2, "invalid choice"),
-        (["--bogus"], 2, "unrecognized arguments"),
-        (["--population", "2"], 1, "population"),
+        (["--bogus"], 2, "unrecognized argument --bogus"),
+        (["--population", "2"], 2, "--population: expected an integer in 4..100000, got 2"),
         (["--soils", "moon_dust,snow_us"], 1, "moon_dust"),
     ],
 )

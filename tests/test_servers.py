@@ -167,6 +167,12 @@ def test_serve_loopback_accepts_127_0_0_1_only_and_ends_on_close(other_addresses
 
 def _start_view(*extra: str) -> tuple[subprocess.Popen, int]:
     """`gaitbounce view swimming` in a child process; returns it and its server's pid."""
+    proc, server_pid, _ = _start_view_on_port(*extra)
+    return proc, server_pid
+
+
+def _start_view_on_port(*extra: str) -> tuple[subprocess.Popen, int, int]:
+    """`gaitbounce view swimming` in a child process: it, its server's pid and web port."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "gaitbounce", "view", "swimming", *extra],
         stdout=subprocess.PIPE,
@@ -177,10 +183,10 @@ def _start_view(*extra: str) -> tuple[subprocess.Popen, int]:
     while time.monotonic() < deadline:
         line = proc.stdout.readline()
         match = re.search(
-            r"meshcat viewer: http://127\.0\.0\.1:\d+/static/ +\(server pid (\d+)", line
+            r"meshcat viewer: http://127\.0\.0\.1:(\d+)/static/ +\(server pid (\d+)", line
         )
         if match:
-            return proc, int(match.group(1))
+            return proc, int(match.group(2)), int(match.group(1))
         if not line and proc.poll() is not None:
             raise AssertionError(f"view ended early: {proc.stderr.read()}")
     proc.kill()
@@ -218,8 +224,59 @@ def test_view_server_is_loopback_only_and_ends_with_the_command(other_addresses,
                 os.kill(pid, signal.SIGTERM)
 
 
+def _browser_messages(port: int) -> int:
+    """Connect to the viewer page's websocket as a browser does; count the messages until the
+    server closes it (the scene on connect, then a transform per node and frame)."""
+    import asyncio
+
+    from tornado.websocket import websocket_connect
+
+    async def listen() -> int:
+        socket = await websocket_connect(f"ws://127.0.0.1:{port}/")
+        count = 0
+        while await socket.read_message() is not None:
+            count += 1
+        return count
+
+    return asyncio.run(asyncio.wait_for(listen(), 60))
+
+
+def test_view_once_plays_only_when_a_browser_has_connected():
+    """Regression: `view --once` played its cycle to nobody and exited before a browser could
+    open the printed URL."""
+    proc, server_pid, port = _start_view_on_port("--once", "--speed", "20", "--wait", "30")
+    try:
+        assert proc.stdout.readline().startswith("waiting up to 30 s for a browser to open http")
+        time.sleep(2.0)  # a cycle at --speed 20 lasts 0.17 s: without waiting, it is over
+        assert proc.poll() is None, "view --once did not wait for the browser"
+        messages = _browser_messages(port)
+        assert proc.wait(timeout=60) == 0
+        soil = get_soil(DEFAULT_VIEW_SOIL)
+        frames = len(gait_motion(Robot.default(), Gait.preset("swimming"), soil).time_s)
+        assert proc.stdout.read().splitlines() == ["browser connected", f"played {frames} frames"]
+        assert messages > frames  # every frame reached the browser, after the scene itself
+        assert _wait_gone([server_pid], 5.0) == set()
+    finally:
+        _stop(proc)
+
+
+def test_view_once_without_a_browser_ends_with_one_error_line_after_the_wait():
+    proc, server_pid, _ = _start_view_on_port("--once", "--wait", "0.5")
+    try:
+        assert proc.wait(timeout=60) == 1
+        out, err = proc.communicate(timeout=30)
+        assert "played" not in out
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: no browser opened http://127.0.0.1:")
+        assert lines[0].endswith(" within 0.5 s; open it sooner, wait longer with --wait "
+                                 "SECONDS, or play without waiting with --wait 0")  # fmt: skip
+        assert _wait_gone([server_pid], 5.0) == set()
+    finally:
+        _stop(proc)
+
+
 def test_view_once_leaves_no_process_behind():
-    proc, server_pid = _start_view("--once", "--speed", "20")
+    proc, server_pid = _start_view("--once", "--speed", "20", "--wait", "0")
     try:
         children = _descendants(proc.pid)
         assert server_pid in children

@@ -371,7 +371,8 @@ def _gone(pid: int) -> bool:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc (Linux)")
 def test_view_once_serves_on_loopback_and_leaves_no_server_behind(swimming):
     out = subprocess.run(
-        [sys.executable, "-m", "gaitbounce", "view", "swimming", "--once", "--speed", "20"],
+        [sys.executable, "-m", "gaitbounce", "view", "swimming", "--once", "--speed", "20"]
+        + ["--wait", "0"],
         capture_output=True,
         text=True,
         timeout=60,

@@ -47,9 +47,11 @@ class _Parser(argparse.ArgumentParser):
         """
         parsed, extras = super().parse_known_args(args, namespace)
         if extras:
-            options = [o for a in self._actions for o in a.option_strings if o.startswith("--")]
+            # compared without the "--" all options share ('--bogus' is not '--verbose')
+            names = [o[2:] for a in self._actions for o in a.option_strings if o.startswith("--")]
             word = extras[0].partition("=")[0]
-            hint = did_you_mean(word, options) if word.startswith("--") else ""
+            hint = did_you_mean(word[2:], names) if word.startswith("--") else ""
+            hint = hint.replace("(did you mean '", "(did you mean '--", 1)
             self.error(f"unrecognized argument{'s' * (len(extras) > 1)} {' '.join(extras)}{hint}")
         return parsed, extras
 

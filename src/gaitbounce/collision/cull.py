@@ -35,6 +35,7 @@ from gaitbounce.model.robot import Robot
 
 __all__ = [
     "LIMITS",
+    "MAX_STEP_DEG",
     "RETURN_SUFFIX",
     "SWEPT_SUFFIX",
     "CullResult",
@@ -47,6 +48,8 @@ __all__ = [
 ]
 
 LIMITS = "limits"
+MAX_STEP_DEG = 15.0
+"""Largest sampling step of the swept check, deg (`step_deg` lies in (0, 15])."""
 SWEPT_SUFFIX = " (swept)"
 RETURN_SUFFIX = " (return)"
 """Reason suffix of a via culled because the cycle could not return from it to the start."""
@@ -264,8 +267,8 @@ def cull_genomes(
 
     """
     names = resolve_agents(agents)
-    if not (0.0 < step_deg <= 15.0):
-        raise ConfigError(f"step_deg must lie in (0, 15] deg, got {step_deg}")
+    if not (0.0 < step_deg <= MAX_STEP_DEG):
+        raise ConfigError(f"step_deg must lie in (0, {MAX_STEP_DEG:g}] deg, got {step_deg}")
     original = validate_genomes(genomes)
     out = original.copy()
     pop = len(out)
@@ -399,8 +402,8 @@ def return_collides(
         ConfigError: a bad step.
 
     """
-    if not (0.0 < step_deg <= 15.0):
-        raise ConfigError(f"step_deg must lie in (0, 15] deg, got {step_deg}")
+    if not (0.0 < step_deg <= MAX_STEP_DEG):
+        raise ConfigError(f"step_deg must lie in (0, {MAX_STEP_DEG:g}] deg, got {step_deg}")
     poses, _ = via_poses(genomes)
     samples, owner = swept_poses(poses[:, -1].astype(float), poses[:, 0].astype(float), step_deg)
     hit = np.zeros(len(poses), dtype=bool)
@@ -426,8 +429,8 @@ def make_culler(
     free (see `cull_genomes`); use `closed=False` with `cycle = "open"`.
     """
     names = resolve_agents(agents)
-    if not (0.0 < step_deg <= 15.0):
-        raise ConfigError(f"step_deg must lie in (0, 15] deg, got {step_deg}")
+    if not (0.0 < step_deg <= MAX_STEP_DEG):
+        raise ConfigError(f"step_deg must lie in (0, {MAX_STEP_DEG:g}] deg, got {step_deg}")
 
     def cull(genomes: np.ndarray) -> np.ndarray:
         return cull_genomes(robot, genomes, names, swept, step_deg, closed).genomes

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     import numpy as np
 
-    from gaitbounce.model.evaluator import Evaluation
+    from gaitbounce.model.evaluator import Evaluation, EvaluatorSettings
     from gaitbounce.model.gait import Gait
     from gaitbounce.model.robot import Robot
     from gaitbounce.model.soils import Soil
@@ -23,16 +23,24 @@ if TYPE_CHECKING:
 Command = tuple[str, str, Callable[[argparse.ArgumentParser], None], Callable[..., int]]
 
 
-def int_at_least(low: int | None) -> Callable[[str], int]:
-    """An argparse `type` for an integer >= `low` (any integer when `low` is None)."""
+def int_at_least(low: int | None, high: int | None = None) -> Callable[[str], int]:
+    """An argparse `type` for an integer in `low..high` (no bound where None).
+
+    The message of a value out of range states the range the setting itself accepts, e.g.
+    "expected an integer in 4..100000, got -3" for `--population`.
+    """
+    if low is None:
+        wanted = "an integer" if high is None else f"an integer <= {high}"
+    else:
+        wanted = f"an integer >= {low}" if high is None else f"an integer in {low}..{high}"
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if low is not None and value < low:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
+        if (low is not None and value < low) or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {value}")
         return value
 
     return parse
@@ -49,6 +57,25 @@ def finite_number(text: str) -> float:
     return value
 
 
+def number_in(
+    low: float, high: float, unit: str = "", *, above: bool = False
+) -> Callable[[str], float]:
+    """An argparse `type` for a finite number in [low, high] ((low, high] when `above`).
+
+    The message names the range and unit, e.g. "expected a number in (0, 10] rad/s, got 0".
+    """
+    bracket = "(" if above else "["
+    wanted = f"a number in {bracket}{low:g}, {high:g}]" + (f" {unit}" if unit else "")
+
+    def parse(text: str) -> float:
+        value = finite_number(text)
+        if value < low or (above and value == low) or value > high:
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {text}")
+        return value
+
+    return parse
+
+
 def add_soils_option(parser: argparse.ArgumentParser) -> None:
     """Add `--soils KEYS` (comma-separated keys or names, in Eq. 5 order) and `--soil-file`."""
     parser.add_argument(
@@ -57,6 +84,43 @@ def add_soils_option(parser: argparse.ArgumentParser) -> None:
         help="comma-separated soil keys or names, in Eq. 5 order (default: the six of the paper)",
     )
     add_soil_file_option(parser, "--soils")
+
+
+def add_one_soil_option(parser: argparse.ArgumentParser, default: str, help_text: str) -> None:
+    """Add `--soils SOIL` (also spelt `--soil`): the one soil of a command that shows one.
+
+    The flag has the name it has on every command that takes soils; `one_soil` refuses a list.
+    """
+    parser.add_argument(
+        "--soils",
+        "--soil",
+        dest="soil",
+        metavar="SOIL",
+        default=default,
+        help=f"{help_text} (one soil key or name; default {default}; --soil is the same flag)",
+    )
+
+
+def one_soil(text: str, library: Mapping[str, Soil] | None = None) -> Soil:
+    """The soil `--soils` names on a command that takes one soil.
+
+    Raises:
+        ConfigError: a comma-separated list of several soils.
+        SoilError: an unknown soil.
+
+    """
+    from gaitbounce.errors import ConfigError, SoilError
+    from gaitbounce.model.soils import get_soil, soil_names
+
+    try:
+        return get_soil(text, library)  # a name may hold a comma: "Snow (U.S., Harrison)"
+    except SoilError:
+        names = soil_names(text)
+        if len(names) <= 1:
+            raise
+    raise ConfigError(
+        f"this command shows one soil; --soils names {len(names)} ({', '.join(names)}): pick one"
+    )
 
 
 def add_soil_file_option(parser: argparse.ArgumentParser, chooser: str) -> None:
@@ -149,6 +213,49 @@ def load_robot(args: argparse.Namespace) -> Robot:
     return Robot.from_urdf(args.urdf, allow_outside_meshes=allow)
 
 
+def add_model_options(parser: argparse.ArgumentParser) -> None:
+    """Add `--rate-hz HZ` (sensor rate f) and `--joint-speed RAD_S` (omega) of the model."""
+    from gaitbounce.model.evaluator import (
+        MAX_JOINT_SPEED_RAD_S,
+        MAX_SAMPLE_RATE_HZ,
+        EvaluatorSettings,
+    )
+
+    defaults = EvaluatorSettings()
+    parser.add_argument(
+        "--rate-hz",
+        type=number_in(0.0, MAX_SAMPLE_RATE_HZ, "Hz", above=True),
+        default=None,
+        metavar="HZ",
+        help=f"bounce sensor rate f, Hz (default {defaults.sample_rate_hz:g}; evaluator."
+        "sample_rate_hz of a --config file)",
+    )
+    parser.add_argument(
+        "--joint-speed",
+        type=number_in(0.0, MAX_JOINT_SPEED_RAD_S, "rad/s", above=True),
+        default=None,
+        metavar="RAD_S",
+        help=f"joint speed omega of the gait, rad/s (default {defaults.joint_speed_rad_s:g}; "
+        "evaluator.joint_speed_rad_s)",
+    )
+
+
+def model_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The `EvaluatorSettings` fields `--rate-hz` and `--joint-speed` set (none when not given)."""
+    given = {
+        "sample_rate_hz": getattr(args, "rate_hz", None),
+        "joint_speed_rad_s": getattr(args, "joint_speed", None),
+    }
+    return {key: value for key, value in given.items() if value is not None}
+
+
+def evaluator_settings(args: argparse.Namespace, cycle: str) -> EvaluatorSettings:
+    """The model's settings of a command: `cycle`, `--rate-hz` and `--joint-speed`."""
+    from gaitbounce.model.evaluator import EvaluatorSettings
+
+    return EvaluatorSettings(cycle=cycle, **model_overrides(args))
+
+
 def add_cycle_option(parser: argparse.ArgumentParser) -> None:
     """Add `--cycle closed|open` (default: the cycle a gait file records, else closed)."""
     parser.add_argument(
@@ -203,16 +310,17 @@ def cycle_text(cycle: str, source: str) -> str:
 def evaluate_gait_args(args: argparse.Namespace) -> tuple:
     """(robot, gait, soils, evaluation, cycle text) of a command's GAIT and its options.
 
-    The gait is evaluated on `--soils` as the cycle `gait_cycle` picks (`cycle_text` says which).
+    The gait is evaluated on `--soils` as the cycle `gait_cycle` picks (`cycle_text` says which),
+    at `--rate-hz` and `--joint-speed`.
     """
-    from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
+    from gaitbounce.model.evaluator import Evaluator
 
     robot = load_robot(args)
     gait = load_gait(args, robot)
     gait.check_limits(robot)
     soils = load_soils_arg(args, robot)
     cycle, source = gait_cycle(args, [gait])
-    evaluator = Evaluator(robot, soils, EvaluatorSettings(cycle=cycle))
+    evaluator = Evaluator(robot, soils, evaluator_settings(args, cycle))
     return robot, gait, soils, evaluator.evaluate_gait(gait), cycle_text(cycle, source)
 
 

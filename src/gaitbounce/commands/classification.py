@@ -16,15 +16,17 @@ from typing import TYPE_CHECKING
 from gaitbounce.commands import (
     Command,
     add_cycle_option,
+    add_model_options,
     add_soils_option,
     add_urdf_option,
     cycle_text,
-    finite_number,
+    evaluator_settings,
     gait_cycle,
     int_at_least,
     load_gait,
     load_robot,
     load_soils_arg,
+    number_in,
 )
 from gaitbounce.errors import ConfigError
 from gaitbounce.files import write_or_raise
@@ -34,6 +36,10 @@ from gaitbounce.sensing.noise import (
     DEFAULT_SENSOR_NOISE_DEG,
     DEFAULT_SOIL_VARIABILITY,
     DEFAULT_TIMING_JITTER_S,
+    MAX_CYCLES,
+    MAX_SENSOR_NOISE_DEG,
+    MAX_SOIL_VARIABILITY,
+    MAX_TIMING_JITTER_S,
     SOIL_MODELS,
 )
 
@@ -43,6 +49,9 @@ if TYPE_CHECKING:
 DEFAULT_TRIALS = 100
 DEFAULT_STUDY_NOISE_DEG = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 DEFAULT_STUDY_PRESETS = ("swimming", "probe")
+MIN_TRIALS = 2
+"""Fewest training (and test) trials per soil: the classifier needs a spread within each soil."""
+NOISE_DEG = number_in(0.0, MAX_SENSOR_NOISE_DEG, "deg")
 
 
 # ------------------------------------------------------------------------------- helpers
@@ -50,13 +59,13 @@ def _add_noise_options(parser: argparse.ArgumentParser, sensor: bool = True) -> 
     if sensor:
         parser.add_argument(
             "--noise-deg",
-            type=finite_number,
+            type=NOISE_DEG,
             default=DEFAULT_SENSOR_NOISE_DEG,
             help=f"sensor noise sigma on the pitch, deg (default {DEFAULT_SENSOR_NOISE_DEG})",
         )
     parser.add_argument(
         "--soil-var",
-        type=finite_number,
+        type=number_in(0.0, MAX_SOIL_VARIABILITY),
         default=DEFAULT_SOIL_VARIABILITY,
         help="per-trial soil variability v: the log-normal sigma of the soil's stiffness, or "
         f"(--soil-model independent) U(1-v, 1+v) on n, k_c, k_phi (default "
@@ -70,7 +79,7 @@ def _add_noise_options(parser: argparse.ArgumentParser, sensor: bool = True) -> 
     )
     parser.add_argument(
         "--cycles",
-        type=int_at_least(1),
+        type=int_at_least(1, MAX_CYCLES),
         default=DEFAULT_CYCLES,
         help=f"cycles per trial, which vote (default {DEFAULT_CYCLES})",
     )
@@ -88,21 +97,20 @@ def _add_noise_options(parser: argparse.ArgumentParser, sensor: bool = True) -> 
     )
     parser.add_argument(
         "--jitter-ms",
-        type=finite_number,
+        type=number_in(0.0, MAX_TIMING_JITTER_S * 1000, "ms"),
         default=DEFAULT_TIMING_JITTER_S * 1000,
         help=f"sample-time jitter sigma, ms (default {DEFAULT_TIMING_JITTER_S * 1000:g})",
     )
     parser.add_argument(
         "--trials",
-        type=int_at_least(None),
+        type=int_at_least(MIN_TRIALS),
         default=DEFAULT_TRIALS,
         help=f"training and test trials per soil, each (default {DEFAULT_TRIALS})",
     )
-    parser.add_argument(
-        "--seed", type=int_at_least(None), default=0, help="random seed (default 0)"
-    )
+    parser.add_argument("--seed", type=int_at_least(0), default=0, help="random seed (default 0)")
     add_soils_option(parser)
     add_cycle_option(parser)
+    add_model_options(parser)
     add_urdf_option(parser, gait=True)
 
 
@@ -116,11 +124,6 @@ def _noise(args: argparse.Namespace, sensor_deg: float):
         soil_model=args.soil_model,
         cycles=args.cycles,
     )
-
-
-def _check_trials(value: int) -> None:
-    if value < 2:
-        raise ConfigError(f"--trials must be >= 2 (trials per soil), got {value}")
 
 
 # ------------------------------------------------------------------------------- classify
@@ -139,18 +142,18 @@ def _add_classify(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_classify(args: argparse.Namespace) -> int:
-    from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
+    from gaitbounce.model.evaluator import Evaluator
     from gaitbounce.sensing.ceiling import wilson_interval
     from gaitbounce.sensing.classify import classify_gait
 
-    _check_trials(args.trials)
     noise = _noise(args, args.noise_deg)
     robot = load_robot(args)
     gait = load_gait(args, robot)
     gait.check_limits(robot)
     soils = load_soils_arg(args, robot)
     cycle, source = gait_cycle(args, [gait])
-    evaluator = Evaluator(robot, soils, EvaluatorSettings(cycle=cycle))
+    settings = evaluator_settings(args, cycle)
+    evaluator = Evaluator(robot, soils, settings)
     result = classify_gait(
         evaluator, gait.genome, noise, args.trials, args.seed,
         classifier=args.classifier, features=args.features,
@@ -167,6 +170,8 @@ def _run_classify(args: argparse.Namespace) -> int:
         "soil_model": noise.soil_model,
         "timing_jitter_s": noise.timing_jitter_s,
         "cycles": noise.cycles,
+        "sample_rate_hz": settings.sample_rate_hz,
+        "joint_speed_rad_s": settings.joint_speed_rad_s,
         "train_trials": args.trials,
         "seed": args.seed,
         "seed_space": "test",
@@ -229,7 +234,7 @@ def _add_study(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--default-noise-deg",
-        type=finite_number,
+        type=NOISE_DEG,
         default=DEFAULT_SENSOR_NOISE_DEG,
         help="noise level (one of --noise-levels) at which errors are compared "
         f"(default {DEFAULT_SENSOR_NOISE_DEG})",
@@ -288,10 +293,9 @@ def _study_gaits(args: argparse.Namespace, robot) -> list[tuple[str, Gait]]:
 
 
 def _run_study(args: argparse.Namespace) -> int:
-    from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
+    from gaitbounce.model.evaluator import Evaluator
     from gaitbounce.sensing.study import run_study, write_study
 
-    _check_trials(args.trials)
     levels = _parse_levels(args.noise_levels)
     if args.default_noise_deg not in levels:
         raise ConfigError(
@@ -303,7 +307,7 @@ def _run_study(args: argparse.Namespace) -> int:
     gaits = _study_gaits(args, robot)
     cycle, source = gait_cycle(args, [gait for _, gait in gaits])
     print(f"cycle: {cycle_text(cycle, source)}")
-    evaluator = Evaluator(robot, load_soils_arg(args, robot), EvaluatorSettings(cycle=cycle))
+    evaluator = Evaluator(robot, load_soils_arg(args, robot), evaluator_settings(args, cycle))
     from gaitbounce.sensing.study import DEFAULT_SEEDS
 
     if args.seeds is not None and args.seed is not None:

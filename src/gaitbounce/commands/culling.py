@@ -9,21 +9,23 @@ from gaitbounce.commands import (
     add_cycle_option,
     add_urdf_option,
     cycle_text,
-    finite_number,
     gait_cycle,
     int_at_least,
     load_gait,
     load_robot,
+    number_in,
     return_warning,
 )
 
 
 # ------------------------------------------------------------------------------- check
 def _add_check(parser: argparse.ArgumentParser) -> None:
+    from gaitbounce.collision.cull import MAX_STEP_DEG
+
     parser.add_argument("gait", metavar="GAIT", help="gait JSON file or preset (swimming, probe)")
     parser.add_argument(
         "--step-deg",
-        type=finite_number,
+        type=number_in(0.0, MAX_STEP_DEG, "deg", above=True),
         default=None,
         help="swept-check sampling step, deg (default: 1)",
     )
@@ -101,9 +103,9 @@ def _motion_verdicts(robot, vias, step: float):
 # ------------------------------------------------------------------------------- cull-stats
 def _add_stats(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--n", type=int_at_least(None), default=1024, help="random paper-initialised gaits"
+        "--n", type=int_at_least(1), default=1024, help="random paper-initialised gaits"
     )
-    parser.add_argument("--seed", type=int_at_least(None), default=0, help="random seed")
+    parser.add_argument("--seed", type=int_at_least(0), default=0, help="random seed")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--plot", metavar="PNG", default=None, help="also write a bar chart here")
     add_urdf_option(parser)
@@ -115,12 +117,9 @@ def _run_stats(args: argparse.Namespace) -> int:
     import numpy as np
 
     from gaitbounce.collision import agents, cull
-    from gaitbounce.errors import ConfigError
     from gaitbounce.model.gait import random_genomes
     from gaitbounce.plots import plot_cull_statistics
 
-    if args.n < 1:
-        raise ConfigError(f"--n must be >= 1, got {args.n}")
     robot = load_robot(args)
     genomes = random_genomes(robot, args.n, np.random.default_rng(args.seed))
     stats = cull.cull_statistics(robot, genomes)

@@ -4,31 +4,64 @@ from __future__ import annotations
 
 import argparse
 
-from gaitbounce.commands import Command, add_soils_option, add_urdf_option, int_at_least
+from gaitbounce.commands import (
+    Command,
+    add_model_options,
+    add_soils_option,
+    add_urdf_option,
+    int_at_least,
+    model_overrides,
+)
 from gaitbounce.files import number_text
 
 
 def _add_budget(parser: argparse.ArgumentParser) -> None:
+    from gaitbounce.evolution.config import INT_MINIMUMS
+    from gaitbounce.evolution.ga import MIN_POPULATION
+    from gaitbounce.limits import MAX_POPULATION
+
+    low = INT_MINIMUMS
     parser.add_argument(
-        "--population", type=int_at_least(0), default=None, help="individuals per generation (48)"
+        "--population",
+        type=int_at_least(MIN_POPULATION, MAX_POPULATION),
+        default=None,
+        help="individuals per generation (48)",
     )
     parser.add_argument(
-        "--generations", type=int_at_least(0), default=None, help="generations after the first (60)"
-    )
-    parser.add_argument("--seed", type=int_at_least(0), default=None, help="random seed (0)")
-    parser.add_argument(
-        "--max-evaluations", type=int_at_least(0), default=None, help="stop after N evaluations"
-    )
-    parser.add_argument(
-        "--stall", type=int_at_least(0), default=None, help="stop after N generations without gain"
+        "--generations",
+        type=int_at_least(low["generations"]),
+        default=None,
+        help="generations after the first (60)",
     )
     parser.add_argument(
-        "--checkpoint-every", type=int_at_least(0), default=None, help="checkpoint every K gens (5)"
+        "--seed", type=int_at_least(low["seed"]), default=None, help="random seed (0)"
     )
     parser.add_argument(
-        "--config", metavar="FILE.toml", default=None, help="settings file (see docs/evolution)"
+        "--max-evaluations",
+        type=int_at_least(low["max_evaluations"]),
+        default=None,
+        help="stop after N evaluations",
+    )
+    parser.add_argument(
+        "--stall",
+        type=int_at_least(low["stall_generations"]),
+        default=None,
+        help="stop after N generations without gain",
+    )
+    parser.add_argument(
+        "--checkpoint-every",
+        type=int_at_least(low["checkpoint_every"]),
+        default=None,
+        help="checkpoint every K gens (5)",
+    )
+    parser.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        default=None,
+        help="settings file (see docs/evolution.md; its relative paths are read from its folder)",
     )
     add_soils_option(parser)
+    add_model_options(parser)
     add_urdf_option(parser)
     parser.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
     parser.add_argument(
@@ -56,6 +89,23 @@ FLAGS = {
     "allow_outside_meshes": "--allow-outside-meshes",
 }
 """The command-line flag of each `RunConfig` setting `_overrides` reads."""
+
+EVALUATOR_FLAGS = {"sample_rate_hz": "--rate-hz", "joint_speed_rad_s": "--joint-speed"}
+"""The flag of each `evaluator` setting `_overrides` reads (`model_overrides`)."""
+
+
+def _flag_names(key: str, value: object) -> list[str]:
+    """The flags that set `key` (`evaluator`: those of its keys in `value`)."""
+    if key == "evaluator" and isinstance(value, dict):
+        return [EVALUATOR_FLAGS[k] for k in value]
+    return [FLAGS[key]]
+
+
+def _flag_argv(key: str, value: object) -> list[str]:
+    """Setting `key` = `value` as the flags that give it (`evaluator`: its own flags)."""
+    if key == "evaluator" and isinstance(value, dict):
+        return [text for k, v in value.items() for text in (EVALUATOR_FLAGS[k], str(v))]
+    return [FLAGS[key]] if value is True else [FLAGS[key], str(value)]
 
 
 def _add_resume(parser: argparse.ArgumentParser, what: str) -> None:
@@ -96,7 +146,7 @@ def _flags(args: argparse.Namespace, keys=None) -> list[str]:
     for key, value in _overrides(args).items():
         if value is None or (keys is not None and key not in keys):
             continue
-        argv += [FLAGS[key]] if value is True else [FLAGS[key], str(value)]
+        argv += _flag_argv(key, value)
     if keys is None and args.config:
         argv += ["--config", args.config]
     return argv
@@ -150,6 +200,7 @@ def _overrides(args: argparse.Namespace) -> dict:
         "checkpoint_every": args.checkpoint_every,
         "urdf": args.urdf,
         "allow_outside_meshes": True if getattr(args, "allow_outside_meshes", False) else None,
+        "evaluator": model_overrides(args) or None,  # merged into the file's [evaluator]
     }
 
 
@@ -158,13 +209,16 @@ def _add_evolve(parser: argparse.ArgumentParser) -> None:
     from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES
 
     def objective(text: str) -> str:
+        """A built-in objective's name or a plug-in's MODULE:FUNCTION; else "did you mean"."""
+        from gaitbounce.errors import did_you_mean
         from gaitbounce.evolution.plugin import is_plugin_name
 
         if text in EVOLVE_OBJECTIVES or is_plugin_name(text):
             return text
+        builtin = [name for name in EVOLVE_OBJECTIVES if not is_plugin_name(name)]
         raise argparse.ArgumentTypeError(
-            f"invalid choice: {text!r} (choose from {', '.join(EVOLVE_OBJECTIVES)}, or give a "
-            "plug-in MODULE:FUNCTION)"
+            f"invalid choice {text!r}{did_you_mean(text, builtin)}; choose from "
+            f"{', '.join(builtin)}, or give a plug-in MODULE:FUNCTION"
         )
 
     parser.add_argument(
@@ -200,7 +254,12 @@ def _run_evolve(args: argparse.Namespace) -> int:
     overrides = _overrides(args)
     ends = {k: v for k, v in overrides.items() if k in RESUME_CHANGEABLE and v is not None}
     if resuming:
-        given = [FLAGS[k] for k, v in overrides.items() if v is not None and k not in ends]
+        given = [
+            flag
+            for k, v in overrides.items()
+            if v is not None and k not in ends
+            for flag in _flag_names(k, v)
+        ]
         given += ["--config"] * bool(args.config) + ["--force"] * bool(args.force)
         if given:
             raise ConfigError(

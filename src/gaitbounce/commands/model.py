@@ -7,9 +7,11 @@ import argparse
 from gaitbounce.commands import (
     Command,
     add_cycle_option,
+    add_model_options,
     add_soils_option,
     add_urdf_option,
     evaluate_gait_args,
+    evaluator_settings,
     gait_cycle,
     out_of_range_lines,
     pose_warning,
@@ -60,6 +62,7 @@ def _add_evaluate(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("gait", metavar="GAIT", help="gait JSON file or preset (swimming, probe)")
     add_soils_option(parser)
     add_cycle_option(parser)
+    add_model_options(parser)
     parser.add_argument(
         "--plot", metavar="DIR", default=None, help="write bounce, spectrum and tip-path PNGs here"
     )
@@ -76,7 +79,12 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     assert traj is not None  # evaluate_gait keeps the intermediates
     if args.json:
         return _print_evaluation_json(args, robot, gait, soils, evaluation, kind)
-    print(f"gait: {gait.name}  ({kind}, {traj.duration_s[0]:.2f} s, {traj.lengths[0]} samples)")
+    speed = evaluator_settings(args, "closed").joint_speed_rad_s
+    rate = traj.sample_rate_hz
+    print(
+        f"gait: {gait.name}  ({kind}, {traj.duration_s[0]:.2f} s at {speed:g} rad/s, "
+        f"{traj.lengths[0]} samples at {rate:g} Hz)"
+    )
     print("soils: " + ", ".join(soil.name for soil in soils))
     print(f"discriminability (Eq. 5)  {values['discriminability']:.4e} rad^2")
     distance = number_text("{:.1f}", values["distance"] * 1000)
@@ -127,6 +135,8 @@ def _print_evaluation_json(args, robot, gait, soils, evaluation, kind: str) -> i
         "cycle_source": source,
         "duration_s": float(traj.duration_s[0]),
         "samples": int(traj.lengths[0]),
+        "sample_rate_hz": float(traj.sample_rate_hz),
+        "joint_speed_rad_s": evaluator_settings(args, cycle).joint_speed_rad_s,
         "soils": [soil.name for soil in soils],
         "objectives": in_user_units(evaluation.row(0)),
         "eq1_out_of_range_samples": {

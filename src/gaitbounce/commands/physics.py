@@ -7,11 +7,13 @@ import sys
 
 from gaitbounce.commands import (
     Command,
+    add_one_soil_option,
     add_urdf_option,
-    finite_number,
     int_at_least,
     load_gait,
     load_robot,
+    number_in,
+    one_soil,
 )
 from gaitbounce.files import number_text
 
@@ -21,21 +23,30 @@ SERVO_NOTE_DEG = 1.0  # a note is printed when the servos lag the gait by more t
 
 def _add_simulate(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("gait", metavar="GAIT", help="gait JSON file or preset (swimming, probe)")
-    parser.add_argument(
-        "--soil",
-        default=DEFAULT_SIMULATION_SOIL,
-        help="soil key or name: a rigid soil is MuJoCo's rigid ground, any other Bekker soil "
-        f"under the fingertips (default {DEFAULT_SIMULATION_SOIL})",
+    from gaitbounce.model.evaluator import MAX_JOINT_SPEED_RAD_S
+    from gaitbounce.physics.simulate import MAX_CYCLES, MAX_FRICTION
+
+    add_one_soil_option(
+        parser,
+        DEFAULT_SIMULATION_SOIL,
+        "the ground: a rigid soil is MuJoCo's rigid ground, any other Bekker soil under the "
+        "fingertips",
     )
     parser.add_argument(
+        "--joint-speed",
         "--speed",
-        type=finite_number,
+        dest="speed",
+        type=number_in(0.0, MAX_JOINT_SPEED_RAD_S, "rad/s", above=True),
         default=1.0,
         metavar="RAD_S",
-        help="joint speed omega of the gait, rad/s (default 1, as the model)",
+        help="joint speed omega of the gait, rad/s (default 1, as the model; --speed is the "
+        "same flag)",
     )
     parser.add_argument(
-        "--cycles", type=int_at_least(1), default=3, help="gait cycles to play (default 3)"
+        "--cycles",
+        type=int_at_least(1, MAX_CYCLES),
+        default=3,
+        help="gait cycles to play (default 3)",
     )
     parser.add_argument(
         "--contact",
@@ -45,7 +56,7 @@ def _add_simulate(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--friction",
-        type=finite_number,
+        type=number_in(0.0, MAX_FRICTION),
         default=None,
         help="Coulomb friction of rigid contacts (default 0.6; see docs/physics.md)",
     )
@@ -57,7 +68,6 @@ def _add_simulate(parser: argparse.ArgumentParser) -> None:
 def _run_simulate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from gaitbounce.model.soils import get_soil
     from gaitbounce.physics.report import prepare_folder, write_simulation
     from gaitbounce.physics.simulate import SimulationSettings, simulate
 
@@ -65,7 +75,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
     robot = load_robot(args)
     gait = load_gait(args, robot)
     gait.check_limits(robot)
-    soil = get_soil(args.soil)
+    soil = one_soil(args.soil)
     settings = SimulationSettings(
         joint_speed_rad_s=args.speed, cycles=args.cycles, contact=args.contact
     )

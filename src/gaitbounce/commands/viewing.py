@@ -13,21 +13,26 @@ import numpy as np
 from gaitbounce.commands import (
     Command,
     add_cycle_option,
+    add_model_options,
+    add_one_soil_option,
     add_soil_file_option,
     add_soils_option,
     add_urdf_option,
     cycle_text,
     evaluate_gait_args,
-    finite_number,
+    evaluator_settings,
     gait_cycle,
     load_gait,
     load_robot,
+    number_in,
+    one_soil,
     print_warning,
 )
 
 if TYPE_CHECKING:
     from gaitbounce.model.robot import Robot
     from gaitbounce.viewer.motion import GaitMotion
+    from gaitbounce.viewer.server import ViewerServer
 
 BASE_COLUMNS = ("x_m", "y_m", "z_m", "qw", "qx", "qy", "qz")
 JOINT_COLUMNS = tuple((side, j) for side in ("left", "right") for j in ("roll", "pitch", "elbow"))
@@ -36,30 +41,50 @@ JOINT_COLUMNS = tuple((side, j) for side in ("left", "right") for j in ("roll", 
 REPLAY_FRAME_S = 0.02
 """Frame interval of a replayed simulation, s (the records are 1 ms apart)."""
 
+DEFAULT_ONCE_WAIT_S = 60.0
+"""How long `view --once` waits for a browser by default, s (`--wait` changes it)."""
+MAX_WAIT_S = 86400.0
+
 DEFAULT_VIEW_SOIL = "north_gower_clayey_loam"
 """Soil shown by default: the stiffest of the six defaults, so the lift (Fig. 2/3) is largest."""
 
 
 # ------------------------------------------------------------------------------- view
 def _add_view(parser: argparse.ArgumentParser) -> None:
+    from gaitbounce.viewer.scene import MAX_PLAYBACK_SPEED
+
     parser.add_argument(
         "gait",
         metavar="GAIT",
         help="gait JSON file or preset (swimming, probe), or a `gaitbounce simulate` output "
         "folder to replay the simulated run",
     )
-    parser.add_argument(
-        "--soil",
-        default=DEFAULT_VIEW_SOIL,
-        help=f"soil key or name the bounce is computed on (default {DEFAULT_VIEW_SOIL})",
-    )
-    add_soil_file_option(parser, "--soil")
+    add_one_soil_option(parser, DEFAULT_VIEW_SOIL, "soil the bounce is computed on")
+    add_soil_file_option(parser, "--soils")
     add_cycle_option(parser)
+    add_model_options(parser)
     add_urdf_option(parser, gait=True)
     parser.add_argument(
-        "--speed", type=finite_number, default=1.0, help="playback speed, 1 = real time (default 1)"
+        "--speed",
+        type=number_in(0.0, MAX_PLAYBACK_SPEED, above=True),
+        default=1.0,
+        help="playback speed, 1 = real time (default 1; the gait's own speed is --joint-speed)",
     )
-    parser.add_argument("--once", action="store_true", help="play one cycle, then exit")
+    parser.add_argument(
+        "--once",
+        action="store_true",
+        help=f"play one cycle, then exit; it starts once a browser has the page open (waiting "
+        f"up to --wait, default {DEFAULT_ONCE_WAIT_S:g} s)",
+    )
+    parser.add_argument(
+        "--wait",
+        type=number_in(0.0, MAX_WAIT_S, "s"),
+        default=None,
+        metavar="SECONDS",
+        help=f"before playing, wait up to SECONDS for a browser to open the page, an error if "
+        f"none does (default {DEFAULT_ONCE_WAIT_S:g} with --once, else 0: the loop replays for a "
+        "browser that comes later; 0 never waits)",
+    )
     parser.add_argument(
         "--html",
         metavar="OUT.html",
@@ -85,8 +110,7 @@ def _add_view(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_view(args: argparse.Namespace) -> int:
-    from gaitbounce.model.evaluator import EvaluatorSettings
-    from gaitbounce.model.soils import get_soil, load_soils
+    from gaitbounce.model.soils import load_soils
     from gaitbounce.viewer.motion import gait_motion
     from gaitbounce.viewer.scene import COMPARE_SPACING_M, check_speed
 
@@ -95,7 +119,7 @@ def _run_view(args: argparse.Namespace) -> int:
     if Path(args.gait).is_dir():
         motions = [_replay(robot, args)]
         return _show(robot, motions, args)
-    soil = get_soil(args.soil, load_soils(args.soil_file))
+    soil = one_soil(args.soil, load_soils(args.soil_file))
     agents = None
     if args.show_culling is not None:
         agents = [a.strip() for a in args.show_culling.split(",") if a.strip()]
@@ -106,7 +130,7 @@ def _run_view(args: argparse.Namespace) -> int:
             gait.check_limits(robot)
     cycle, source = gait_cycle(args, gaits)
     print(f"cycle: {cycle_text(cycle, source)}")
-    settings = EvaluatorSettings(cycle=cycle)
+    settings = evaluator_settings(args, cycle)
     motions = [
         gait_motion(
             robot,
@@ -202,6 +226,9 @@ def _show(robot: Robot, motions: list[GaitMotion], args: argparse.Namespace) -> 
             "Ctrl-C to stop)",
             flush=True,
         )
+        wait = args.wait if args.wait is not None else DEFAULT_ONCE_WAIT_S * args.once
+        if wait > 0:
+            _wait_for_browser(server, wait)
         frames = scene.play(speed=args.speed, once=args.once)
         print(f"played {frames} frames")
     except KeyboardInterrupt:
@@ -210,6 +237,24 @@ def _show(robot: Robot, motions: list[GaitMotion], args: argparse.Namespace) -> 
         server.close()
         _restore(previous)
     return 0
+
+
+def _wait_for_browser(server: ViewerServer, wait_s: float) -> None:
+    """Block until a browser has the viewer page open.
+
+    Raises:
+        ViewerError: none has after `wait_s` seconds.
+
+    """
+    from gaitbounce.errors import ViewerError
+
+    print(f"waiting up to {wait_s:g} s for a browser to open {server.web_url}", flush=True)
+    if not server.wait_for_client(wait_s):
+        raise ViewerError(
+            f"no browser opened {server.web_url} within {wait_s:g} s; open it sooner, wait "
+            "longer with --wait SECONDS, or play without waiting with --wait 0"
+        )
+    print("browser connected", flush=True)
 
 
 def _raise_interrupt(*_: object) -> None:
@@ -239,6 +284,7 @@ def _add_plot(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("gait", metavar="GAIT", help="gait JSON file or preset (swimming, probe)")
     add_soils_option(parser)
     add_cycle_option(parser)
+    add_model_options(parser)
     add_urdf_option(parser, gait=True)
     parser.add_argument("--out", metavar="DIR", required=True, help="folder for the PNG figures")
 
@@ -247,7 +293,9 @@ def _run_plot(args: argparse.Namespace) -> int:
     from gaitbounce.plots import plot_gait
 
     robot, gait, soils, evaluation, kind = evaluate_gait_args(args)
-    print(f"gait: {gait.name}  ({kind})")
+    traj = evaluation.trajectory
+    assert traj is not None  # evaluate_gait keeps the intermediates
+    print(f"gait: {gait.name}  ({kind}, {traj.lengths[0]} samples at {traj.sample_rate_hz:g} Hz)")
     for path in plot_gait(evaluation, robot, soils, gait.name, args.out):
         print(f"wrote {path}")
     return 0

@@ -6,7 +6,8 @@ soil_file (a TOML or CSV soil file whose soils join the library, for `soils` to 
 population, generations, seed, max_evaluations, stall_generations, checkpoint_every, cull
 ("exact", "paper" or "none"), cull_swept, urdf, allow_outside_meshes, and the tables
 [weights] (objective key -> weight of the chosen scalar set), [ga] (`GASettings` except
-population) and [evaluator] (`EvaluatorSettings`).
+population) and [evaluator] (`EvaluatorSettings`). Relative paths in the file (urdf, soil_file)
+are read from the file's folder, as in a sweep file; config.json records them absolute.
 """
 
 from __future__ import annotations
@@ -38,17 +39,27 @@ from gaitbounce.model.soils import soil_names
 
 __all__ = [
     "CULL_CHOICES",
+    "INT_MINIMUMS",
     "RESUME_CHANGEABLE",
     "RUN_FORMAT",
     "RunConfig",
     "check_model_version",
     "load_run_config",
     "resolve_config",
+    "resolve_paths",
     "resumed_config",
     "with_overrides",
 ]
 
 CULL_CHOICES = ("exact", "paper", "none")
+INT_MINIMUMS = {
+    "generations": 0,
+    "seed": 0,
+    "checkpoint_every": 1,
+    "max_evaluations": 1,
+    "stall_generations": 1,
+}
+"""Smallest value of each integer setting (max_evaluations and stall_generations may be None)."""
 
 RUN_FORMAT = 2
 """Version of the layout of a run's files, recorded as `run_format` in config.json (and a sweep's
@@ -116,11 +127,10 @@ class RunConfig:
                 f"objective must be one of {', '.join(builtin)} or a plug-in 'module:function'; "
                 f"got {self.objective!r}{did_you_mean(self.objective, builtin)}"
             )
-        for name, low in (("generations", 0), ("seed", 0), ("checkpoint_every", 1)):
-            _check_int(name, getattr(self, name), low)
-        for name in ("max_evaluations", "stall_generations"):
-            if getattr(self, name) is not None:
-                _check_int(name, getattr(self, name), 1)
+        for name, low in INT_MINIMUMS.items():
+            optional = name in ("max_evaluations", "stall_generations")
+            if not (optional and getattr(self, name) is None):
+                _check_int(name, getattr(self, name), low)
         if self.cull not in CULL_CHOICES:
             raise ConfigError(choice_text("cull", self.cull, CULL_CHOICES))
         if not isinstance(self.cull_swept, bool):
@@ -240,6 +250,10 @@ def resolve_config(
 ) -> RunConfig:
     """Defaults < the TOML file < `overrides` (command-line flags; None values are ignored).
 
+    The file's relative paths (`urdf`, `soil_file`) are read from the file's folder, as in a
+    sweep file (`resolve_paths`); those of `overrides` from the current folder. A table in
+    `overrides` (e.g. `{"evaluator": {"sample_rate_hz": 100.0}}`) changes only the keys it names.
+
     Raises:
         ConfigError: unreadable or malformed TOML, unknown keys, or bad values.
 
@@ -252,10 +266,31 @@ def resolve_config(
             data = tomllib.loads(text)
         except (tomllib.TOMLDecodeError, ValueError, RecursionError) as err:
             raise ConfigError(f"{path}: malformed TOML: {err}") from err
+        data = resolve_paths(data, path.parent)
     for key, value in (overrides or {}).items():
-        if value is not None:
+        if isinstance(value, Mapping) and key in data:  # a table that is not one is refused below
+            data[key] = {**data[key], **value} if isinstance(data[key], Mapping) else data[key]
+        elif value is not None:
             data[key] = value
     return RunConfig.from_dict(data, where=str(config_file) if config_file else "config")
+
+
+PATH_KEYS = ("urdf", "soil_file")
+"""The settings that are file paths: relative ones are read from the settings file's folder."""
+
+
+def resolve_paths(settings: Mapping[str, Any], base_dir: str | Path) -> dict[str, Any]:
+    """A copy of `settings` whose relative `PATH_KEYS` paths are made absolute from `base_dir`.
+
+    `~` is expanded; absolute paths and values that are not strings are kept (the latter for
+    `RunConfig` to refuse).
+    """
+    out = dict(settings)
+    for key in PATH_KEYS:
+        if isinstance(out.get(key), str):
+            path = Path(out[key]).expanduser()
+            out[key] = str(path if path.is_absolute() else (Path(base_dir) / path).resolve())
+    return out
 
 
 def load_run_config(out: Path) -> RunConfig:

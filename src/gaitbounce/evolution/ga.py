@@ -33,6 +33,7 @@ from gaitbounce.evolution.operators import (
     rank_positions,
     tournament_select,
 )
+from gaitbounce.limits import MAX_POPULATION
 from gaitbounce.model.gait import DELTA_RANGE_DEG, GENOME_LENGTH, validate_genomes
 from gaitbounce.settings import from_mapping as table_to_settings
 
@@ -40,12 +41,16 @@ if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
 __all__ = [
+    "MIN_POPULATION",
     "GASettings",
     "GeneticAlgorithm",
     "Result",
     "Termination",
     "minimize",
 ]
+
+MIN_POPULATION = 4
+"""Fewest individuals per generation: two elites and a tournament of two still leave a child."""
 
 
 @dataclass(frozen=True)
@@ -92,7 +97,7 @@ class GASettings:
 
     def __post_init__(self) -> None:
         ints = {
-            "population": (4, 100000),
+            "population": (MIN_POPULATION, MAX_POPULATION),
             "elite": (0, max(self.population - 2, 0) if isinstance(self.population, int) else 0),
             "tournament_size": (2, self.population if isinstance(self.population, int) else 2),
             "mutation_step_deg": (1, 30),

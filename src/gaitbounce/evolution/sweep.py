@@ -63,7 +63,7 @@ import numpy as np
 
 from gaitbounce import files
 from gaitbounce.errors import ConfigError, GaitbounceError, ModelVersionError, unknown_text
-from gaitbounce.evolution.config import RUN_FORMAT, RunConfig, load_run_config
+from gaitbounce.evolution.config import RUN_FORMAT, RunConfig, load_run_config, resolve_paths
 from gaitbounce.evolution.registry import OBJECTIVE_SENSES
 from gaitbounce.evolution.runner import run_evolution
 from gaitbounce.files import csv_text, json_text
@@ -225,11 +225,7 @@ def parse_sweep(
         written = _merge(fixed, point)
         sha = hashlib.sha256(_canonical(written).encode("utf-8")).hexdigest()
         run_id = _run_id(point, sha)
-        settings = dict(written)
-        for key in ("urdf", "soil_file"):  # paths relative to the sweep file
-            if isinstance(settings.get(key), str):
-                path = Path(settings[key]).expanduser()
-                settings[key] = str(path if path.is_absolute() else (base / path).resolve())
+        settings = resolve_paths(written, base)  # paths relative to the sweep file
         try:
             config = RunConfig.from_dict(settings, where=f"{source}: run {run_id}")
         except ConfigError as err:

@@ -43,6 +43,8 @@ from gaitbounce.settings import from_mapping as table_to_settings
 
 __all__ = [
     "CONTACTS",
+    "MAX_JOINT_SPEED_RAD_S",
+    "MAX_SAMPLE_RATE_HZ",
     "MODEL_VERSION",
     "Evaluation",
     "Evaluator",
@@ -65,6 +67,12 @@ cycle, and "classification" on trial-mean spectra (-D_min)."""
 
 CONTACTS = ("tip_shape", "point")
 """Where the fingertip meets the ground (`EvaluatorSettings.contact`)."""
+
+MAX_JOINT_SPEED_RAD_S = 10.0
+"""Largest joint speed omega, rad/s (`EvaluatorSettings.joint_speed_rad_s` lies in (0, 10])."""
+
+MAX_SAMPLE_RATE_HZ = 10000.0
+"""Largest sensor rate f, Hz (`EvaluatorSettings.sample_rate_hz` lies in (0, 10000])."""
 
 _CHUNK_GAITS = 64  # gaits per pass of the compiled loop, FFT and Eq. 5 (stays in cache)
 
@@ -106,8 +114,8 @@ class EvaluatorSettings:
 
     def __post_init__(self) -> None:
         ranges = {
-            "joint_speed_rad_s": (0.0, 10.0, False, "rad/s"),
-            "sample_rate_hz": (0.0, 10000.0, False, "Hz"),
+            "joint_speed_rad_s": (0.0, MAX_JOINT_SPEED_RAD_S, False, "rad/s"),
+            "sample_rate_hz": (0.0, MAX_SAMPLE_RATE_HZ, False, "Hz"),
             "energy_noncontact_j_per_rad": (0.0, math.inf, True, "J/rad"),
             "energy_contact_j_per_rad": (0.0, math.inf, True, "J/rad"),
         }

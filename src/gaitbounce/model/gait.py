@@ -482,8 +482,9 @@ def resolve_gait(
     (default: `warnings.warn`).
 
     Raises:
-        GaitError: neither an existing file nor a preset name (lists the presets), the file is
-            invalid, or it was made for another robot (without `allow_other_robot`).
+        GaitError: a file that is not found (or a folder), or a name that is no preset (with
+            the closest preset; the presets are listed), an invalid file, or one made for
+            another robot (without `allow_other_robot`).
 
     """
     text = str(arg)

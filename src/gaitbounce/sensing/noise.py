@@ -67,6 +67,10 @@ __all__ = [
     "DEFAULT_SENSOR_NOISE_DEG",
     "DEFAULT_SOIL_VARIABILITY",
     "DEFAULT_TIMING_JITTER_S",
+    "MAX_CYCLES",
+    "MAX_SENSOR_NOISE_DEG",
+    "MAX_SOIL_VARIABILITY",
+    "MAX_TIMING_JITTER_S",
     "NOISE_FREE",
     "SEED_SPACES",
     "SOIL_MODELS",
@@ -97,6 +101,12 @@ DEFAULT_CYCLES = 3
 """Cycles per trial (a robot crawls several cycles over one patch)."""
 
 MAX_CYCLES = 100
+MAX_SENSOR_NOISE_DEG = 1e4
+"""Largest sensor noise sigma, deg."""
+MAX_SOIL_VARIABILITY = 0.9
+"""Largest soil variability v (a U(1 - v, 1 + v) factor stays positive)."""
+MAX_TIMING_JITTER_S = 1.0
+"""Largest sample-time jitter sigma, s."""
 
 _MAX_N = 3.0 - 1e-6  # Eq. 1 has (3 - n): a perturbed exponent stays just below 3
 
@@ -155,9 +165,9 @@ class NoiseSettings:
             raise ConfigError(f"cycles must be an integer in 1..{MAX_CYCLES}, got {c!r}")
         object.__setattr__(self, "cycles", int(c))
         ranges = {
-            "sensor_noise_deg": (1e4, "deg"),
-            "soil_variability": (0.9, "(a fraction)"),
-            "timing_jitter_s": (1.0, "s"),
+            "sensor_noise_deg": (MAX_SENSOR_NOISE_DEG, "deg"),
+            "soil_variability": (MAX_SOIL_VARIABILITY, "(a fraction)"),
+            "timing_jitter_s": (MAX_TIMING_JITTER_S, "s"),
         }
         for field, (high, unit) in ranges.items():
             value = getattr(self, field)

@@ -38,6 +38,7 @@ if TYPE_CHECKING:
 __all__ = [
     "CAMERA_VIEWS",
     "COMPARE_SPACING_M",
+    "MAX_PLAYBACK_SPEED",
     "ROOT",
     "GaitScene",
     "check_speed",
@@ -47,6 +48,9 @@ __all__ = [
 
 ROOT = "gaitbounce"
 """Name of the meshcat node under which every gait is drawn."""
+
+MAX_PLAYBACK_SPEED = 100.0
+"""Fastest playback, times real time (`check_speed`)."""
 
 COMPARE_SPACING_M = 0.35
 """Lateral (x) distance between gaits shown side by side, m."""
@@ -391,5 +395,5 @@ def check_speed(speed: float) -> None:
     """Raise `ViewerError` unless `speed` (playback speed, x real time) lies in (0, 100]."""
     if isinstance(speed, bool) or not isinstance(speed, int | float):
         raise ViewerError(f"speed must be a number > 0, got {speed!r}")
-    if not (math.isfinite(speed) and 0.0 < speed <= 100.0):
-        raise ViewerError(f"speed must lie in (0, 100], got {speed!r}")
+    if not (math.isfinite(speed) and 0.0 < speed <= MAX_PLAYBACK_SPEED):
+        raise ViewerError(f"speed must lie in (0, {MAX_PLAYBACK_SPEED:g}], got {speed!r}")

@@ -2,8 +2,9 @@
 
 `serve_loopback()` starts the bridge in a child process bound to 127.0.0.1 (the stock
 `meshcat-server` listens on every interface), and `GaitScene.play` drives it in real time from
-Python; `ViewerServer.close` (also on Ctrl-C) terminates the child, and the child ends by itself
-when the parent dies.
+Python; `ViewerServer.wait_for_client` waits (with a timeout) until a browser has the page open,
+so that a single played cycle is seen; `ViewerServer.close` (also on Ctrl-C) terminates the
+child, and the child ends by itself when the parent dies.
 """
 
 from __future__ import annotations
@@ -26,6 +27,12 @@ __all__ = ["ViewerServer", "serve_loopback"]
 _SERVER_START_TIMEOUT_S = 20.0
 
 _SERVER_CODE = "from gaitbounce.viewer.server import serve_forever; serve_forever()"
+
+CLIENTS_COMMAND = b"clients"
+"""ZMQ request our bridge answers with the number of connected browsers (stock meshcat has
+only "wait", which blocks without a timeout)."""
+
+_CLIENT_POLL_S = 0.1
 
 
 def _exit_with_parent() -> None:
@@ -58,6 +65,12 @@ def serve_forever() -> None:
             return super().listen(port, address="127.0.0.1", **kwargs)
 
     class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
+        def handle_zmq(self, frames: list[bytes]) -> None:
+            if frames and frames[0] == CLIENTS_COMMAND:
+                self.zmq_socket.send(str(len(self.websocket_pool)).encode("ascii"))
+                return
+            super().handle_zmq(frames)
+
         def make_app(self) -> tornado.web.Application:
             return LoopbackApplication(
                 [
@@ -111,6 +124,36 @@ class ViewerServer:
         import meshcat
 
         return meshcat.Visualizer(zmq_url=self.zmq_url)
+
+    def clients(self, timeout_s: float = 5.0) -> int | None:
+        """Browsers connected to the page now, or None when the server does not answer in time."""
+        import zmq
+
+        socket: zmq.Socket = zmq.Context.instance().socket(zmq.REQ)
+        socket.setsockopt(zmq.LINGER, 0)
+        try:
+            socket.connect(self.zmq_url)
+            socket.send(CLIENTS_COMMAND)
+            if not socket.poll(max(round(timeout_s * 1000.0), 0)):
+                return None
+            return int(socket.recv())
+        finally:
+            socket.close()
+
+    def wait_for_client(self, timeout_s: float) -> bool:
+        """Wait until a browser has the viewer page open; False when none has after `timeout_s`.
+
+        The page receives the scene drawn so far when it connects, then every frame sent after.
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            count = self.clients(max(deadline - time.monotonic(), _CLIENT_POLL_S))
+            if count:
+                return True
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return False
+            time.sleep(min(_CLIENT_POLL_S, remaining))
 
     def close(self) -> None:
         """Terminate the server and reap it; safe to call twice."""
