@@ -22,7 +22,13 @@ if TYPE_CHECKING:
     from gaitbounce.model.soils import Soil
     from gaitbounce.sensing.classify import ClassificationResult
 
-__all__ = ["plot_bounce", "plot_spectra", "plot_tip_path"]
+__all__ = ["SPECTRUM_BINS_SHOWN", "TIP_PATH_FRAME", "plot_bounce", "plot_spectra", "plot_tip_path"]
+
+SPECTRUM_BINS_SHOWN = 32
+"""Leading bins of the 128-bin spectrum F that `plot_spectra` draws by default."""
+
+TIP_PATH_FRAME = "body frame: origin at the body's front centre, y forward, z up, unpitched"
+"""The frame the tip-path figure is drawn in, as its axes note says (docs/design.md)."""
 
 
 def pyplot():
@@ -68,6 +74,11 @@ def save_figure(fig, path: str | Path) -> Path:
         pyplot().close(fig)
 
 
+def _titled(what: str, name: str | None) -> str:
+    """`what`, of the gait `name` when one is given: "Gait bounce of swimming per soil"."""
+    return what.format(of=f" of {name}" if name else "")
+
+
 def _labels(evaluation: Evaluation, soils: Sequence[Soil] | None) -> list[str]:
     if soils is None:
         return list(evaluation.soil_names)
@@ -75,7 +86,11 @@ def _labels(evaluation: Evaluation, soils: Sequence[Soil] | None) -> list[str]:
 
 
 def plot_bounce(
-    evaluation: Evaluation, soils: Sequence[Soil] | None, index: int, path: str | Path
+    evaluation: Evaluation,
+    soils: Sequence[Soil] | None,
+    index: int,
+    path: str | Path,
+    name: str | None = None,
 ) -> Path:
     """Bounce B (Eq. 3, 4) per soil against time over one gait cycle, in degrees.
 
@@ -84,6 +99,7 @@ def plot_bounce(
         soils: the soils evaluated, for the legend (None: the evaluation's soil names).
         index: which gait of the batch.
         path: PNG file to write.
+        name: the gait's name, for the title (None: no name).
 
     Returns:
         The written path.
@@ -103,7 +119,7 @@ def plot_bounce(
         ax.plot(t, np.degrees(b), label=label)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("gait bounce B (deg)")
-    ax.set_title("Gait bounce per soil (Eq. 4)")
+    ax.set_title(_titled("Gait bounce{of} per soil (Eq. 4)", name))
     return _finish(fig, ax, path)
 
 
@@ -112,9 +128,12 @@ def plot_spectra(
     soils: Sequence[Soil] | None,
     index: int,
     path: str | Path,
-    bins: int = 32,
+    bins: int = SPECTRUM_BINS_SHOWN,
+    name: str | None = None,
 ) -> Path:
     """Bounce spectrum F (the 128-bin vector of Eq. 5) per soil, in rad; the first `bins` bins.
+
+    The title names the gait and says which bins of how many are shown ("bins 0-31 of 128").
 
     Args:
         evaluation: an evaluation with intermediates.
@@ -122,6 +141,7 @@ def plot_spectra(
         index: which gait of the batch.
         path: PNG file to write.
         bins: number of leading bins to draw (cycles per gait), 1..128.
+        name: the gait's name, for the title (None: no name).
 
     Returns:
         The written path.
@@ -141,18 +161,29 @@ def plot_spectra(
         ax.plot(k, f[:bins], marker=".", label=label)
     ax.set_xlabel("frequency (cycles per gait)")
     ax.set_ylabel("amplitude |F| (rad)")
-    ax.set_title("Bounce spectra per soil (F of Eq. 5)")
+    total = spectra.shape[-1]
+    shown = f"bins 0-{bins - 1} of {total}" if bins < total else f"all {total} bins"
+    ax.set_title(_titled("Bounce spectra{of} per soil (F of Eq. 5), " + shown, name))
     return _finish(fig, ax, path)
 
 
-def plot_tip_path(evaluation: Evaluation, robot: Robot, index: int, path: str | Path) -> Path:
+def plot_tip_path(
+    evaluation: Evaluation,
+    robot: Robot,
+    index: int,
+    path: str | Path,
+    name: str | None = None,
+) -> Path:
     """Left fingertip path in the y-z plane (mm), contact samples marked, ground line z = -r.
+
+    Drawn in the body frame (`TIP_PATH_FRAME`), which the figure states under its title.
 
     Args:
         evaluation: an evaluation with intermediates.
         robot: the robot (for r and l).
         index: which gait of the batch.
         path: PNG file to write.
+        name: the gait's name, for the title (None: no name).
 
     Returns:
         The written path.
@@ -175,10 +206,14 @@ def plot_tip_path(evaluation: Evaluation, robot: Robot, index: int, path: str | 
     ax.scatter(tip[~alpha, 1], tip[~alpha, 2], s=8, color="tab:blue", label="in the air")
     ax.plot(tip[0, 1], tip[0, 2], "k^", label="start")
     ax.axhline(-r, color="k", lw=1, ls="--", label="ground z = -r")
-    ax.set_xlabel("y, forward (mm)")
-    ax.set_ylabel("z, up (mm)")
+    ax.set_xlabel("y, forward (mm, body frame)")
+    ax.set_ylabel("z, up (mm, body frame)")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title("Path of the fingertip's contact point (left arm, body frame)")
+    ax.set_title(
+        _titled("Path of the fingertip's contact point{of} (left arm)", name)
+        + f"\n{TIP_PATH_FRAME}",
+        fontsize=10,
+    )
     return _finish(fig, ax, path)
 
 
@@ -197,9 +232,9 @@ def plot_gait(
     out = Path(out_dir)
     stem = "".join(c if c.isalnum() or c in "-_" else "_" for c in name) or "gait"
     return [
-        plot_bounce(evaluation, soils, 0, out / f"{stem}_bounce.png"),
-        plot_spectra(evaluation, soils, 0, out / f"{stem}_spectra.png"),
-        plot_tip_path(evaluation, robot, 0, out / f"{stem}_tip_path.png"),
+        plot_bounce(evaluation, soils, 0, out / f"{stem}_bounce.png", name=name),
+        plot_spectra(evaluation, soils, 0, out / f"{stem}_spectra.png", name=name),
+        plot_tip_path(evaluation, robot, 0, out / f"{stem}_tip_path.png", name=name),
     ]
 
 
@@ -223,10 +258,22 @@ def plot_confusion(result: ClassificationResult, title: str, path: str | Path) -
     return save_figure(fig, path)
 
 
+CULL_COLOURS = {
+    "one agent on its own": "#4c72b0",
+    "the paper's agents together": "#dd8452",
+    "kept by the paper's agents, colliding (exact agent)": "#c44e52",
+}
+"""Legend of the cull-stats bar chart: colour of each kind of bar."""
+
+
 def plot_cull_statistics(
     stats: Mapping[str, float | int], agents: Sequence[str], path: str | Path
 ) -> Path:
     """Bar chart: each agent's share of flagged via poses, and what the point agents miss.
+
+    Every bar is a share of all defined vias (the axis says so, with their number); the two red
+    bars also state their share of the vias the paper's agents keep, the figure `gaitbounce
+    cull-stats` prints, so that text and bar agree. A legend names the three kinds of bar.
 
     Args:
         stats: `gaitbounce.collision.cull.cull_statistics` output.
@@ -234,7 +281,10 @@ def plot_cull_statistics(
         path: the PNG to write.
 
     """
+    from matplotlib.patches import Patch
+
     plt = pyplot()
+    defined = max(int(stats["defined_vias"]), 1)
     labels = [
         *agents,
         "paper (any)",
@@ -243,19 +293,28 @@ def plot_cull_statistics(
     ]
     values = [100 * stats[f"pose_flagged_share[{name}]"] for name in (*agents, "paper")]
     values += [
-        100 * stats["paper_free_exact_collides"] / max(stats["defined_vias"], 1),
-        100 * stats["paper_free_exact_collides_swept"] / max(stats["defined_vias"], 1),
+        100 * stats["paper_free_exact_collides"] / defined,
+        100 * stats["paper_free_exact_collides_swept"] / defined,
     ]
-    colours = ["#4c72b0"] * 3 + ["#dd8452", "#4c72b0", "#c44e52", "#c44e52"]
-    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    texts = [f"{value:.2f} %" for value in values]
+    for k, key in enumerate(
+        ("paper_free_exact_collides_share", "paper_free_exact_collides_swept_share")
+    ):
+        texts[len(agents) + 1 + k] += f" ({100 * stats[key]:.2f} % of the kept vias)"
+    blue, orange, red = CULL_COLOURS.values()
+    colours = [blue] * len(agents) + [orange, red, red]
+    fig, ax = plt.subplots(figsize=(8.0, 4.2))
     bars = ax.barh(labels[::-1], values[::-1], color=colours[::-1])
-    ax.bar_label(bars, fmt="%.2f %%", padding=3)
-    ax.set_xlabel("share of defined vias, %")
+    ax.bar_label(bars, labels=texts[::-1], padding=3, fontsize=8)
+    ax.set_xlabel(f"share of all {stats['defined_vias']} defined vias, %")
     ax.set_title(
-        f"Culling agents on {stats['gaits']} random paper-initialised gaits "
-        f"({stats['defined_vias']} vias)",
+        f"Culling agents on {stats['gaits']} random paper-initialised gaits\n"
+        f"{stats['defined_vias']} defined vias, {stats['paper_kept_vias']} kept by the paper's "
+        "agents",
         fontsize=10,
     )
-    ax.set_xlim(0, max(values) * 1.25 + 0.5)
+    ax.set_xlim(0, max(values) * 1.6 + 0.5)
+    handles = [Patch(color=colour, label=label) for label, colour in CULL_COLOURS.items()]
+    ax.legend(handles=handles, fontsize="small", loc="upper right")
     fig.tight_layout()
     return save_figure(fig, path)

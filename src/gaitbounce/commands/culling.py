@@ -161,12 +161,15 @@ def _run_stats(args: argparse.Namespace) -> int:
                 "rejected pose the exact agent finds free"
             )
     kept = stats["paper_kept_vias"]
+    defined = max(stats["defined_vias"], 1)
+    pose, swept = stats["paper_free_exact_collides"], stats["paper_free_exact_collides_swept"]
     print(
-        f"vias the paper's agents keep: {kept}; of these the exact agent finds "
-        f"{stats['paper_free_exact_collides']} colliding "
-        f"({100 * stats['paper_free_exact_collides_share']:.2f} %) and "
-        f"{stats['paper_free_exact_collides_swept']} more whose motion from a free pose to a "
-        f"free pose collides ({100 * stats['paper_free_exact_collides_swept_share']:.2f} %; "
+        f"vias the paper's agents keep: {kept}; of these the exact agent finds {pose} colliding "
+        f"({100 * stats['paper_free_exact_collides_share']:.2f} % of the kept vias, "
+        f"{100 * pose / defined:.2f} % of all defined vias, as plotted) and {swept} more whose "
+        "motion from a free pose to a free pose collides "
+        f"({100 * stats['paper_free_exact_collides_swept_share']:.2f} % of the kept, "
+        f"{100 * swept / defined:.2f} % of all; "
         f"{stats['paper_kept_motions_from_colliding_pose']} motions from a colliding pose left "
         "out)"
     )

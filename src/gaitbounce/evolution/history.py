@@ -165,8 +165,8 @@ def write_figures(
     from gaitbounce.plots import plot_bounce, plot_spectra, pyplot, save_figure
 
     evaluation = evaluator.evaluate_gait(gait)
-    plot_bounce(evaluation, soils, 0, out / "best_bounce.png")
-    plot_spectra(evaluation, soils, 0, out / "best_spectra.png")
+    plot_bounce(evaluation, soils, 0, out / "best_bounce.png", name=gait.name)
+    plot_spectra(evaluation, soils, 0, out / "best_spectra.png", name=gait.name)
     plot_convergence(history, history_header(entry), out / "convergence.png")
     if entry.pareto:
         plt = pyplot()
