@@ -31,6 +31,7 @@ from gaitbounce.model.gait import Gait
 from gaitbounce.model.robot import Robot
 from gaitbounce.model.soils import get_soil
 from gaitbounce.viewer.motion import gait_motion
+from gaitbounce.viewer.overlay import OVERLAY_COMMAND, OVERLAY_ID, overlay_text
 from gaitbounce.viewer.server import serve_loopback
 from tests.procfs import listening_sockets
 
@@ -224,21 +225,25 @@ def test_view_server_is_loopback_only_and_ends_with_the_command(other_addresses,
                 os.kill(pid, signal.SIGTERM)
 
 
-def _browser_messages(port: int) -> int:
-    """Connect to the viewer page's websocket as a browser does; count the messages until the
-    server closes it (the scene on connect, then a transform per node and frame)."""
+def _browser_payloads(port: int) -> list[bytes]:
+    """Connect to the viewer page's websocket as a browser does; the messages until the server
+    closes it (the scene on connect, then a transform per node and frame, and the overlay)."""
     import asyncio
 
     from tornado.websocket import websocket_connect
 
-    async def listen() -> int:
+    async def listen() -> list[bytes]:
         socket = await websocket_connect(f"ws://127.0.0.1:{port}/")
-        count = 0
-        while await socket.read_message() is not None:
-            count += 1
-        return count
+        payloads = []
+        while (message := await socket.read_message()) is not None:
+            payloads.append(message)
+        return payloads
 
     return asyncio.run(asyncio.wait_for(listen(), 60))
+
+
+def _browser_messages(port: int) -> int:
+    return len(_browser_payloads(port))
 
 
 def test_view_once_plays_only_when_a_browser_has_connected():
@@ -288,3 +293,42 @@ def test_view_once_leaves_no_process_behind():
         assert _wait_gone(children, 5.0) == set()
     finally:
         _stop(proc)
+
+
+def test_live_view_sends_the_overlay_of_every_frame_and_serves_the_page_that_draws_it():
+    """The live view labels what it shows: each frame's overlay (gait, soil, t, B; both gaits
+    with --compare) reaches the browser, after the last one sent before it connected."""
+    import umsgpack
+
+    argv = ("--compare", "probe", "--once", "--speed", "20", "--wait", "30")
+    proc, server_pid, port = _start_view_on_port(*argv)
+    try:
+        assert proc.stdout.readline().startswith("waiting up to 30 s")
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/static/", timeout=10) as page:
+            html = page.read().decode()
+        assert f'<pre id="{OVERLAY_ID}"' in html and OVERLAY_COMMAND in html
+        assert html.index(OVERLAY_COMMAND) < html.index("viewer.connect()")  # wrapped first
+        payloads = _browser_payloads(port)
+        assert proc.wait(timeout=60) == 0
+    finally:
+        _stop(proc)
+    commands = [umsgpack.unpackb(p) for p in payloads]
+    texts = [c["text"] for c in commands if c.get("type") == OVERLAY_COMMAND]
+    soil = get_soil(DEFAULT_VIEW_SOIL)
+    robot = Robot.default()
+    motions = [
+        gait_motion(robot, Gait.preset(name), soil, offset_m=(0.35 * i, 0.0, 0.0))
+        for i, name in enumerate(("swimming", "probe"))
+    ]
+    rate = max(m.sample_rate_hz for m in motions)
+    frames = round(max(m.duration_s for m in motions) * rate) + 1
+    assert frames > 150  # a whole cycle of swimming: 3.39 s at about 50 Hz
+    expected = [overlay_text(motions, 0.0)] + [
+        overlay_text(motions, k / rate) for k in range(frames)
+    ]
+    assert texts == expected
+    assert texts[1] == (
+        "swimming on North Gower clayey loam 46%: t = 0.00 s, B = +0.00 deg\n"
+        "probe on North Gower clayey loam 46%: t = 0.00 s, B = +0.00 deg"
+    )
+    assert _wait_gone([server_pid], 5.0) == set()

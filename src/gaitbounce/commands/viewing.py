@@ -92,6 +92,13 @@ def _add_view(parser: argparse.ArgumentParser) -> None:
         help="write a self-contained HTML animation instead of serving (no network needed)",
     )
     parser.add_argument(
+        "--gif",
+        metavar="OUT.gif",
+        default=None,
+        help="write an animated GIF of one cycle instead (side view with the overlay: gait, "
+        "soil, time, bounce angle; for slides and papers); may go with --html",
+    )
+    parser.add_argument(
         "--compare",
         metavar="GAIT",
         nargs="+",
@@ -202,12 +209,22 @@ def _show(robot: Robot, motions: list[GaitMotion], args: argparse.Namespace) -> 
     from gaitbounce.viewer.scene import GaitScene
     from gaitbounce.viewer.server import serve_loopback
 
-    if args.html:
-        path = export_html(robot, motions, args.html, speed=args.speed)
-        print(
-            f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB; open it in any browser, "
-            "append #t=SECONDS to freeze a frame)"
-        )
+    if args.html or args.gif:
+        if args.html:
+            path = export_html(robot, motions, args.html, speed=args.speed)
+            print(
+                f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB; open it in any browser, "
+                "append #t=SECONDS to freeze a frame)"
+            )
+        if args.gif:
+            from gaitbounce.viewer.gif import export_gif, gif_frame_plan
+
+            times, delay_ms = gif_frame_plan(motions, args.speed)
+            path = export_gif(robot, motions, args.gif, speed=args.speed)
+            print(
+                f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB; {len(times)} frames, "
+                f"{delay_ms} ms apart, looping)"
+            )
         return 0
     # Ctrl-C, kill and a closed terminal all end the loop through KeyboardInterrupt, so the
     # server is always terminated (SIGINT is set explicitly: a shell may start us ignoring it).

@@ -3,8 +3,9 @@
 `export_html()` records the scene of `gaitbounce.viewer.scene.GaitScene` and a meshcat
 `Animation` without any server (a `RecordingWindow` keeps the scene tree as the server would)
 and writes one HTML file (meshcat's bundled `main.min.js` inlined, no external URL). Opening it
-plays the animation in a loop; a fragment `#t=SECONDS` (gait time) freezes it at that instant,
-which the browser test and the README screenshot use.
+plays the animation in a loop, with the overlay of `gaitbounce.viewer.overlay` following it; a
+fragment `#t=SECONDS` (gait time) freezes it at that instant, which the browser test and the
+README screenshot use.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import TYPE_CHECKING
 from gaitbounce.errors import ViewerError
 from gaitbounce.files import write_or_raise
 from gaitbounce.viewer.motion import GaitMotion
+from gaitbounce.viewer.overlay import OVERLAY_COMMAND, overlay_html
 from gaitbounce.viewer.scene import GaitScene, check_speed
 
 if TYPE_CHECKING:
@@ -43,6 +45,8 @@ class RecordingWindow:
 
         self.tree = SceneTree()
         self.speed = float(speed)
+        self.overlay = ""
+        self.overlay_block = ""
 
     def send(self, command: object) -> None:
         """Record one meshcat command, as `ZMQWebSocketBridge.handle_zmq` does."""
@@ -62,6 +66,8 @@ class RecordingWindow:
             find_node(self.tree, path).properties.append(packed)
         elif kind == "set_animation":
             find_node(self.tree, path).animation = packed
+        elif kind == OVERLAY_COMMAND:
+            self.overlay = str(data["text"])  # the page draws its own overlay per frame
         elif kind == "delete":
             if path:
                 parent = find_node(self.tree, path[:-1])
@@ -93,7 +99,9 @@ class RecordingWindow:
         script = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
         js = script.read_text(encoding="utf-8").replace("</script", "<\\/script")
         blobs = ",\n".join(f'"{base64.b64encode(c).decode("ascii")}"' for c in self.commands())
-        return _HTML_TEMPLATE.format(mainminjs=js, commands=blobs, speed=repr(self.speed))
+        return _HTML_TEMPLATE.format(
+            mainminjs=js, commands=blobs, speed=repr(self.speed), overlay=self.overlay_block
+        )
 
 
 _HTML_TEMPLATE = """<!DOCTYPE html>
@@ -103,6 +111,7 @@ _HTML_TEMPLATE = """<!DOCTYPE html>
 </style></head>
 <body>
 <div id="meshcat-pane"></div>
+{overlay}
 <script>
 {mainminjs}
 </script>
@@ -128,8 +137,10 @@ function gaitbounceSeek() {{
     viewer.animator.seek(parseFloat(match[1]) / gaitbounceSpeed);
     if (viewer.gui) viewer.gui.domElement.style.display = "none";
   }}
+  gaitbounceOverlayUpdate();
 }}
 gaitbounceSeek();
+gaitbounceOverlayLoop();
 window.addEventListener("hashchange", gaitbounceSeek);
 </script>
 </body>
@@ -148,7 +159,9 @@ def export_html(
 
     Built with meshcat's `Visualizer.static_html()` on a `RecordingWindow` (no server) and a
     meshcat `Animation`; the file inlines meshcat's JavaScript bundle and loads nothing from the
-    network. `#t=SECONDS` after the file's URL freezes the animation at that gait time.
+    network. `#t=SECONDS` after the file's URL freezes the animation at that gait time. A box
+    at the top left names each gait and its soil and gives the time and bounce angle of the
+    frame shown (`gaitbounce.viewer.overlay`).
 
     Args:
         robot: the robot.
@@ -171,5 +184,7 @@ def export_html(
     viewer = meshcat.Visualizer(window=window)
     scene = GaitScene(robot, motions, viewer, view=view)
     viewer.set_animation(scene.animation(speed), play=True, repetitions=math.inf)
+    frame_rate = motions[0].sample_rate_hz * speed  # as `GaitScene.animation`
+    window.overlay_block = overlay_html(scene.motions, scene.clock_nodes, frame_rate)
     html = viewer.static_html()
     return write_or_raise(path, html, ViewerError)

@@ -6,11 +6,13 @@ the left and right fingertip paths in the world frame, red where the tip is in c
 Eq. 6) and blue in the air, with touch-down (green) and lift-off (orange) marks; a red disc under
 each fingertip while it is in contact. With culling, each via a culling agent removes is shown as
 a translucent ghost of the robot in the rejected pose with the colliding links in red; the
-animation plays the gait as culled (the gait the GA scores).
+animation plays the gait as culled (the gait the GA scores). Each gait's name floats above its
+robot when several are shown side by side (`--compare`), so that they are told apart.
 
 One scene description (`GaitScene`) serves two outputs: a live meshcat server
 (`gaitbounce.viewer.server`, `GaitScene.play`) and a self-contained HTML file
-(`gaitbounce.viewer.html.export_html`).
+(`gaitbounce.viewer.html.export_html`). Both carry the text overlay of
+`gaitbounce.viewer.overlay` (gait, soil, time, bounce angle).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 
 from gaitbounce.errors import ViewerError, unknown_text
 from gaitbounce.viewer.motion import GaitMotion, base_poses
+from gaitbounce.viewer.overlay import OverlayCommand, overlay_text
 
 if TYPE_CHECKING:
     import meshcat
@@ -54,6 +57,11 @@ MAX_PLAYBACK_SPEED = 100.0
 
 COMPARE_SPACING_M = 0.35
 """Lateral (x) distance between gaits shown side by side, m."""
+
+LABEL_SIZE_M = 0.25
+"""Side of the square that carries a gait's name above its robot, m (the text spans its middle)."""
+LABEL_FONT_PX = 48
+"""Font size of that name on meshcat's 256 px text canvas (shrunk to fit a long name)."""
 
 CONTACT_COLOR = (0.85, 0.1, 0.1)
 AIR_COLOR = (0.15, 0.35, 0.9)
@@ -149,6 +157,8 @@ class GaitScene:
             viz.loadViewerModel(rootNodeName=f"{node}/robot")
             self.visualizers.append(viz)
             self._draw_ground(node, motion)
+            if len(self.motions) > 1:  # one gait alone: the overlay names it
+                self._draw_label(node, motion)
             self._draw_paths(node, motion)
             self._markers.append(self._draw_markers(node))
             if motion.cull is not None:
@@ -168,6 +178,25 @@ class GaitScene:
         material = mg.MeshLambertMaterial(color=_hex(soil_color(motion.soil)), opacity=0.8)
         self.viewer[f"{node}/ground"].set_object(mg.Box(size), material)
         self.viewer[f"{node}/ground"].set_transform(_translation(centre))
+
+    def _draw_label(self, node: str, motion: GaitMotion) -> None:
+        """The gait's name on a transparent square above its robot, facing the default camera.
+
+        meshcat's viewer draws the text onto a canvas (its "_text" texture).
+        """
+        import meshcat.geometry as mg
+
+        name = "".join(c if c.isprintable() else "?" for c in motion.gait.name)
+        text = mg.GenericTexture(
+            {"type": "_text", "text": name, "font_size": LABEL_FONT_PX, "font_face": "sans-serif"}
+        )
+        material = mg.MeshBasicMaterial(map=text, transparent=True, side=0)  # front face only
+        size = LABEL_SIZE_M
+        self.viewer[f"{node}/label"].set_object(mg.Box((size, 1e-3, size)), material)
+        p = self.robot.params
+        place = np.diag([-1.0, 1.0, -1.0, 1.0])  # half a turn about y: the text reads upright
+        place[:3, 3] = motion.offset_m + np.array([0.0, -0.5 * p.body_length_m, 0.09])
+        self.viewer[f"{node}/label"].set_transform(place)
 
     def _draw_paths(self, node: str, motion: GaitMotion) -> None:
         import meshcat.geometry as mg
@@ -278,10 +307,16 @@ class GaitScene:
                 sink[path].set_transform(_translation(point))
                 sink[path].set_property("scale", "vector3", [scale, scale, scale])
 
+    @property
+    def clock_nodes(self) -> list[str]:
+        """Per gait, the full meshcat path of a node animated every frame (its contact marker)."""
+        return [self.viewer[markers[0]].path.lower() for markers in self._markers]
+
     def show(self, t_s: float) -> None:
-        """Show every gait at time `t_s` of its own cycle (s)."""
+        """Show every gait at time `t_s` of its own cycle (s), and the overlay's lines for it."""
         for index, motion in enumerate(self.motions):
             self._place(index, motion.frame_at(t_s))
+        self.viewer.window.send(OverlayCommand(overlay_text(self.motions, t_s)))
 
     def animation(self, speed: float = 1.0) -> meshcat.animation.Animation:
         """A meshcat `Animation` of one cycle of each gait, frame k = sample k.

@@ -4,7 +4,9 @@
 `meshcat-server` listens on every interface), and `GaitScene.play` drives it in real time from
 Python; `ViewerServer.wait_for_client` waits (with a timeout) until a browser has the page open,
 so that a single played cycle is seen; `ViewerServer.close` (also on Ctrl-C) terminates the
-child, and the child ends by itself when the parent dies.
+child, and the child ends by itself when the parent dies. The bridge serves meshcat's page with
+the text overlay (`gaitbounce.viewer.overlay`), forwards the overlay messages to the browsers and
+replays the last one to a browser that connects later.
 """
 
 from __future__ import annotations
@@ -14,9 +16,11 @@ import selectors
 import subprocess
 import sys
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from gaitbounce.errors import ViewerError
+from gaitbounce.viewer.overlay import OVERLAY_COMMAND, overlay_page
 
 if TYPE_CHECKING:
     import meshcat
@@ -57,6 +61,9 @@ def serve_forever() -> None:
     import tornado.web
     from meshcat.servers import zmqserver
 
+    index = Path(zmqserver.VIEWER_ROOT) / zmqserver.VIEWER_HTML
+    page = overlay_page(index.read_text(encoding="utf-8"))
+
     if stat.S_ISFIFO(os.fstat(0).st_mode):  # started by serve_loopback: live as long as it
         threading.Thread(target=_exit_with_parent, daemon=True).start()
 
@@ -64,16 +71,37 @@ def serve_forever() -> None:
         def listen(self, port: int, address: str | None = "", **kwargs: Any) -> HTTPServer:
             return super().listen(port, address="127.0.0.1", **kwargs)
 
+    class PageHandler(tornado.web.RequestHandler):
+        """meshcat's viewer page with gaitbounce's overlay box (`overlay_page`)."""
+
+        def get(self) -> None:
+            self.set_header("Cache-Control", "no-store")
+            self.set_header("Content-Type", "text/html; charset=utf-8")
+            self.write(page)
+
     class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
+        overlay: bytes | None = None  # the last overlay message, for a browser that comes later
+
         def handle_zmq(self, frames: list[bytes]) -> None:
             if frames and frames[0] == CLIENTS_COMMAND:
                 self.zmq_socket.send(str(len(self.websocket_pool)).encode("ascii"))
                 return
+            if frames and frames[0] == OVERLAY_COMMAND.encode("ascii") and len(frames) == 3:
+                self.overlay = frames[2]
+                self.forward_to_websockets(frames)
+                self.zmq_socket.send(b"ok")
+                return
             super().handle_zmq(frames)
+
+        def send_scene(self, websocket: Any) -> None:
+            super().send_scene(websocket)
+            if self.overlay is not None:
+                websocket.write_message(self.overlay, binary=True)
 
         def make_app(self) -> tornado.web.Application:
             return LoopbackApplication(
                 [
+                    (r"/static/(?:index\.html)?", PageHandler),
                     (
                         r"/static/(.*)",
                         zmqserver.StaticFileHandlerNoCache,
