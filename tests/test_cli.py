@@ -1,7 +1,7 @@
 """The command line as a user meets it (`gaitbounce.cli`, `gaitbounce.commands`): one-line usage
-errors with "did you mean", each numeric flag's real minimum, `--debug` anywhere, the sensor rate
-and joint speed as flags, one soil named `--soils` everywhere, `--config` paths read from the
-file's folder, a missing gait file called "not found"."""
+errors with "did you mean", each numeric flag's real minimum, `--debug`, `-v` and `-q` anywhere,
+the sensor rate and joint speed as flags, one soil named `--soils` everywhere, `--config` paths
+read from the file's folder, a missing gait file called "not found"."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from gaitbounce.cli import build_parser, main
+from gaitbounce.cli import build_parser, configure_logging, main, verbosity_of
 from gaitbounce.commands.viewing import DEFAULT_VIEW_SOIL
 from gaitbounce.evolution.config import resolve_config
 from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
@@ -181,6 +181,69 @@ def test_a_missing_gait_file_is_not_found_and_a_folder_is_no_gait(capsys, tmp_pa
     )
 
 
+# ------------------------------------------------------------------------- -v / -q anywhere
+@pytest.fixture
+def loudness_restored():
+    """The gaitbounce loggers back at the default level (warnings) after the test."""
+    yield
+    configure_logging(0)
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["soils"], 0),
+        (["-v", "soils"], 1),
+        (["soils", "-v"], 1),
+        (["soils", "--verbose"], 1),
+        (["-v", "soils", "-v"], 2),  # counted together: -vv
+        (["soils", "-vv"], 2),
+        (["-vv", "soils", "-v"], 3),
+        (["-q", "soils"], -1),
+        (["soils", "-q"], -1),
+        (["soils", "--quiet"], -1),
+    ],
+)
+def test_verbose_and_quiet_count_before_and_after_the_command(argv, expected):
+    parser = build_parser()
+    assert verbosity_of(parser, parser.parse_args(argv)) == expected
+
+
+@pytest.mark.parametrize(
+    ("argv", "line"),
+    [
+        (["-q", "-v", "soils"], "error: argument -v/--verbose: not allowed with argument "
+         "-q/--quiet; see `gaitbounce --help`"),
+        (["soils", "-q", "-v"], "error: argument -v/--verbose: not allowed with argument "
+         "-q/--quiet; see `gaitbounce soils --help`"),
+        (["-q", "soils", "-v"], "error: argument -q/--quiet: not allowed with argument "
+         "-v/--verbose; see `gaitbounce soils --help`"),
+        (["-v", "soils", "-q"], "error: argument -q/--quiet: not allowed with argument "
+         "-v/--verbose; see `gaitbounce soils --help`"),
+    ],
+)  # fmt: skip
+def test_quiet_and_verbose_together_are_a_usage_error_wherever_given(capsys, argv, line):
+    assert _usage_error(capsys, argv) == line
+
+
+def test_verbose_after_the_command_logs_each_generation_and_quiet_hides_the_bar(
+    capsys, tmp_path, loudness_restored
+):
+    small = ["--population", "4", "--generations", "2", "--checkpoint-every", "2"]
+    argv = ["evolve", "--out", str(tmp_path / "loud"), *small, "--no-figures", "--no-progress"]
+    assert main([*argv, "-vv"]) == 0
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0].startswith("INFO gaitbounce.evolution.runner: run in ")
+    debug = [line.split(": ")[1].split(" ")[1] for line in lines if line.startswith("DEBUG")]
+    assert debug == ["0", "1", "2"]  # every generation, as `gaitbounce -vv evolve ...`
+    checkpoints = [line for line in lines if "checkpoint of generation" in line]
+    assert [c.split("generation ")[1].split(" ")[0] for c in checkpoints] == ["0", "2"]
+    quiet = ["evolve", "--out", str(tmp_path / "quiet"), *small, "--no-figures", "-q"]
+    assert main(quiet) == 0  # no --no-progress: -q alone hides the bar
+    out, err = capsys.readouterr()
+    assert err == "" and "best gait: discriminability" in out
+
+
 # ------------------------------------------------------------------------- --rate-hz, --joint-speed
 def test_evaluate_runs_at_the_rate_and_joint_speed_given(capsys, robot):
     settings = EvaluatorSettings(sample_rate_hz=200.0, joint_speed_rad_s=2.0)
@@ -197,6 +260,11 @@ def test_evaluate_runs_at_the_rate_and_joint_speed_given(capsys, robot):
     disc = expected.row(0)["discriminability"]
     assert f"discriminability (Eq. 5)  {disc:.4e} rad^2" in out
     assert f"{at_50.row(0)['discriminability']:.4e}" != f"{disc:.4e}"
+    assert main(["evaluate", "swimming", "--rate-hz", "200", "--joint-speed", "2", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)  # --json says the same, unrounded
+    assert doc["sample_rate_hz"] == 200.0 and doc["joint_speed_rad_s"] == 2.0
+    assert doc["samples"] == samples and doc["duration_s"] == duration
+    assert doc["objectives"]["discriminability_rad2"] == disc
 
 
 @pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated")  # meshcat

@@ -140,7 +140,7 @@ def _add_loudness(
     )
 
 
-def _verbosity(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+def verbosity_of(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     """-1 for -q, else the number of -v, before and after the command (-v CMD -v = -vv)."""
     verbose = args.verbose + vars(args).pop("verbose_after", 0)
     quiet = args.quiet or vars(args).pop("quiet_after", False)
@@ -186,7 +186,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     run = {name: run for name, _, _, run in commands()}[args.command]
-    configure_logging(_verbosity(parser, args))
+    configure_logging(verbosity_of(parser, args))
     if args.quiet and hasattr(args, "no_progress"):
         args.no_progress = True
     try:
