@@ -60,6 +60,7 @@ from gaitbounce.evolution.runner import (
     prepare_out_dir,
     stale_temp_files,
 )
+from gaitbounce.files import LOCK_FILE
 from gaitbounce.model.gait import Gait
 
 GENERATIONS = 12
@@ -102,7 +103,7 @@ def reference(tmp_path_factory):
     )
     duration = time.monotonic() - t0
     assert done.returncode == 0, done.stderr
-    assert sorted(p.name for p in out.iterdir()) == sorted(["checkpoint", *FINAL])
+    assert sorted(p.name for p in out.iterdir()) == sorted(["checkpoint", LOCK_FILE, *FINAL])
     return out, duration
 
 
@@ -140,6 +141,8 @@ def check_folder(out: Path, ref: Path) -> dict:
         name = path.name
         if _is_temp(name, OUTPUT_FILES):
             info["temps"] += 1
+            continue
+        if name == LOCK_FILE:  # the folder lock's file stays (gaitbounce.files.folder_lock)
             continue
         assert name in (*FINAL, "checkpoint"), f"unexpected file {name} in {out}"
         info["files"].add(name)

@@ -98,3 +98,11 @@ def choice_text(field: str, value: object, choices: Iterable[object]) -> str:
     """`"cull must be one of exact, paper, none; got 'exat' (did you mean 'exact'?)"`."""
     listed = [str(c) for c in choices]
     return f"{field} must be one of {', '.join(listed)}; got {value!r}{did_you_mean(value, listed)}"
+
+
+class FolderInUseError(GaitbounceError):
+    """Another process holds the results folder's lock: one writer per folder."""
+
+
+class CheckpointError(GaitbounceError):
+    """A run folder's config.json or checkpoint is malformed, inconsistent or was modified."""

@@ -66,12 +66,20 @@ def _add_simulate(parser: argparse.ArgumentParser) -> None:
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
+    from gaitbounce.files import folder_lock
+    from gaitbounce.physics.report import prepare_folder
+
+    # refuse a bad --out, or one another command writes, before minutes of simulation
+    with folder_lock(prepare_folder(args.out)):
+        return _simulate(args)
+
+
+def _simulate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from gaitbounce.physics.report import prepare_folder, write_simulation
+    from gaitbounce.physics.report import write_simulation
     from gaitbounce.physics.simulate import SimulationSettings, simulate
 
-    prepare_folder(args.out)  # refuse a bad --out before minutes of simulation
     robot = load_robot(args)
     gait = load_gait(args, robot)
     gait.check_limits(robot)

@@ -45,7 +45,7 @@ from gaitbounce.evolution.config import (
     resumed_config,
     with_overrides,
 )
-from gaitbounce.evolution.runner import prepare_out_dir, run_evolution, setup_run
+from gaitbounce.evolution.runner import run_evolution, setup_run
 from gaitbounce.files import csv_text, json_text, non_finite_as_none, number_text
 from gaitbounce.model.evaluator import MODEL_VERSION, Evaluation
 from gaitbounce.model.gait import Gait
@@ -149,6 +149,7 @@ def pairwise_spectral_distances(spectra: np.ndarray) -> tuple[np.ndarray, list[t
     return np.linalg.norm(f[i] - f[j], axis=1), pairs
 
 
+@files.holds_folder_lock("out_dir")
 def reproduce(
     out_dir: str | Path,
     base: RunConfig | None = None,
@@ -204,7 +205,7 @@ def reproduce(
         raise ConfigError(f"seeds must be distinct integers >= 0, at least one; got {seeds!r}")
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not (resume or force):
+    if not files.is_empty_folder(out) and not (resume or force):
         raise ConfigError(
             f"output folder {out} is not empty; use --resume to continue or --force to overwrite"
         )
@@ -219,8 +220,6 @@ def reproduce(
                 resumed_config(load_run_config(run_dir), config, run_dir)
             plan.append((seed, label, objective, run_dir, config, again))
     for seed, label, objective, run_dir, config, again in plan:
-        if force and not again:
-            prepare_out_dir(run_dir, resume=False, force=True)
         say(f"evolving the {label} gait ({objective}, seed {seed}) in {run_dir}")
         result = run_evolution(
             config,

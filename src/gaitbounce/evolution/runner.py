@@ -21,7 +21,9 @@ atomically,
   `evaluated_genomes`), also in Baldwinian runs, whose population keeps them as bred;
 - the checkpoint (`gaitbounce.evolution.checkpoint`) every `checkpoint_every` generations and
   at the end. A kill mid-write can leave a hidden `.NAME.XXXXXXXX.tmp`; the next run or resume in
-  the folder removes it.
+  the folder removes it, once it holds the folder's lock (`gaitbounce.files.folder_lock`: one
+  writer per folder, a second command is refused before it changes anything). `--force`
+  removes only the files a run writes, and a symbolic link as a link, never its target.
 
 `run_evolution(..., resume=True)` reloads `config.json` and the checkpoint and continues; since
 every random draw comes from the one restored generator and evaluation is deterministic, the
@@ -312,18 +314,23 @@ def prepare_out_dir(out: Path, resume: bool, force: bool) -> None:
         stale.unlink(missing_ok=True)
     if resume:
         return
-    if out.is_dir() and any(out.iterdir()):
+    if not files.is_empty_folder(out):
         if not force:
             raise ConfigError(
                 f"output folder {out} is not empty; use --resume {out} to continue the run in it "
                 "or --force to overwrite it"
             )
-        for name in OUTPUT_FILES:
-            (out / name).unlink(missing_ok=True)
+        # Only what a run writes, never through a symbolic link (a link is removed, not its
+        # target); everything is checked before anything is removed.
         ck = out / CHECKPOINT_DIR
-        if ck.is_dir():
-            for item in ck.iterdir():
-                item.unlink()
+        doomed = files.written_files(out, OUTPUT_FILES)
+        if ck.is_symlink():
+            doomed.append(ck)
+        else:
+            doomed += files.written_files(ck, (STATE_FILE,), NPZ_PATTERN)
+        for path in doomed:
+            path.unlink()
+        if ck.is_dir() and not ck.is_symlink() and not any(ck.iterdir()):
             ck.rmdir()
 
 
@@ -340,7 +347,7 @@ def stale_temp_files(out: Path) -> list[Path]:
         (out, OUTPUT_FILES, False),
         (out / CHECKPOINT_DIR, (STATE_FILE,), True),
     ):
-        if not folder.is_dir():
+        if not folder.is_dir() or folder.is_symlink():
             continue
         for path in folder.iterdir():
             match = pattern.fullmatch(path.name)
@@ -351,6 +358,7 @@ def stale_temp_files(out: Path) -> list[Path]:
     return sorted(found)
 
 
+@files.holds_folder_lock("out_dir")
 def run_evolution(
     config: RunConfig | None,
     out_dir: str | Path,

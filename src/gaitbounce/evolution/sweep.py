@@ -506,6 +506,7 @@ class SweepResult:
         return sum(o.skipped for o in self.outcomes)
 
 
+@files.holds_folder_lock("out_dir")
 def run_sweep(
     spec: SweepSpec,
     out_dir: str | Path,
