@@ -204,8 +204,9 @@ def compare_with_reference(out: Path, ref: Path) -> None:
     assert [int(r[0]) for r in timings[1:]] == list(range(GENERATIONS + 1))
     sa = json.loads((out / "checkpoint" / "state.json").read_text())
     sb = json.loads((ref / "checkpoint" / "state.json").read_text())
-    sa.pop("timings")
-    sb.pop("timings")
+    for doc in (sa, sb):  # wall-clock timings, and the seal over them, differ
+        doc.pop("timings")
+        doc.pop("sha256")
     assert sa == sb
     npz = out / "checkpoint" / sa["npz"]
     assert npz.read_bytes() == (ref / "checkpoint" / sb["npz"]).read_bytes()

@@ -48,8 +48,9 @@ def _compare_runs(a: Path, b: Path, names=COMPARED) -> None:
         assert (a / name).read_bytes() == (b / name).read_bytes(), f"{name} differs"
     sa = json.loads((a / "checkpoint" / "state.json").read_text())
     sb = json.loads((b / "checkpoint" / "state.json").read_text())
-    sa.pop("timings")
-    sb.pop("timings")
+    for doc in (sa, sb):  # wall-clock timings, and the seal over them, differ
+        doc.pop("timings")
+        doc.pop("sha256")
     assert sa == sb
     assert (a / "checkpoint" / sa["npz"]).read_bytes() == (
         b / "checkpoint" / sb["npz"]

@@ -6,19 +6,37 @@ or a multi-gigabyte "URDF" would otherwise run the machine out of memory. The li
 far above anything the paper's experiment needs (40 gaits x ~500 samples x 6 soils) and far below
 what would exhaust a 24 GB machine; each check raises `ConfigError` naming the limit.
 
-=========================  =============  ===================================================
-limit                      value          checked in
-=========================  =============  ===================================================
-`MAX_FILE_BYTES`           10 MiB         URDF, SRDF, gait JSON, soil TOML/CSV (`read_text`)
-`MAX_POPULATION`           100,000        `Evaluator.evaluate` (gaits per call)
-`MAX_SAMPLES_PER_GAIT`     100,000        `Evaluator.evaluate` (f x cycle duration + 1)
-`MAX_BATCH_SAMPLES`        50,000,000     `Evaluator.evaluate` (P x S, padded; intermediates)
-`MAX_SOIL_BATCH_SAMPLES`   200,000,000    `Evaluator.evaluate` (T x P x S with intermediates;
-                                          T x P x 128 spectra always)
-`MAX_SOILS`                256            `Evaluator` (T), `load_soils` (soils in one file)
-`MAX_GENE_ABS_DEG`         3,600          `validate_genomes`, `Gait.from_dict` (|gene|, deg)
-`MAX_URDF_NUMBER`          1e6            `Robot.from_urdf_string` (|number| in the URDF, SI)
-=========================  =============  ===================================================
+=============================  ===========  =============================================
+limit                          value        checked in
+=============================  ===========  =============================================
+`MAX_FILE_BYTES`               10 MiB       URDF, SRDF, gait JSON, soil TOML/CSV, config
+                                            TOML, config.json (`read_text`)
+`MAX_CHECKPOINT_BYTES`         64 MiB       checkpoint/state.json and its npz (`read_bytes`)
+`MAX_POPULATION`               100,000      `Evaluator.evaluate` (gaits per call)
+`MAX_GENERATIONS`              10,000       `RunConfig` (generations, stall, checkpoints)
+`MAX_SAMPLES_PER_GAIT`         100,000      `Evaluator.evaluate` (f x cycle duration + 1)
+`MAX_BATCH_SAMPLES`            50,000,000   `Evaluator.evaluate` (P x S, padded; intermediates)
+`MAX_SOIL_BATCH_SAMPLES`       200,000,000  `Evaluator.evaluate` (T x P x S with intermediates;
+                                            T x P x 128 spectra always)
+`MAX_SOILS`                    256          `Evaluator` (T), `load_soils` (soils in one file)
+`MAX_GENE_ABS_DEG`             3,600        `validate_genomes`, `Gait.from_dict` (|gene|, deg)
+`MAX_URDF_NUMBER`              1e6          `Robot.from_urdf_string` (|number| in the URDF, SI)
+`MAX_URDF_LINKS`               256          the URDF's `<link>` elements (joints: one fewer)
+`MAX_URDF_TREE_DEPTH`          32           joints from `body` to the deepest link
+`MAX_URDF_COLLISION_SHAPES`    64           `<collision>` elements (pairs grow as its square)
+`MAX_URDF_VISUAL_SHAPES`       256          `<visual>` elements
+`MAX_XML_DEPTH`                32           nesting of XML elements (URDF, SRDF)
+=============================  ===========  =============================================
+
+The URDF work bounds are checked on the XML before Pinocchio sees it: Pinocchio's parser
+recurses along the kinematic tree (a chain of 5,000 fixed links, 530 kB, crashed it with
+SIGSEGV) and the collision pairs grow as the square of the shapes (4,000 collision links, 820
+kB, took 33 s). The shipped robot has 13 links, a depth of 5, 7 collision and 9 visual shapes,
+and XML nesting of 5; a URDF at every bound at once loads in about a second
+(tests/test_safety.py).
+
+Physical floors, also checked before Pinocchio: `MIN_LINK_MASS_KG` (1e-6 kg: a lighter link
+made Pinocchio's centre of mass wrong, at 1e-15 kg for every link by 10 mm).
 
 At the batch limits the evaluator's largest arrays, made only when it keeps the intermediates,
 are (P x S x 3) float64 joint angles, 1.2 GB, and one (T x P x S) float64 bounce array, 1.6 GB;
@@ -29,6 +47,7 @@ the largest array is the (T x P x 128) spectra.
 from __future__ import annotations
 
 import os
+import re
 import stat
 from pathlib import Path
 
@@ -36,16 +55,27 @@ from gaitbounce.errors import ConfigError, GaitbounceError
 
 __all__ = [
     "MAX_BATCH_SAMPLES",
+    "MAX_CHECKPOINT_BYTES",
     "MAX_FILE_BYTES",
+    "MAX_GENERATIONS",
     "MAX_GENE_ABS_DEG",
     "MAX_POPULATION",
     "MAX_SAMPLES_PER_GAIT",
     "MAX_SOILS",
     "MAX_SOIL_BATCH_SAMPLES",
+    "MAX_URDF_COLLISION_SHAPES",
+    "MAX_URDF_LINKS",
     "MAX_URDF_NUMBER",
+    "MAX_URDF_TREE_DEPTH",
+    "MAX_URDF_VISUAL_SHAPES",
+    "MAX_XML_DEPTH",
+    "MIN_LINK_MASS_KG",
     "check_population",
     "check_soil_batch",
     "check_soil_count",
+    "parse_decimal",
+    "parse_integer",
+    "read_bytes",
     "read_text",
 ]
 
@@ -74,6 +104,36 @@ MAX_GENE_ABS_DEG = 3600
 
 MAX_URDF_NUMBER = 1.0e6
 """Largest |value| of any number in a URDF (m, rad, kg, kg m^2, N m, rad/s)."""
+
+MAX_CHECKPOINT_BYTES = 64 * 1024 * 1024
+"""Largest checkpoint file read back by `--resume`, bytes: state.json (the history, about 0.6
+kB a generation: 6 MB at `MAX_GENERATIONS`) and the npz (28 MB at `MAX_POPULATION`)."""
+
+MAX_GENERATIONS = 10_000
+"""Most generations of one run (the paper's runs have 60; state.json keeps the history)."""
+
+MAX_URDF_LINKS = 256
+"""Most `<link>` elements in a URDF (a tree: at most one joint fewer)."""
+
+MAX_URDF_TREE_DEPTH = 32
+"""Most joints between the root link and any link of a URDF."""
+
+MAX_URDF_COLLISION_SHAPES = 64
+"""Most `<collision>` elements in a URDF (Pinocchio pairs every two of them)."""
+
+MAX_URDF_VISUAL_SHAPES = 256
+"""Most `<visual>` elements in a URDF."""
+
+MAX_XML_DEPTH = 32
+"""Deepest nesting of elements in a URDF or SRDF (the shipped URDF nests 5 deep)."""
+
+MIN_LINK_MASS_KG = 1e-6
+"""Lightest link mass a URDF may give, kg (the shipped robot's lightest link is 0.01 kg)."""
+
+_BOM = "\ufeff"
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_MAX_NUMBER_CHARS = 64
 
 
 def read_text(
@@ -120,15 +180,90 @@ def read_text(
     if len(data) > max_bytes:
         raise ConfigError(_too_large(what, path, len(data), max_bytes))
     try:
-        return data.decode("utf-8")
+        text = data.decode("utf-8")
     except UnicodeDecodeError as err:
         raise error(f"cannot read {what} {path}: not valid UTF-8 text: {err}") from err
+    if text.startswith(_BOM):
+        raise error(
+            f"cannot read {what} {path}: it starts with a byte-order mark (U+FEFF); "
+            "save it as UTF-8 without a BOM"
+        )
+    return text
 
 
-def _too_large(what: str, path: Path, size: int, max_bytes: int) -> str:
+def read_bytes(
+    path: str | Path,
+    what: str,
+    error: type[GaitbounceError],
+    max_bytes: int,
+    follow_symlinks: bool = True,
+) -> bytes:
+    """Read a regular file of at most `max_bytes` bytes (as `read_text`, without decoding).
+
+    Args:
+        path: the file.
+        what: what the file is, for messages.
+        error: the error raised when the file is missing, not a regular file, unreadable or
+            larger than `max_bytes`.
+        max_bytes: size limit, bytes.
+        follow_symlinks: False refuses a symbolic link (for files only gaitbounce writes).
+
+    Raises:
+        GaitbounceError: (`error`) as above; the message names the path and the reason.
+
+    """
+    path = Path(path)
+    try:
+        info = path.stat() if follow_symlinks else path.lstat()
+    except (OSError, ValueError) as err:
+        raise error(f"cannot read {what} {path}: not found ({err})") from err
+    if not stat.S_ISREG(info.st_mode):
+        kind = "a symbolic link" if stat.S_ISLNK(info.st_mode) else "not a regular file"
+        raise error(f"cannot read {what} {path}: {kind}; it must be a regular file")
+    if info.st_size > max_bytes:
+        raise error(_too_large(what, path, info.st_size, max_bytes, "MAX_CHECKPOINT_BYTES"))
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0)
+    if not follow_symlinks:
+        flags |= os.O_NOFOLLOW
+    try:
+        fd = os.open(path, flags)
+        with os.fdopen(fd, "rb") as handle:
+            data = handle.read(max_bytes + 1)
+    except OSError as err:
+        raise error(f"cannot read {what} {path}: {err}") from err
+    if len(data) > max_bytes:
+        raise error(_too_large(what, path, len(data), max_bytes, "MAX_CHECKPOINT_BYTES"))
+    return data
+
+
+def parse_decimal(text: str) -> float | None:
+    """The value of a plain decimal number (`12`, `-0.5`, `1e-3`, `.5`), or None.
+
+    Strict: ASCII digits only, no spaces, no `_` separators (Python reads `1_0` as 10), no
+    `nan`, `inf` or hex, at most 64 characters. The value may still overflow to inf (`1e400`);
+    the caller checks its range.
+    """
+    if len(text) > _MAX_NUMBER_CHARS or not _DECIMAL.fullmatch(text):
+        return None
+    return float(text)
+
+
+def parse_integer(text: str) -> int | None:
+    """The value of a plain decimal integer (`12`, `-3`), or None.
+
+    Same rules as `parse_decimal`; `1e3`, `7.0` and `1_000` are not integers.
+    """
+    if len(text) > _MAX_NUMBER_CHARS or not _INTEGER.fullmatch(text):
+        return None
+    return int(text)
+
+
+def _too_large(
+    what: str, path: Path, size: int, max_bytes: int, name: str = "MAX_FILE_BYTES"
+) -> str:
     return (
         f"{what} {path} is too large ({size} bytes or more); the limit is {max_bytes} bytes "
-        f"(gaitbounce.limits.MAX_FILE_BYTES)"
+        f"(gaitbounce.limits.{name})"
     )
 
 

@@ -234,10 +234,17 @@ def _add_evolve(parser: argparse.ArgumentParser) -> None:
         "--out", metavar="DIR", default=None, help="output folder (or: --resume DIR)"
     )
     _add_resume(parser, "run")
+    parser.add_argument(
+        "--accept-modified",
+        action="store_true",
+        help="with --resume: continue although config.json or the checkpoint was edited "
+        "(recorded in config.json; the content is still validated)",
+    )
     _add_budget(parser)
 
 
 def _run_evolve(args: argparse.Namespace) -> int:
+    import os
     from pathlib import Path
 
     from gaitbounce.errors import ConfigError
@@ -266,11 +273,13 @@ def _run_evolve(args: argparse.Namespace) -> int:
                 f"--resume continues with the run's saved settings (only --generations, "
                 f"--max-evaluations and --stall may change); drop {', '.join(given)}"
             )
-        if not (out / "config.json").is_file():
+        if not os.path.lexists(out / "config.json"):
             raise ConfigError(f"nothing to resume in {out}: no config.json")
         config = with_overrides(load_run_config(out), **ends) if ends else None
     else:
         config = resolve_config(args.config, overrides)
+        if args.accept_modified:
+            raise ConfigError("--accept-modified continues an edited run: use it with --resume")
     tail = ["--no-figures"] * args.no_figures + ["--workers", str(args.workers)] * (
         args.workers > 1
     )
@@ -287,6 +296,7 @@ def _run_evolve(args: argparse.Namespace) -> int:
             figures=not args.no_figures,
             log=print,
             workers=args.workers,
+            accept_modified=args.accept_modified,
         )
     except KeyboardInterrupt as stop:
         return _report_interrupt(stop, (out / "config.json").is_file(), again, resume)

@@ -302,12 +302,13 @@ def load_run_config(out: Path) -> RunConfig:
 
     """
     path = out / "config.json"
+    if not path.exists():
+        raise ConfigError(f"nothing to resume in {out}: no config.json")
+    text = read_text(path, "run config", ConfigError)  # a regular file, bounded
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(text)
         settings = dict(doc["settings"])
-    except FileNotFoundError as err:
-        raise ConfigError(f"nothing to resume in {out}: no config.json") from err
-    except (OSError, json.JSONDecodeError, KeyError, TypeError) as err:
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, RecursionError) as err:
         raise ConfigError(f"{path}: malformed run config: {err}") from err
     check_model_version(doc, out)
     found = doc.get("run_format", 1)

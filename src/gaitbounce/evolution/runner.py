@@ -57,10 +57,15 @@ from gaitbounce.evolution.checkpoint import (
     CHECKPOINT_DIR,
     NPZ_PATTERN,
     STATE_FILE,
-    read_checkpoint,
+    SavedRun,
+    check_scores,
+    config_json_text,
+    open_saved_run,
+    restore_ga,
+    with_accepted,
     write_checkpoint,
 )
-from gaitbounce.evolution.config import RUN_FORMAT, RunConfig, load_run_config, resumed_config
+from gaitbounce.evolution.config import RUN_FORMAT, RunConfig, resumed_config
 from gaitbounce.evolution.evaluations import (
     EVALUATIONS_FILE,
     evaluation_rows,
@@ -369,6 +374,7 @@ def run_evolution(
     figures: bool = True,
     log: Callable[[str], None] | None = None,
     workers: int = 1,
+    accept_modified: bool = False,
 ) -> RunResult:
     """Run (or resume) an evolution and write every output file atomically.
 
@@ -385,6 +391,8 @@ def run_evolution(
         log: where to print one-line messages (None: silent).
         workers: processes that evaluate and score each generation (`ParallelEvaluator`);
             the results are the same bit for bit whatever the number (the scores are per gait).
+        accept_modified: resume although config.json or the checkpoint was edited since it
+            was written (recorded in config.json); the content is validated all the same.
 
     Returns:
         The `RunResult`.
@@ -407,9 +415,9 @@ def run_evolution(
     try:
         prepare_out_dir(out, resume, force)
         saved = None
-        if resume:
-            saved = load_run_config(out)
-            config = resumed_config(saved, config, out)
+        if resume:  # config.json and the checkpoint as untrusted input (checkpoint.py)
+            saved = open_saved_run(out, accept_modified)
+            config = resumed_config(saved.settings, config, out)
         if config is None:
             raise ConfigError("a config is required unless resuming")
         return _run(
@@ -425,7 +433,7 @@ def run_evolution(
 def _run(
     out: Path,
     config: RunConfig,
-    saved: RunConfig | None,
+    saved: SavedRun | None,
     history: list[list[str]],
     timings: list[list[str]],
     finished: _Finished,
@@ -435,11 +443,10 @@ def _run(
     say: Callable[[str], None],
     workers: int,
 ) -> RunResult:
-    resume = saved is not None
     setup = setup_run(config)
     doc = config_document(config, setup)
-    if resume:
-        recorded = json.loads((out / "config.json").read_text(encoding="utf-8"))
+    if saved is not None:
+        recorded = saved.config
         if recorded.get("urdf_sha256") != doc["urdf_sha256"]:
             raise ConfigError(
                 f"cannot resume {out}: the URDF changed since the run started (SHA-256 "
@@ -452,17 +459,19 @@ def _run(
             )
     else:
         out.mkdir(parents=True, exist_ok=True)
-        files.write_text(out / "config.json", json_text(doc))
+        files.write_text(out / "config.json", config_json_text(doc))
 
     entry = setup.entry
-    checkpoint = read_checkpoint(out) if resume else None
+    checkpoint = saved if saved is not None and saved.state is not None else None
     if checkpoint is not None:
-        arrays, state_doc = checkpoint
-        ga = GeneticAlgorithm.from_state(
-            arrays, state_doc["ga"], setup.initialize, setup.mutate_start, setup.cull
+        ga, history[:], timings[:] = restore_ga(
+            checkpoint,
+            entry.columns,
+            history_header(entry),
+            setup.initialize,
+            setup.mutate_start,
+            setup.cull,
         )
-        history[:] = [list(map(str, r)) for r in state_doc["history"]]
-        timings[:] = [list(map(str, r)) for r in state_doc["timings"]]
         _check_not_past(out, config, ga, history)
         table = finished.evaluations
         table[:] = read_evaluations(out, entry, ga.generation, ga.evaluations)
@@ -477,9 +486,6 @@ def _run(
             setup.cull,
             n_objectives=len(entry.columns),
         )
-    if resume and config != saved:  # a new end: config.json as a run asking for it from the start
-        recorded["settings"] = config.to_dict()
-        files.write_text(out / "config.json", json_text(recorded))
     finished.setup = setup
     if checkpoint is not None:
         say(f"resuming {out} from generation {ga.generation} ({ga.evaluations} evaluations)")
@@ -509,6 +515,27 @@ def _run(
         fitness, genes, values = parallel.run(genomes)
         evaluated[:] = [genes, values, fitness]
         return fitness, genes, values
+
+    if checkpoint is not None:  # the stored scores must be this run's: re-score the population
+        assert ga.population is not None
+        rescored = task(
+            setup.evaluator, evaluated_genomes(setup, ga, np.arange(len(ga.population)))
+        )
+        lamarckian = rescored[1] if ga.settings.lamarckian else None
+        check_scores(
+            checkpoint, ga, rescored[0], lamarckian, rescored[2], history[-1],
+            lambda: history_row(ga, entry),
+        )  # fmt: skip
+    if saved is not None and (config != saved.settings or saved.modified):
+        # a new end (config.json as a run asking for it from the start) or an accepted edit:
+        # config.json rewritten, and the checkpoint sealed again with it
+        recorded = dict(recorded, settings=config.to_dict())
+        if saved.modified:
+            recorded = with_accepted(recorded, saved.modified, finished.resumed_from)
+            say(f"accepted the modified {', '.join(saved.modified)} (recorded in config.json)")
+        files.write_text(out / "config.json", config_json_text(recorded))
+        if checkpoint is not None:
+            write_checkpoint(out, ga, history, timings)
 
     wall0 = float(timings[-1][1]) if timings else 0.0
     clock0 = time.perf_counter()
