@@ -32,8 +32,8 @@ The URDF work bounds are checked on the XML before Pinocchio sees it: Pinocchio'
 recurses along the kinematic tree (a chain of 5,000 fixed links, 530 kB, crashed it with
 SIGSEGV) and the collision pairs grow as the square of the shapes (4,000 collision links, 820
 kB, took 33 s). The shipped robot has 13 links, a depth of 5, 7 collision and 9 visual shapes,
-and XML nesting of 5; a URDF at every bound at once loads in about a second
-(tests/test_safety.py).
+and XML nesting of 5; a URDF at every bound at once loads in 0.1 s
+(tests/test_urdf_bounds.py).
 
 Physical floors, also checked before Pinocchio: `MIN_LINK_MASS_KG` (1e-6 kg: a lighter link
 made Pinocchio's centre of mass wrong, at 1e-15 kg for every link by 10 mm).

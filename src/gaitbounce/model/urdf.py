@@ -2,10 +2,16 @@
 
 Every check runs on the text before Pinocchio sees it, so a malformed model ends in a
 `RobotModelError`, never in a C++ abort: the XML must declare no DTD (no external entity, no
-entity bomb); links and joints must form one tree rooted at `body` with unique names; only the
-six arm joints may move (revolute) and every other joint is fixed; every number is finite with
-|value| <= `gaitbounce.limits.MAX_URDF_NUMBER`; masses and geometry sizes are > 0; a mesh must
-resolve to an existing file inside the URDF's folder unless allowed otherwise.
+entity bomb) and nest at most `MAX_XML_DEPTH` deep; links and joints must form one tree rooted
+at `body` with unique names, at most `MAX_URDF_LINKS` links and `MAX_URDF_TREE_DEPTH` joints
+deep, with at most `MAX_URDF_COLLISION_SHAPES` collision and `MAX_URDF_VISUAL_SHAPES` visual
+shapes (the work Pinocchio's parser and its collision pairs do is bounded, not only the bytes);
+only the six arm joints may move (revolute) and every other joint is fixed; every number is
+finite with |value| <= `MAX_URDF_NUMBER`; masses are at least `MIN_LINK_MASS_KG`, every
+inertia has its six entries and is positive definite with principal moments that satisfy the
+triangle inequality (a real body's do); geometry sizes are > 0; a mesh must resolve to an
+existing file inside the URDF's folder unless allowed otherwise. The numbers are in
+`gaitbounce.limits`.
 `build_models` then builds the model (free-flyer root, so the body's mass counts in the centre of
 mass), its collision geometry (SRDF pairs removed) and its visual geometry. The conventions the
 rest of the package relies on (link and joint names, mirrored arms) are defined here.
@@ -24,7 +30,16 @@ import numpy as np
 import pinocchio as pin
 
 from gaitbounce.errors import ConfigError, RobotModelError
-from gaitbounce.limits import MAX_FILE_BYTES, MAX_URDF_NUMBER
+from gaitbounce.limits import (
+    MAX_FILE_BYTES,
+    MAX_URDF_COLLISION_SHAPES,
+    MAX_URDF_LINKS,
+    MAX_URDF_NUMBER,
+    MAX_URDF_TREE_DEPTH,
+    MAX_URDF_VISUAL_SHAPES,
+    MAX_XML_DEPTH,
+    MIN_LINK_MASS_KG,
+)
 
 __all__ = [
     "ARM_JOINTS",
@@ -40,6 +55,8 @@ ARM_JOINTS = ("shoulder_roll", "shoulder_pitch", "elbow_flex")
 ROOT_LINK = "body"
 MIRROR = np.array([-1.0, 1.0, 1.0])  # x -> -x: the left arm's points seen on the right arm
 _SYMMETRY_TOL = 1e-9
+_TRIANGLE_RTOL = 1e-5  # principal moments written to 6 digits may miss equality by ~1e-6
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 
 
 def build_models(
@@ -159,6 +176,10 @@ class _RefusedXML(Exception):
     """Raised inside the expat pre-scan when the XML declares a DTD or an entity."""
 
 
+class _TooDeep(Exception):
+    """Raised inside the expat pre-scan when elements nest deeper than `MAX_XML_DEPTH`."""
+
+
 def _as_xml_text(text: object, what: str, source: str) -> str:
     """URDF or SRDF text as a str that encodes to at most `MAX_FILE_BYTES` of UTF-8."""
     if isinstance(text, bytes | bytearray):
@@ -193,17 +214,34 @@ def _safe_xml_root(text: str, source: str) -> ET.Element:
     def refuse(*_args: object) -> NoReturn:
         raise _RefusedXML
 
+    depth = [0]
+
+    def start(*_args: object) -> None:
+        depth[0] += 1
+        if depth[0] > MAX_XML_DEPTH:
+            raise _TooDeep
+
+    def end(*_args: object) -> None:
+        depth[0] -= 1
+
     scanner = expat.ParserCreate()
     scanner.StartDoctypeDeclHandler = refuse
     scanner.EntityDeclHandler = refuse
     scanner.UnparsedEntityDeclHandler = refuse
     scanner.ExternalEntityRefHandler = refuse
+    scanner.StartElementHandler = start
+    scanner.EndElementHandler = end
     try:
         scanner.Parse(text, True)
     except _RefusedXML:
         raise RobotModelError(
             f"{source}: XML with a DTD (<!DOCTYPE ...>) or entity declarations is refused; "
             f"gaitbounce expands no entities (no external entities, no entity bombs)"
+        ) from None
+    except _TooDeep:
+        raise RobotModelError(
+            f"{source}: XML elements nest more than {MAX_XML_DEPTH} deep "
+            "(gaitbounce.limits.MAX_XML_DEPTH)"
         ) from None
     except (expat.ExpatError, ValueError) as err:
         raise RobotModelError(f"malformed XML in {source}: {err}") from err
@@ -223,6 +261,7 @@ def _check_urdf_structure(text: str, source: str) -> ET.Element:
     root = _safe_xml_root(text, source)
     if root.tag != "robot":
         raise RobotModelError(f"{source}: the root element must be <robot>, found <{root.tag}>")
+    _check_work(root, source)
     _check_numbers(root, source)
     links = _named_elements(root, "link", source)
     joints = _named_elements(root, "joint", source)
@@ -271,14 +310,7 @@ def _check_urdf_structure(text: str, source: str) -> ET.Element:
                 f"{joint.get('type')!r} and must be 'fixed'"
             )
     for name, link in links.items():
-        inertial = link.find("inertial")
-        if inertial is None:
-            continue
-        value = _finite_attr(inertial.find("mass"), "value", f"{source}: link {name!r} mass")
-        if value <= 0.0:
-            raise RobotModelError(f"{source}: link {name!r} has non-positive mass {value} kg")
-        if inertial.find("inertia") is None:
-            raise RobotModelError(f"{source}: link {name!r} has <inertial> without <inertia>")
+        _check_inertial(link, f"{source}: link {name!r}")
     for name in (ROOT_LINK, "left_fingertip_link", "right_fingertip_link"):
         geom = links[name].find("collision/geometry/cylinder")
         if geom is None:
@@ -302,20 +334,102 @@ def _named_elements(root: ET.Element, tag: str, source: str) -> dict[str, ET.Ele
     return found
 
 
+def _check_work(root: ET.Element, source: str) -> None:
+    """Bound the work Pinocchio will do: links, joints, collision and visual shapes."""
+    counts = (
+        ("<link> elements", len(root.findall("link")), MAX_URDF_LINKS, "MAX_URDF_LINKS"),
+        ("<joint> elements", len(root.findall("joint")), MAX_URDF_LINKS - 1, "MAX_URDF_LINKS"),
+        (
+            "<collision> shapes",
+            sum(1 for _ in root.iter("collision")),
+            MAX_URDF_COLLISION_SHAPES,
+            "MAX_URDF_COLLISION_SHAPES",
+        ),
+        (
+            "<visual> shapes",
+            sum(1 for _ in root.iter("visual")),
+            MAX_URDF_VISUAL_SHAPES,
+            "MAX_URDF_VISUAL_SHAPES",
+        ),
+    )
+    for what, count, limit, name in counts:
+        if count > limit:
+            raise RobotModelError(
+                f"{source}: {count} {what} exceed the limit of {limit} (gaitbounce.limits.{name})"
+            )
+
+
 def _check_tree(links: dict[str, ET.Element], parent_of: dict[str, str], source: str) -> None:
-    """Every link must reach the root through its parents (no cycle); linear time."""
-    reaches_root = {ROOT_LINK}
+    """Every link must reach the root through its parents: no cycle, bounded depth.
+
+    At most `MAX_URDF_TREE_DEPTH` joints deep; linear time.
+    """
+    depth_of = {ROOT_LINK: 0}
     for name in links:
         path: list[str] = []
         on_path: set[str] = set()
         current = name
-        while current not in reaches_root:
+        while current not in depth_of:
             if current in on_path:
                 raise RobotModelError(f"{source}: the joints form a cycle through link {name!r}")
             path.append(current)
             on_path.add(current)
             current = parent_of[current]
-        reaches_root.update(path)
+        depth = depth_of[current]
+        for link in reversed(path):
+            depth += 1
+            depth_of[link] = depth
+            if depth > MAX_URDF_TREE_DEPTH:
+                raise RobotModelError(
+                    f"{source}: link {link!r} lies more than {MAX_URDF_TREE_DEPTH} joints from "
+                    f"{ROOT_LINK!r} (gaitbounce.limits.MAX_URDF_TREE_DEPTH)"
+                )
+
+
+def _check_inertial(link: ET.Element, where: str) -> None:
+    """Check a link's optional `<inertial>`: mass and inertia of a real body.
+
+    The mass must be at least `MIN_LINK_MASS_KG`, the inertia must have its six entries, be
+    positive definite and satisfy the triangle inequality.
+    """
+    inertials = link.findall("inertial")
+    if not inertials:
+        return
+    if len(inertials) > 1:
+        raise RobotModelError(f"{where} has {len(inertials)} <inertial> elements; one at most")
+    inertial = inertials[0]
+    for tag in ("mass", "inertia"):
+        found = inertial.findall(tag)
+        if len(found) != 1:
+            raise RobotModelError(
+                f"{where}: an <inertial> needs exactly one <{tag}>, found {len(found)}"
+            )
+    mass = _finite_attr(inertial.find("mass"), "value", f"{where} mass")
+    if mass <= 0.0:
+        raise RobotModelError(f"{where} has non-positive mass {mass} kg")
+    if mass < MIN_LINK_MASS_KG:
+        raise RobotModelError(
+            f"{where} has mass {mass:g} kg, below the floor of {MIN_LINK_MASS_KG:g} kg "
+            "(gaitbounce.limits.MIN_LINK_MASS_KG); Pinocchio's centre of mass is wrong for "
+            "such masses"
+        )
+    inertia = inertial.find("inertia")
+    ixx, ixy, ixz, iyy, iyz, izz = (
+        _finite_attr(inertia, key, f"{where} <inertia>") for key in _INERTIA_KEYS
+    )
+    matrix = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    moments = np.linalg.eigvalsh(matrix)
+    text = ", ".join(f"{v:.4g}" for v in moments)
+    if not moments[0] > 0.0:
+        raise RobotModelError(
+            f"{where}: the inertia is not positive definite (principal moments {text} kg m^2); "
+            "every principal moment of a body must be > 0"
+        )
+    if moments[0] + moments[1] < moments[2] * (1.0 - _TRIANGLE_RTOL):
+        raise RobotModelError(
+            f"{where}: the principal moments of inertia ({text} kg m^2) break the triangle "
+            "inequality (the two smaller must add up to at least the largest); no body has them"
+        )
 
 
 def _check_arm_joint(joint: ET.Element | None, name: str, source: str) -> None:
