@@ -60,7 +60,7 @@ def _numpy_values(evaluation, settings, robot):
     [
         (EvaluatorSettings(), False),
         (EvaluatorSettings(sample_rate_hz=400.0), True),
-        (EvaluatorSettings(sample_rate_hz=2.0, joint_speed_rad_s=3.0), False),  # steps > 0.05
+        (EvaluatorSettings(joint_speed_rad_s=10.0), False),  # steps of 0.2 rad > 0.05
         (EvaluatorSettings(sample_rate_hz=2000.0, joint_speed_rad_s=0.3), False),  # recurrence
         (EvaluatorSettings(bounce_model="paper", energy_contact_j_per_rad=1.3), True),
         (EvaluatorSettings(cycle="open"), False),

@@ -17,10 +17,12 @@ import os
 import sys
 import traceback
 from collections.abc import Sequence
+from typing import Any, TextIO
 
 from gaitbounce._version import __version__
 from gaitbounce.commands import Command
 from gaitbounce.errors import GaitbounceError, did_you_mean
+from gaitbounce.files import printable
 
 EXIT_ERROR = 1
 EXIT_USAGE = 2
@@ -189,12 +191,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     configure_logging(verbosity_of(parser, args))
     if args.quiet and hasattr(args, "no_progress"):
         args.no_progress = True
+    stdout = sys.stdout
+    sys.stdout = _Printable(stdout)
     try:
         return run(args)
     except GaitbounceError as err:
         if args.debug:
             traceback.print_exc()
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {printable(err)}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
@@ -207,5 +211,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as err:
         if args.debug:
             traceback.print_exc()
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {printable(err)}", file=sys.stderr)
         return EXIT_ERROR
+    finally:
+        sys.stdout = stdout
+
+
+class _Printable:
+    """A text stream that writes through `printable`: control characters escaped.
+
+    Names read from files (a gait's, a soil's) reach the terminal escaped, never as escape
+    sequences.
+    """
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write(printable(text))
+        return len(text)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)

@@ -36,7 +36,9 @@ and XML nesting of 5; a URDF at every bound at once loads in 0.1 s
 (tests/test_urdf_bounds.py).
 
 Physical floors, also checked before Pinocchio: `MIN_LINK_MASS_KG` (1e-6 kg: a lighter link
-made Pinocchio's centre of mass wrong, at 1e-15 kg for every link by 10 mm).
+made Pinocchio's centre of mass wrong, at 1e-15 kg for every link by 10 mm). Settings ranges:
+`MIN_SAMPLES_PER_RAD` (5, f / omega, `EvaluatorSettings`), `MAX_ENERGY_J_PER_RAD` (1e3,
+`EvaluatorSettings`), `MAX_OBJECTIVE_WEIGHT` (1e6, `RunConfig.weights`).
 
 At the batch limits the evaluator's largest arrays, made only when it keeps the intermediates,
 are (P x S x 3) float64 joint angles, 1.2 GB, and one (T x P x S) float64 bounce array, 1.6 GB;
@@ -56,9 +58,11 @@ from gaitbounce.errors import ConfigError, GaitbounceError
 __all__ = [
     "MAX_BATCH_SAMPLES",
     "MAX_CHECKPOINT_BYTES",
+    "MAX_ENERGY_J_PER_RAD",
     "MAX_FILE_BYTES",
     "MAX_GENERATIONS",
     "MAX_GENE_ABS_DEG",
+    "MAX_OBJECTIVE_WEIGHT",
     "MAX_POPULATION",
     "MAX_SAMPLES_PER_GAIT",
     "MAX_SOILS",
@@ -70,6 +74,7 @@ __all__ = [
     "MAX_URDF_VISUAL_SHAPES",
     "MAX_XML_DEPTH",
     "MIN_LINK_MASS_KG",
+    "MIN_SAMPLES_PER_RAD",
     "check_population",
     "check_soil_batch",
     "check_soil_count",
@@ -130,6 +135,18 @@ MAX_XML_DEPTH = 32
 MIN_LINK_MASS_KG = 1e-6
 """Lightest link mass a URDF may give, kg (the shipped robot's lightest link is 0.01 kg)."""
 
+MIN_SAMPLES_PER_RAD = 5.0
+"""Fewest bounce samples per radian of the fastest joint's motion, f / omega, 1/rad (the default
+50 Hz at 1 rad/s takes 50). Coarser sampling misses the gait: at 2 Hz and 1 rad/s the swimming
+gait's energy read 2.30 J instead of 3.68 J, at 0.1 Hz every objective read 0; at 5 per rad
+(50 Hz, 10 rad/s) it reads 3.40 J."""
+
+MAX_OBJECTIVE_WEIGHT = 1e6
+"""Largest `[weights]` value of an evolution run (weights of 1e308 made the fitness inf)."""
+
+MAX_ENERGY_J_PER_RAD = 1e3
+"""Largest Eq. 8 energy coefficient e_n, e_c, J/rad (the defaults are 0.1 and 0.4)."""
+
 _BOM = "\ufeff"
 _DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _INTEGER = re.compile(r"[+-]?[0-9]+")
@@ -141,6 +158,7 @@ def read_text(
     what: str,
     error: type[GaitbounceError],
     max_bytes: int = MAX_FILE_BYTES,
+    strip_bom: bool = False,
 ) -> str:
     """Read a UTF-8 text file of bounded size.
 
@@ -152,6 +170,8 @@ def read_text(
         what: what the file is, for messages ("URDF", "gait file").
         error: the error raised when the file is missing, unreadable or not UTF-8.
         max_bytes: size limit, bytes.
+        strip_bom: drop a leading byte-order mark (XML allows one); otherwise a file that
+            starts with one is refused with a message saying so (TOML, JSON and CSV have none).
 
     Returns:
         The file's text.
@@ -183,6 +203,8 @@ def read_text(
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:
         raise error(f"cannot read {what} {path}: not valid UTF-8 text: {err}") from err
+    if strip_bom and text.startswith(_BOM):
+        return text[1:]
     if text.startswith(_BOM):
         raise error(
             f"cannot read {what} {path}: it starts with a byte-order mark (U+FEFF); "

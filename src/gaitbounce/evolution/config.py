@@ -33,7 +33,7 @@ from gaitbounce.errors import (
 from gaitbounce.evolution.ga import GASettings
 from gaitbounce.evolution.plugin import is_plugin_name, load_plugin, plugin_source
 from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES
-from gaitbounce.limits import read_text
+from gaitbounce.limits import MAX_GENERATIONS, MAX_OBJECTIVE_WEIGHT, read_text
 from gaitbounce.model.evaluator import MODEL_VERSION, EvaluatorSettings
 from gaitbounce.model.soils import soil_names
 
@@ -130,7 +130,8 @@ class RunConfig:
         for name, low in INT_MINIMUMS.items():
             optional = name in ("max_evaluations", "stall_generations")
             if not (optional and getattr(self, name) is None):
-                _check_int(name, getattr(self, name), low)
+                high = None if name in ("seed", "max_evaluations") else MAX_GENERATIONS
+                _check_int(name, getattr(self, name), low, high)
         if self.cull not in CULL_CHOICES:
             raise ConfigError(choice_text("cull", self.cull, CULL_CHOICES))
         if not isinstance(self.cull_swept, bool):
@@ -168,8 +169,11 @@ class RunConfig:
         for key, w in self.weights.items():
             if isinstance(w, bool) or not isinstance(w, int | float) or not math.isfinite(w):
                 raise ConfigError(f"weights.{key} must be a finite number >= 0, got {w!r}")
-            if w < 0:
-                raise ConfigError(f"weights.{key} must be a finite number >= 0, got {w!r}")
+            if not 0 <= w <= MAX_OBJECTIVE_WEIGHT:
+                raise ConfigError(
+                    f"weights.{key} must be a number in [0, {MAX_OBJECTIVE_WEIGHT:g}] "
+                    f"(gaitbounce.limits.MAX_OBJECTIVE_WEIGHT), got {w!r}"
+                )
         object.__setattr__(self, "weights", {k: float(v) for k, v in sorted(self.weights.items())})
         if not isinstance(self.ga, GASettings) or not isinstance(self.evaluator, EvaluatorSettings):
             raise ConfigError("ga and evaluator must be GASettings and EvaluatorSettings")
@@ -240,9 +244,13 @@ class RunConfig:
         return cls(**values)
 
 
-def _check_int(name: str, value: object, low: int) -> None:
+def _check_int(name: str, value: object, low: int, high: int | None = None) -> None:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+        raise ConfigError(f"{name} must be an integer >= {low}, got {value!r:.40}")
+    if high is not None and value > high:
+        raise ConfigError(
+            f"{name} must be at most {high} (gaitbounce.limits.MAX_GENERATIONS), got {value}"
+        )
 
 
 def resolve_config(

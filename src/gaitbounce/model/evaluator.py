@@ -17,7 +17,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaitbounce.errors import ConfigError, GaitError, choice_text
-from gaitbounce.limits import check_population, check_soil_batch, check_soil_count
+from gaitbounce.limits import (
+    MAX_ENERGY_J_PER_RAD,
+    MIN_SAMPLES_PER_RAD,
+    check_population,
+    check_soil_batch,
+    check_soil_count,
+)
 from gaitbounce.model import objectives as obj
 from gaitbounce.model.bounce import BOUNCE_MODELS, bounce, contact
 from gaitbounce.model.gait import (
@@ -85,8 +91,9 @@ class EvaluatorSettings:
         joint_speed_rad_s: omega, speed of the fastest-moving joint on every segment, rad/s,
             in (0, 10]. Default 1.0: half the URDF velocity limit (2 rad/s), a margin for the
             PD controller that keeps the speed constant.
-        sample_rate_hz: f, bounce sensor rate, Hz, in (0, 10000]. Default 50 Hz, a typical
-            tiltmeter / inclinometer output rate (and a 25 fps video at two features per frame).
+        sample_rate_hz: f, bounce sensor rate, Hz, in (0, 10000], with f / omega at least
+            `MIN_SAMPLES_PER_RAD` (5 samples per rad). Default 50 Hz, a typical tiltmeter /
+            inclinometer output rate (and a 25 fps video at two features per frame).
         bounce_model: "geometric" (default) or "paper", the reading of Eq. 4 (see
             `gaitbounce.model.bounce`).
         contact: "tip_shape" (default): the fingertip meets the ground at the lowest point of its
@@ -96,8 +103,8 @@ class EvaluatorSettings:
             so the gait is a cycle the robot can repeat and the bounce, its spectrum and the
             objectives are those of one period; "open": the paper's literal via list, ending at
             the last via (see `gaitbounce.model.trajectory.sample_trajectory`).
-        energy_noncontact_j_per_rad: e_n of Eq. 8, J/rad, >= 0 (default 0.1).
-        energy_contact_j_per_rad: e_c of Eq. 8, J/rad, >= 0 (default 0.4).
+        energy_noncontact_j_per_rad: e_n of Eq. 8, J/rad, in [0, 1000] (default 0.1).
+        energy_contact_j_per_rad: e_c of Eq. 8, J/rad, in [0, 1000] (default 0.4).
 
     Raises:
         ConfigError: a value of the wrong type or outside its range (the message names it).
@@ -116,8 +123,8 @@ class EvaluatorSettings:
         ranges = {
             "joint_speed_rad_s": (0.0, MAX_JOINT_SPEED_RAD_S, False, "rad/s"),
             "sample_rate_hz": (0.0, MAX_SAMPLE_RATE_HZ, False, "Hz"),
-            "energy_noncontact_j_per_rad": (0.0, math.inf, True, "J/rad"),
-            "energy_contact_j_per_rad": (0.0, math.inf, True, "J/rad"),
+            "energy_noncontact_j_per_rad": (0.0, MAX_ENERGY_J_PER_RAD, True, "J/rad"),
+            "energy_contact_j_per_rad": (0.0, MAX_ENERGY_J_PER_RAD, True, "J/rad"),
         }
         for field, (low, high, closed, unit) in ranges.items():
             value = getattr(self, field)
@@ -132,6 +139,13 @@ class EvaluatorSettings:
                     f"{high:g}]"
                 )
             object.__setattr__(self, field, value)
+        per_rad = self.sample_rate_hz / self.joint_speed_rad_s
+        if per_rad < MIN_SAMPLES_PER_RAD:
+            raise ConfigError(
+                f"sample_rate_hz / joint_speed_rad_s = {per_rad:.3g} samples per rad of joint "
+                f"motion is too coarse to see the gait; at least {MIN_SAMPLES_PER_RAD:g} "
+                "(gaitbounce.limits.MIN_SAMPLES_PER_RAD): raise the rate or lower the speed"
+            )
         if self.bounce_model not in BOUNCE_MODELS:
             raise ConfigError(choice_text("bounce_model", self.bounce_model, BOUNCE_MODELS))
         if self.cycle not in CYCLES:

@@ -388,6 +388,13 @@ class Gait:
         name = data.get("name", "gait")
         if not isinstance(name, str):
             raise GaitError(f"{where}: name must be a string, got {name!r}")
+        try:  # a lone surrogate (JSON "\ud800") is no text: it could not be printed or saved
+            json.dumps(data, ensure_ascii=False, default=str).encode("utf-8")
+        except UnicodeEncodeError as err:
+            bad = err.object[err.start : err.end].encode("unicode_escape").decode("ascii")
+            raise GaitError(
+                f"{where}: holds a lone surrogate {bad} (U+D800-U+DFFF), which is not text"
+            ) from None
         metadata = data.get("metadata", {})
         if not isinstance(metadata, dict):
             raise GaitError(f"{where}: metadata must be an object, got {metadata!r}")

@@ -197,13 +197,13 @@ class Robot:
 
         """
         path = Path(path)
-        text = read_text(path, "URDF file", RobotModelError)
+        text = read_text(path, "URDF file", RobotModelError, strip_bom=True)
         if srdf_path is None:
             candidate = path.with_suffix(".srdf")
             srdf_path = candidate if candidate.is_file() else None
         srdf_text = None
         if srdf_path is not None:
-            srdf_text = read_text(srdf_path, "SRDF file", RobotModelError)
+            srdf_text = read_text(srdf_path, "SRDF file", RobotModelError, strip_bom=True)
         return cls.from_urdf_string(
             text,
             srdf_text,

@@ -66,7 +66,7 @@ from typing import TYPE_CHECKING, SupportsFloat, cast
 import numpy as np
 
 from gaitbounce.errors import GaitbounceError, SoilError, did_you_mean, unknown_text
-from gaitbounce.limits import check_soil_count, read_text
+from gaitbounce.limits import check_soil_count, parse_decimal, read_text
 
 if TYPE_CHECKING:
     from gaitbounce.model.robot import Robot
@@ -272,10 +272,13 @@ def _csv_record(row: dict[str, str | None], where: str) -> dict[str, object]:
         if not cell:
             continue  # an empty cell is a missing field
         if field in _BEKKER_FIELDS:
-            try:
-                record[field] = float(cell)
-            except ValueError as err:
-                raise SoilError(f"{where}: {field} must be a number, got {cell!r}") from err
+            value = parse_decimal(cell)  # strict: float() would read '1_0' as 10
+            if value is None:
+                raise SoilError(
+                    f"{where}: {field} must be a number, got {cell!r:.40} (a plain decimal "
+                    "number, like 12.5 or 1e-3)"
+                )
+            record[field] = value
         elif field == "rigid":
             if cell.lower() not in ("true", "false"):
                 raise SoilError(f"{where}: rigid must be true or false, got {cell!r}")
