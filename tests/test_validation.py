@@ -158,3 +158,15 @@ def test_a_urdf_with_a_bom_loads_as_xml_allows(tmp_path):
     path.write_bytes(b"\xef\xbb\xbf" + default_urdf_path().read_bytes())
     robot = Robot.from_urdf(path)
     assert robot.params.total_mass_kg == Robot.default().params.total_mass_kg
+
+
+# ------------------------------------------------------------------------------ classify
+def test_classify_at_the_documented_minimum_of_trials_falls_back_to_the_centroid(capsys):
+    # 2 training trials of 1 cycle per soil: 12 spectra in 128 bins; the Ledoit-Wolf shrunk
+    # within-soil scatter was singular and LDA raised LinAlgError (a traceback)
+    assert main(["classify", "swimming", "--trials", "2", "--cycles", "1"]) == 0
+    out = capsys.readouterr().out
+    line = next(row for row in out.splitlines() if row.startswith("accuracy"))
+    assert "over 12 trials" in line and "centroid" in line
+    # the swimming gait's six soils differ far beyond the noise: every test trial is right
+    assert line.startswith("accuracy 1.000")

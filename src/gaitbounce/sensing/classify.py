@@ -86,7 +86,9 @@ class TerrainClassifier:
 
     When the training trials of every terrain are identical (no noise at all), the within-
     terrain scatter is zero and LDA is undefined; the classifier then assigns each trial to the
-    nearest centroid in the raw spectral space (`method` = "centroid" instead of "lda").
+    nearest centroid in the raw spectral space (`method` = "centroid" instead of "lda"). So it
+    does when even the Ledoit-Wolf shrunk scatter is singular (numerically), as with two
+    training cycles per terrain (`classify --trials 2 --cycles 1`).
 
     Attributes:
         method: "lda" or "centroid" after `fit`.
@@ -130,7 +132,11 @@ class TerrainClassifier:
         from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
 
         lda = LinearDiscriminantAnalysis(solver="eigen", shrinkage="auto")
-        lda.fit(x, y)
+        try:
+            lda.fit(x, y)
+        except np.linalg.LinAlgError:  # the shrunk scatter is still singular: too few cycles
+            self.method, self._lda, self.centroids = "centroid", None, means
+            return self
         z = lda.transform(x)
         self.method, self._lda = "lda", lda
         self.centroids = np.stack([z[y == c].mean(axis=0) for c in range(n_classes)])
