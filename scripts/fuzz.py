@@ -1,4 +1,4 @@
-"""Long fuzz run of every issue-9 target (the targets of tests/fuzz_targets.py).
+"""Long fuzz run of every target (tests/fuzz_targets.py, issue 9; tests/fuzz_untrusted.py, 19).
 
 Usage: python scripts/fuzz.py [--cases N] [--targets urdf,gait,...] [--seed S]
 
@@ -20,6 +20,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGETS = ("urdf", "gait", "soils", "settings", "config", "evaluate", "cli")
+TARGETS += ("tree", "tamper", "unicode", "extreme")  # issue 19: tests/fuzz_untrusted.py
 
 
 def run_target(name: str, cases: int, seed: int) -> dict[str, object]:
@@ -28,6 +29,7 @@ def run_target(name: str, cases: int, seed: int) -> dict[str, object]:
     from hypothesis import HealthCheck, given, settings
     from hypothesis import seed as hseed
     from tests import fuzz_targets as ft
+    from tests import fuzz_untrusted as fu
 
     from gaitbounce.model.robot import Robot
     from gaitbounce.model.soils import default_soils
@@ -48,6 +50,15 @@ def run_target(name: str, cases: int, seed: int) -> dict[str, object]:
                 lambda x: ft.check_evaluation(*x, robot, soils),
             ),
         }
+        strategies["tree"] = (fu.urdf_trees(), fu.check_urdf_tree)
+        strategies["unicode"] = (fu.unicode_names(), lambda x: fu.check_unicode_name(x, folder))
+        strategies["extreme"] = (fu.extreme_inputs(), lambda x: fu.check_extreme(x, folder, robot))
+        if name == "tamper":
+            base = fu.make_base_run(folder)
+            strategies["tamper"] = (
+                fu.tamperings(base),
+                lambda x: fu.check_tampering(x, base, folder),
+            )
         if name == "cli":
             files = ft.CliFiles(folder)
             strategy, check = ft.cli_argvs(files), ft.check_cli
