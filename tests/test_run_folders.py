@@ -23,9 +23,10 @@ from gaitbounce.cli import main
 from gaitbounce.errors import FolderInUseError
 from gaitbounce.files import LOCK_FILE, folder_lock
 
-# ~400 generations of 16 gaits: about 3 s of evolution after config.json appears, so a second
-# command started in this process (no import time) always meets the first one running.
-LONG = ["--seed", "1", "--population", "16", "--generations", "400", "--checkpoint-every", "1"]
+# 150 generations of 16 gaits: about 1 s of evolution after config.json appears (more on a
+# loaded machine), while a second command started in this process (no import time) reaches the
+# lock within milliseconds; each test asserts that the first run was still running.
+LONG = ["--seed", "1", "--population", "16", "--generations", "150", "--checkpoint-every", "1"]
 LONG += ["--no-progress", "--no-figures"]
 ENV = {**os.environ, "PYTHONHASHSEED": "0"}
 COMPARED = ("config.json", "history.csv", "best_gait.json")
