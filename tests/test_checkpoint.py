@@ -32,6 +32,9 @@ import pytest
 from gaitbounce.cli import main
 from gaitbounce.files import LOCK_FILE
 
+# A NaN or overflow born anywhere (the statistics of stored values of 1e300) fails the test.
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
 RUN = ["--seed", "2", "--population", "8", "--checkpoint-every", "2", "--no-progress"]
 RUN += ["--no-figures"]
 
@@ -244,6 +247,8 @@ FORGED = [
     ("history-short", _edit_state(lambda d: d["history"].pop()), "history"),
     ("fitness-nan", _edit_array("fitness", lambda a: np.full_like(a, np.nan)), "fitness"),
     ("fitness-better", _edit_array("fitness", lambda a: a - 1.0), "does not match"),
+    # found by scripts/fuzz.py: statistics of 1e300 overflowed (a RuntimeWarning on stderr)
+    ("fitness-1e300", _edit_array("fitness", lambda a: a * 1e300), "does not match"),
     ("population-gene", _edit_array("population", lambda a: a.__setitem__((0, 5), 7)), "match"),
     ("population-limit", _edit_array("population", lambda a: a.__setitem__((0, 0), 4000)), "gene"),
     ("info-energy", _edit_array("info__energy", lambda a: a * 0.5), "does not match"),
