@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from gaitbounce.cli import main
+from gaitbounce.files import LOCK_FILE
 from gaitbounce.model.gait import Gait
 
 RUN = ["--seed", "3", "--population", "12", "--checkpoint-every", "3", "--no-progress"]
@@ -53,8 +54,9 @@ def _same_run(a: Path, b: Path, names=COMPARED) -> None:
         assert (a / name).read_bytes() == (b / name).read_bytes(), f"{name} differs"
     sa = json.loads((a / "checkpoint" / "state.json").read_text())
     sb = json.loads((b / "checkpoint" / "state.json").read_text())
-    sa.pop("timings")
-    sb.pop("timings")
+    for doc in (sa, sb):  # wall-clock timings, and the seal over them, differ
+        doc.pop("timings")
+        doc.pop("sha256")
     assert sa == sb
     npz = (a / "checkpoint" / sa["npz"]).read_bytes()
     assert npz == (b / "checkpoint" / sb["npz"]).read_bytes()
@@ -194,12 +196,12 @@ def test_ctrl_c_before_the_first_generation_keeps_nothing_but_says_how_to_go_on(
         assert main(argv) == 130
     err = capsys.readouterr().err
     assert "before a new generation of the run in" in err and "nothing new to keep" in err
-    assert sorted(p.name for p in out.iterdir()) == ["config.json"]
+    assert sorted(p.name for p in out.iterdir() if p.name != LOCK_FILE) == ["config.json"]
     assert main(shlex.split(_resume_line(err))[1:]) == 0
     _same_run(out, reference)
     finished = _snapshot(out)
     with monkeypatch.context() as patch:  # while a resume reads config.json: nothing changes
-        patch.setattr(runner, "load_run_config", interrupt)
+        patch.setattr(runner, "open_saved_run", interrupt)
         assert main(["evolve", "--resume", str(out), "--no-progress"]) == 130
     err = capsys.readouterr().err
     assert f"before a new generation of the run in {out} finished: nothing new to keep" in err

@@ -194,7 +194,8 @@ def folder_lock(folder: str | Path) -> Iterator[Path]:
     """Hold the results folder's lock (created, with the folder, if missing) while inside.
 
     Re-entrant in the thread that holds it (a sweep holds its folder while a run inside it
-    holds the run's); any other holder, another process above all, is refused at once.
+    holds the run's); any other holder, another process above all, is refused at once. A folder
+    the lock created is removed again when the body fails before writing anything into it.
 
     Raises:
         FolderInUseError: another process (or thread) holds the lock; the message names its
@@ -207,6 +208,7 @@ def folder_lock(folder: str | Path) -> Iterator[Path]:
     path = folder / LOCK_FILE
     if folder.exists() and not folder.is_dir():
         raise GaitbounceError(f"--out {folder} exists and is not a folder")
+    created = not folder.exists()
     try:
         folder.mkdir(parents=True, exist_ok=True)
         fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)
@@ -240,15 +242,22 @@ def folder_lock(folder: str | Path) -> Iterator[Path]:
                 "wait for it to finish or stop it, or choose another folder"
             ) from None
         raise GaitbounceError(f"cannot lock {folder}: {err}") from err
+    failed = True
     try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         with _held_guard:
             _held[key] = (me, 1, fd)
         yield folder
+        failed = False
     finally:
         with _held_guard:
             _held.pop(key, None)
+        if created and failed:  # a command that failed at once leaves no folder behind
+            with contextlib.suppress(OSError):
+                if [item.name for item in folder.iterdir()] == [LOCK_FILE]:
+                    path.unlink()
+                    folder.rmdir()
         os.close(fd)  # releases the lock
 
 

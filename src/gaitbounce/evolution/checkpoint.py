@@ -39,7 +39,7 @@ import numpy as np
 
 from gaitbounce import files
 from gaitbounce.errors import CheckpointError
-from gaitbounce.evolution.config import RunConfig, check_model_version
+from gaitbounce.evolution.config import RunConfig, check_run_document, saved_run_config
 from gaitbounce.evolution.ga import GeneticAlgorithm
 from gaitbounce.files import document_sha256, json_text
 from gaitbounce.limits import (
@@ -149,18 +149,14 @@ def open_saved_run(out: Path, accept_modified: bool = False) -> SavedRun:
     """
     config_bytes = _read(out / CONFIG_FILE, "config.json", MAX_FILE_BYTES)
     config = _json_object(config_bytes, CONFIG_FILE, out)
-    check_model_version(config, out)
-    settings_doc = config.get("settings")
-    if not isinstance(settings_doc, dict):
+    check_run_document(config, out)
+    if not isinstance(config.get("settings"), dict):
         raise CheckpointError(f"{out / CONFIG_FILE}: 'settings' must be a JSON object")
     problems = []  # (file, reason)
     if "sha256" not in config:
         problems.append((CONFIG_FILE, "records no hash"))
     elif config["sha256"] != document_sha256({k: v for k, v in config.items() if k != "sha256"}):
         problems.append((CONFIG_FILE, "does not match its hash"))
-    settings = RunConfig.from_dict(
-        {k: v for k, v in settings_doc.items() if v is not None}, where=str(out / CONFIG_FILE)
-    )
     state = arrays = None
     ck = out / CHECKPOINT_DIR
     if os.path.lexists(ck) and (ck.is_symlink() or not ck.is_dir()):
@@ -176,6 +172,7 @@ def open_saved_run(out: Path, accept_modified: bool = False) -> SavedRun:
         if state.get("config_sha256") != hashlib.sha256(config_bytes).hexdigest():
             if not problems or problems[0][0] != CONFIG_FILE:
                 problems.insert(0, (CONFIG_FILE, "is not the one the checkpoint was written with"))
+    settings = saved_run_config(config, out)
     if problems and not accept_modified:
         reasons = "; ".join(f"{name} {why}" for name, why in problems)
         raise CheckpointError(

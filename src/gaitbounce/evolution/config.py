@@ -44,10 +44,12 @@ __all__ = [
     "RUN_FORMAT",
     "RunConfig",
     "check_model_version",
+    "check_run_document",
     "load_run_config",
     "resolve_config",
     "resolve_paths",
     "resumed_config",
+    "saved_run_config",
     "with_overrides",
 ]
 
@@ -315,9 +317,20 @@ def load_run_config(out: Path) -> RunConfig:
     text = read_text(path, "run config", ConfigError)  # a regular file, bounded
     try:
         doc = json.loads(text)
-        settings = dict(doc["settings"])
+        dict(doc["settings"])  # a mapping, or the malformed-config error below
     except (json.JSONDecodeError, KeyError, TypeError, ValueError, RecursionError) as err:
         raise ConfigError(f"{path}: malformed run config: {err}") from err
+    check_run_document(doc, out)
+    return saved_run_config(doc, out)
+
+
+def check_run_document(doc: Mapping[str, Any], out: Path) -> None:
+    """Refuse a config.json `doc` of another model version or run format.
+
+    Raises:
+        ModelVersionError: as `check_model_version`, or a run format other than `RUN_FORMAT`.
+
+    """
     check_model_version(doc, out)
     found = doc.get("run_format", 1)
     if found != RUN_FORMAT or isinstance(found, bool):
@@ -327,9 +340,22 @@ def load_run_config(out: Path) -> RunConfig:
             f"{RUN_FORMAT} (user units named in every column); start a new run in another "
             "folder (the old run's files are kept)"
         )
+
+
+def saved_run_config(doc: Mapping[str, Any], out: Path) -> RunConfig:
+    """The `RunConfig` of a config.json `doc` (its plug-in objective imported again).
+
+    Raises:
+        ConfigError: no settings table, invalid settings, or a plug-in that cannot be imported
+            or changed since the run started.
+
+    """
+    settings = doc.get("settings")
+    if not isinstance(settings, Mapping):
+        raise ConfigError(f"{out / 'config.json'}: 'settings' must be a JSON object")
     settings = {k: v for k, v in settings.items() if v is not None}
     _load_recorded_plugin(doc, out)
-    return RunConfig.from_dict(settings, where=str(path))
+    return RunConfig.from_dict(settings, where=str(out / "config.json"))
 
 
 def _load_recorded_plugin(doc: Mapping[str, Any], out: Path) -> None:

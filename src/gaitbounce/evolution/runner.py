@@ -23,7 +23,8 @@ atomically,
   at the end. A kill mid-write can leave a hidden `.NAME.XXXXXXXX.tmp`; the next run or resume in
   the folder removes it, once it holds the folder's lock (`gaitbounce.files.folder_lock`: one
   writer per folder, a second command is refused before it changes anything). `--force`
-  removes only the files a run writes, and a symbolic link as a link, never its target.
+  removes only the files a run writes, and a symbolic link as a link, never its target
+  (`gaitbounce.evolution.folder`).
 
 `run_evolution(..., resume=True)` reloads `config.json` and the checkpoint and continues; since
 every random draw comes from the one restored generator and evaluation is deterministic, the
@@ -41,7 +42,6 @@ from __future__ import annotations
 import json
 import logging
 import platform
-import re
 import sys
 import time
 from collections.abc import Callable
@@ -54,9 +54,6 @@ import numpy as np
 from gaitbounce import files
 from gaitbounce.errors import ConfigError
 from gaitbounce.evolution.checkpoint import (
-    CHECKPOINT_DIR,
-    NPZ_PATTERN,
-    STATE_FILE,
     SavedRun,
     check_scores,
     config_json_text,
@@ -72,6 +69,7 @@ from gaitbounce.evolution.evaluations import (
     evaluations_header,
     read_evaluations,
 )
+from gaitbounce.evolution.folder import OUTPUT_FILES, prepare_out_dir, stale_temp_files
 from gaitbounce.evolution.ga import GeneticAlgorithm, Termination, minimize
 from gaitbounce.evolution.history import (
     TIMINGS_HEADER,
@@ -110,19 +108,6 @@ __all__ = [
 ]
 
 LOG = logging.getLogger(__name__)
-
-OUTPUT_FILES = (
-    "config.json",
-    "history.csv",
-    "evaluations.csv",
-    "timings.csv",
-    "best_gait.json",
-    "pareto.json",
-    "convergence.png",
-    "best_bounce.png",
-    "best_spectra.png",
-    "pareto.png",
-)
 
 
 def package_versions() -> dict[str, str]:
@@ -301,66 +286,6 @@ class _Finished:
         self.last = None  # (GA state, rows of history, timings, evaluations)
         self.evaluations: list[list[str]] = []  # evaluations.csv rows
         self.resumed_from: int | None = None
-
-
-def prepare_out_dir(out: Path, resume: bool, force: bool) -> None:
-    """Refuse a non-empty output folder unless resuming or forcing.
-
-    With `force` the files a run writes (and its checkpoint) are removed first; other files are
-    left alone.
-
-    Raises:
-        ConfigError: the folder is not empty (and neither flag), or is not a folder.
-
-    """
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} exists and is not a folder")
-    for stale in stale_temp_files(out):  # left by a kill mid-write; never read
-        stale.unlink(missing_ok=True)
-    if resume:
-        return
-    if not files.is_empty_folder(out):
-        if not force:
-            raise ConfigError(
-                f"output folder {out} is not empty; use --resume {out} to continue the run in it "
-                "or --force to overwrite it"
-            )
-        # Only what a run writes, never through a symbolic link (a link is removed, not its
-        # target); everything is checked before anything is removed.
-        ck = out / CHECKPOINT_DIR
-        doomed = files.written_files(out, OUTPUT_FILES)
-        if ck.is_symlink():
-            doomed.append(ck)
-        else:
-            doomed += files.written_files(ck, (STATE_FILE,), NPZ_PATTERN)
-        for path in doomed:
-            path.unlink()
-        if ck.is_dir() and not ck.is_symlink() and not any(ck.iterdir()):
-            ck.rmdir()
-
-
-def stale_temp_files(out: Path) -> list[Path]:
-    """Temporary files that `gaitbounce.files` left in `out` when a run was killed mid-write.
-
-    Only the hidden temporary names of the run's own files match (`.history.csv.XXXXXXXX.tmp`,
-    `checkpoint/.state-000004.npz.XXXXXXXX.tmp`, ...); anything else in the folder is left alone.
-
-    """
-    pattern = re.compile(r"\.(?P<target>.+)\.[A-Za-z0-9_]{8}\.tmp")
-    found = []
-    for folder, names, npz in (
-        (out, OUTPUT_FILES, False),
-        (out / CHECKPOINT_DIR, (STATE_FILE,), True),
-    ):
-        if not folder.is_dir() or folder.is_symlink():
-            continue
-        for path in folder.iterdir():
-            match = pattern.fullmatch(path.name)
-            if match and (
-                match["target"] in names or (npz and NPZ_PATTERN.fullmatch(match["target"]))
-            ):
-                found.append(path)
-    return sorted(found)
 
 
 @files.holds_folder_lock("out_dir")
