@@ -224,3 +224,37 @@ def test_the_objective_and_the_classifier_do_not_depend_on_the_blas_thread_count
         )
         outputs.add(run.stdout)
     assert len(outputs) == 1
+
+
+# ------------------------------------------------------------------ the support check
+def test_the_unsupported_share_counts_contact_samples_clipped_at_half_the_weight(robot):
+    from types import SimpleNamespace
+
+    from gaitbounce.sensing.separability import unsupported_fraction
+
+    half = 0.5 * robot.params.weight_n
+    evaluator = SimpleNamespace(robot=robot)
+    evaluation = SimpleNamespace(
+        contact=np.array([[True, True, True, False], [False, False, False, False]]),
+        load=np.array([[half, 0.5 * half, half, 0.0], [0.0, 0.0, 0.0, 0.0]]),
+    )
+    assert unsupported_fraction(evaluator, evaluation) == pytest.approx([2 / 3, 0.0])  # type: ignore[arg-type]
+    # Eq. 2 reaches W/2 exactly when the tip's lever from the back edge equals the COM's
+    com = np.array([0.0, -0.09, -0.007])
+    assert robot.load_from_points(np.array([-0.1, -0.09, -0.04]), com) == pytest.approx(half)
+
+
+def test_a_gait_whose_body_leaves_its_back_edge_ranks_behind_every_supported_gait(robot):
+    """GA seed 2's best gait of the unconstrained objective (MODEL_VERSION 5) spends half its
+    contact with the tip behind the centre of mass; MuJoCo pitched it 19.7 deg RMS off."""
+    evaluator = Evaluator(robot, default_soils())
+    unsupported = [61, -19, 71, 22, -16, 1, 7, -15, -1, -6, -15, -8, -19, -20, 16, -2, 0, -1,
+                   -8, -18, -25, -9, -23, 11, 11, 8, 3]  # fmt: skip
+    genomes = np.stack([Gait.preset("probe", robot).genome, np.array(unsupported)])
+    evaluation = evaluator.evaluate(genomes, keep_intermediates=True)
+    from gaitbounce.sensing.separability import unsupported_fraction
+
+    share = unsupported_fraction(evaluator, evaluation)
+    assert share[0] == 0.0 and 0.4 < share[1] < 0.6
+    probe, other = classification_fitness(evaluator, evaluation, trials=4)
+    assert probe < 0.0 and other == share[1]

@@ -58,7 +58,7 @@ __all__ = [
     "kernel_constants",
 ]
 
-MODEL_VERSION = 5
+MODEL_VERSION = 6
 """Version of what a genome evaluates to (culling, trajectory, Eq. 1-8), recorded by every run.
 
 Runs write it into config.json, best_gait.json, pareto.json and reproduce's summary.json, and
@@ -69,7 +69,8 @@ settings (the noise model behind the noisy-trial objectives included). 3: closed
 written before carry none (open cycles, then closed cycles with the paper's point contact).
 4: the noise model's stiffness soil variability and 3-cycle trials (objectives "robust" and
 "classification"). 5: a new soil patch every cycle for a gait that walks a tip diameter per
-cycle, and "classification" on trial-mean spectra (-D_min)."""
+cycle, and "classification" on trial-mean spectra (-D_min). 6: the classification objectives
+rank gaits whose body leaves its back edge (Eq. 2 clipped at W/2) behind all others."""
 
 CONTACTS = ("tip_shape", "point")
 """Where the fingertip meets the ground (`EvaluatorSettings.contact`)."""

@@ -39,6 +39,7 @@ __all__ = [
     "classification_fitness",
     "mahalanobis_distances",
     "min_mahalanobis",
+    "unsupported_fraction",
 ]
 
 CLASSIFICATION_TRIALS = 16
@@ -129,6 +130,9 @@ def classification_fitness(
 ) -> np.ndarray:
     """The objective as a GA fitness to MINIMISE: -D_min on noisy trials, (P,).
 
+    A gait whose body would leave its back edge (`unsupported_fraction` > 0) scores that
+    fraction instead, behind every supported gait: the model's pitch does not hold there.
+
     `unit` "trial" (the default) measures D_min on each trial's mean cycle spectrum, the unit
     the classifier's vote decides: a gait whose cycles see independent soil patches (one that
     walks, `moves_to_new_soil`) is credited with the patch-to-patch scatter its trial averages
@@ -166,7 +170,34 @@ def classification_fitness(
     spectra = result.spectra
     if unit == "trial":  # rows r C + c -> (R, C, ...) -> mean over the trial's cycles
         spectra = spectra.reshape(trials, noise.cycles, *spectra.shape[1:]).mean(axis=1)
-    return -np.minimum(min_mahalanobis(spectra), MAX_DISTANCE)
+    fitness = -np.minimum(min_mahalanobis(spectra), MAX_DISTANCE)
+    unsupported = unsupported_fraction(evaluator, evaluation)
+    return np.where(unsupported > 0.0, unsupported, fitness)
+
+
+def unsupported_fraction(evaluator: Evaluator, evaluation: Evaluation) -> np.ndarray:
+    """(P,) share of each gait's contact samples where the body is not on its back edge.
+
+    Eq. 2 puts W/2 l_com / l_tip on each fingertip, levers from the back contact edge; with the
+    tip at or behind the centre of mass (l_tip <= l_com) that is the whole weight or more, the
+    load is clipped to W/2, the back edge carries nothing, and the real body tips forward over
+    its fingertips: the quasi-static pitch (Eq. 3, 4: a pivot on the back edge) no longer holds
+    (MuJoCo: 4-20 deg RMS off for gaits that spend 10-49 % of their contact there, against
+    <= 0.12 deg for gaits that never do; docs/classification.md). The classification objectives
+    rank such gaits behind every gait that stays supported: fitness = this share (> 0) instead
+    of -D_min (< 0).
+
+    Raises:
+        ConfigError: an evaluation without intermediates.
+
+    """
+    if evaluation.load is None or evaluation.contact is None:
+        raise ConfigError("the support check needs an evaluation with intermediates")
+    half_weight = 0.5 * evaluator.robot.params.weight_n
+    contact = np.asarray(evaluation.contact, dtype=bool)
+    at_cap = contact & (np.asarray(evaluation.load) >= half_weight * (1.0 - 1e-9))
+    counts = contact.sum(axis=1)
+    return np.where(counts > 0, at_cap.sum(axis=1) / np.maximum(counts, 1), 0.0)
 
 
 MAX_DISTANCE = 1e6
