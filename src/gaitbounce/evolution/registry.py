@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -177,29 +178,20 @@ register_objective(
 
 
 def _classification_score(
-    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator, seed: int = 0
+    evaluation: Evaluation,
+    weights: Mapping[str, float],
+    evaluator: Evaluator,
+    seed: int = 0,
+    *,
+    unit: str = "trial",
+    soil_model: str = "stiffness",
 ) -> np.ndarray:
-    from gaitbounce.sensing.separability import classification_fitness
-
-    return classification_fitness(evaluator, evaluation, seed=seed)
-
-
-def _classification_cycle_score(
-    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator, seed: int = 0
-) -> np.ndarray:
-    from gaitbounce.sensing.separability import classification_fitness
-
-    return classification_fitness(evaluator, evaluation, seed=seed, unit="cycle")
-
-
-def _classification_independent_score(
-    evaluation: Evaluation, weights: Mapping[str, float], evaluator: Evaluator, seed: int = 0
-) -> np.ndarray:
+    """-D_min of `classification_fitness` (the variants below differ in `unit`, `soil_model`)."""
     from gaitbounce.sensing.noise import NoiseSettings
     from gaitbounce.sensing.separability import classification_fitness
 
-    noise = NoiseSettings(soil_model="independent")
-    return classification_fitness(evaluator, evaluation, noise, seed=seed)
+    noise = NoiseSettings(soil_model=soil_model)
+    return classification_fitness(evaluator, evaluation, noise, seed=seed, unit=unit)
 
 
 def _classification_pareto_score(
@@ -241,7 +233,7 @@ register_objective(
             "new soil patch a walking gait reaches every cycle)"
         ),
         columns=("-min_mahalanobis_cycle",),
-        score=_classification_cycle_score,
+        score=partial(_classification_score, unit="cycle"),
         keep_intermediates=True,
         seeded=True,
         describe=_describe_separation,
@@ -252,7 +244,7 @@ register_objective(
         name="classification-independent",
         help="as classification, with the independent-n-and-k soil model of the noise",
         columns=("-min_mahalanobis",),
-        score=_classification_independent_score,
+        score=partial(_classification_score, soil_model="independent"),
         keep_intermediates=True,
         seeded=True,
         describe=_describe_separation,
