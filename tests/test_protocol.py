@@ -113,14 +113,15 @@ def test_ga_trials_and_test_trials_never_share_a_seed(robot):
     evaluation = evaluator.evaluate(genome, keep_intermediates=True)
     rng = np.random.default_rng(trial_seed("ga", 3))  # the run's seed, 3 here
     trials = simulate_trials(evaluator, genome, NoiseSettings(), CLASSIFICATION_TRIALS, rng)
-    np.testing.assert_array_equal(
+    np.testing.assert_allclose(  # the compiled path (tests/test_trial_kernel.py), to rounding
         classification_fitness(evaluator, evaluation, seed=3, unit="cycle"),
         -min_mahalanobis(trials.spectra),
+        rtol=1e-9,
     )
     # The default unit is the trial: rows r C + c averaged over the C = 3 cycles of trial r.
     means = trials.spectra.reshape(CLASSIFICATION_TRIALS, 3, *trials.spectra.shape[1:]).mean(1)
-    np.testing.assert_array_equal(
-        classification_fitness(evaluator, evaluation, seed=3), -min_mahalanobis(means)
+    np.testing.assert_allclose(
+        classification_fitness(evaluator, evaluation, seed=3), -min_mahalanobis(means), rtol=1e-9
     )
     with pytest.raises(ConfigError, match="unit"):
         classification_fitness(evaluator, evaluation, seed=3, unit="soil")

@@ -58,7 +58,7 @@ __all__ = [
     "kernel_constants",
 ]
 
-MODEL_VERSION = 6
+MODEL_VERSION = 7
 """Version of what a genome evaluates to (culling, trajectory, Eq. 1-8), recorded by every run.
 
 Runs write it into config.json, best_gait.json, pareto.json and reproduce's summary.json, and
@@ -70,7 +70,9 @@ written before carry none (open cycles, then closed cycles with the paper's poin
 4: the noise model's stiffness soil variability and 3-cycle trials (objectives "robust" and
 "classification"). 5: a new soil patch every cycle for a gait that walks a tip diameter per
 cycle, and "classification" on trial-mean spectra (-D_min). 6: the classification objectives
-rank gaits whose body leaves its back edge (Eq. 2 clipped at W/2) behind all others."""
+rank gaits whose body leaves its back edge (Eq. 2 clipped at W/2) behind all others. 7: the
+classification objectives computed by the compiled path (`gaitbounce.sensing.trial_kernel`),
+equal to version 6 to about 1e-12 relative (the evolved gaits of seeds 0-4 are unchanged)."""
 
 CONTACTS = ("tip_shape", "point")
 """Where the fingertip meets the ground (`EvaluatorSettings.contact`)."""

@@ -579,15 +579,35 @@ def eq1_coefficients(
     soils: tuple[Soil, ...], width_m: float, diameter_m: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per-soil (scale, exponent) with s = (W * scale)^exponent; rigid soils get (0, 1)."""
-    n = np.array([soil.n for soil in soils])
-    rigid = np.array([soil.rigid for soil in soils])
-    modulus = np.array([soil.k_c + width_m * soil.k_phi for soil in soils])
-    modulus = np.where(rigid, 1.0, modulus)  # unused for rigid soils; avoids dividing by zero
+    scale, exponent = eq1_arrays(
+        np.array([soil.n for soil in soils]),
+        np.array([soil.k_c for soil in soils]),
+        np.array([soil.k_phi for soil in soils]),
+        np.array([soil.rigid for soil in soils]),
+        width_m,
+        diameter_m,
+    )
+    scale.setflags(write=False)
+    exponent.setflags(write=False)
+    return scale, exponent
+
+
+def eq1_arrays(
+    n: np.ndarray,
+    k_c: np.ndarray,
+    k_phi: np.ndarray,
+    rigid: np.ndarray,
+    width_m: float,
+    diameter_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """`eq1_coefficients` of soil parameters given as arrays of one shape.
+
+    For perturbed patches, (R, T): (scale, exponent) of that shape; rigid entries get (0, 1).
+    """
+    modulus = np.where(rigid, 1.0, k_c + width_m * k_phi)  # rigid: unused, no division by 0
     with np.errstate(over="ignore", divide="ignore"):
         scale = np.where(rigid, 0.0, 3.0 / ((3.0 - n) * modulus * math.sqrt(diameter_m)))
     exponent = np.where(rigid, 1.0, 2.0 / (2.0 * n + 1.0))
-    scale.setflags(write=False)
-    exponent.setflags(write=False)
     return scale, exponent
 
 

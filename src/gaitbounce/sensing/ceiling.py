@@ -33,7 +33,7 @@ import numpy as np
 from gaitbounce.errors import ConfigError
 from gaitbounce.model.robot import Robot
 from gaitbounce.model.soils import Soil
-from gaitbounce.sensing.noise import NoiseSettings, draw_noise, perturb_soils, trial_seed
+from gaitbounce.sensing.noise import NoiseSettings, draw_noise, perturbed_parameters, trial_seed
 
 __all__ = ["CEILING_DRAWS", "Z95", "ceiling_accuracy", "wilson_interval"]
 
@@ -92,10 +92,9 @@ def ceiling_accuracy(
     b = robot.params.tip_width_m
     rng = np.random.default_rng(trial_seed("test", seed).spawn(4)[2])  # [0:2] are classify's
     factors = draw_noise(rng, draws, len(soils), 1, replace(noise, cycles=patches)).soil_factors
-    drawn = perturb_soils(soils, factors)  # (draws x patches) x T
-    rigid = np.array([s.rigid for s in soils])
-    n = np.array([[p.n if not p.rigid else math.nan for p in row] for row in drawn])
-    m = np.array([[p.k_c + b * p.k_phi if not p.rigid else math.nan for p in row] for row in drawn])
+    n, k_c, k_phi, rigid = perturbed_parameters(soils, factors)  # (draws x patches, T)
+    m = np.where(rigid, math.nan, k_c + b * k_phi)
+    n = np.where(rigid, math.nan, n)
     likelihood = np.zeros((*n.shape, len(soils)))  # (patch, true soil, candidate soil)
     for c, soil in enumerate(soils):
         if soil.rigid:

@@ -54,11 +54,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from gaitbounce.errors import ConfigError, choice_text
+from gaitbounce.errors import ConfigError, GaitbounceError, choice_text
 from gaitbounce.model.bounce import bounce
 from gaitbounce.model.evaluator import Evaluation, Evaluator
 from gaitbounce.model.gait import validate_genomes
-from gaitbounce.model.soils import Soil, sinkage_table
+from gaitbounce.model.soils import Soil, eq1_arrays
 from gaitbounce.model.spectrum import bounce_spectrum
 from gaitbounce.settings import from_mapping as table_to_settings
 
@@ -79,7 +79,9 @@ __all__ = [
     "NoisyTrials",
     "draw_noise",
     "moves_to_new_soil",
+    "patch_coefficients",
     "perturb_soils",
+    "perturbed_parameters",
     "simulate_trials",
     "trial_seed",
 ]
@@ -281,6 +283,33 @@ def draw_noise(
     )
 
 
+def perturbed_parameters(
+    soils: Sequence[Soil], factors: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """n, k_c, k_phi (each (R, T)) of the patches of `perturb_soils`, and rigid (T,) bool.
+
+    The arrays behind `perturb_soils` without building R x T `Soil` objects (rigid soils keep
+    their nominal values; n is capped just below 3).
+
+    Raises:
+        ConfigError: factors of the wrong shape or not positive.
+
+    """
+    soils = list(soils)
+    f = np.asarray(factors, dtype=float)
+    if f.ndim != 3 or f.shape[1:] != (len(soils), 3):
+        raise ConfigError(f"factors must have shape (R, {len(soils)}, 3), got {f.shape}")
+    if not (np.isfinite(f).all() and (f > 0).all()):
+        raise ConfigError("soil factors must be finite and > 0")
+    rigid = np.array([s.rigid for s in soils])
+    nominal = np.array([[s.n, s.k_c, s.k_phi] for s in soils])  # (T, 3)
+    n = np.minimum(nominal[:, 0] * f[..., 0], _MAX_N)
+    k_c = nominal[:, 1] * f[..., 1]
+    k_phi = nominal[:, 2] * f[..., 2]
+    n, k_c, k_phi = (np.where(rigid, nominal[:, i], x) for i, x in enumerate((n, k_c, k_phi)))
+    return n, k_c, k_phi, rigid
+
+
 def perturb_soils(soils: Sequence[Soil], factors: np.ndarray) -> list[list[Soil]]:
     """Scale n, k_c and k_phi of each soil by per-trial factors (rigid soils stay as they are).
 
@@ -296,14 +325,7 @@ def perturb_soils(soils: Sequence[Soil], factors: np.ndarray) -> list[list[Soil]
 
     """
     soils = list(soils)
-    f = np.asarray(factors, dtype=float)
-    if f.ndim != 3 or f.shape[1:] != (len(soils), 3):
-        raise ConfigError(f"factors must have shape (R, {len(soils)}, 3), got {f.shape}")
-    if not (np.isfinite(f).all() and (f > 0).all()):
-        raise ConfigError("soil factors must be finite and > 0")
-    n = np.minimum(np.array([s.n for s in soils]) * f[..., 0], _MAX_N)
-    k_c = np.array([s.k_c for s in soils]) * f[..., 1]
-    k_phi = np.array([s.k_phi for s in soils]) * f[..., 2]
+    n, k_c, k_phi, _ = perturbed_parameters(soils, factors)
     return [
         [
             soil
@@ -311,8 +333,19 @@ def perturb_soils(soils: Sequence[Soil], factors: np.ndarray) -> list[list[Soil]
             else replace(soil, n=float(n[r, t]), k_c=float(k_c[r, t]), k_phi=float(k_phi[r, t]))
             for t, soil in enumerate(soils)
         ]
-        for r in range(f.shape[0])
+        for r in range(n.shape[0])
     ]
+
+
+def patch_coefficients(
+    soils: Sequence[Soil], factors: np.ndarray, width_m: float, diameter_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 1's (scale, exponent), each (R, T), of the patches of `perturb_soils`.
+
+    The numbers `eq1_coefficients` gives for the soils `perturb_soils(soils, factors)` builds.
+    """
+    n, k_c, k_phi, rigid = perturbed_parameters(soils, factors)
+    return eq1_arrays(n, k_c, k_phi, np.broadcast_to(rigid, n.shape), width_m, diameter_m)
 
 
 @dataclass(frozen=True)
@@ -425,9 +458,12 @@ def simulate_trials(
     rows = trials * noise.cycles
 
     if noise.soil_variability > 0:
-        cycle_soils = [s for row in perturb_soils(soils, draws.soil_factors) for s in row]
-        sinkage, _ = sinkage_table(load, p.tip_width_m, p.tip_diameter_m, cycle_soils)
-        sinkage = sinkage.reshape(rows, n_soils, n_pop, n_samples)
+        scale, exponent = patch_coefficients(
+            soils, draws.soil_factors, p.tip_width_m, p.tip_diameter_m
+        )  # Eq. 1 per patch, as sinkage_table computes it for each perturbed soil
+        sinkage = np.power(np.asarray(load) * scale[..., None, None], exponent[..., None, None])
+        if not np.isfinite(sinkage).all():
+            raise GaitbounceError("Eq. 1 overflowed: the load is far too large for these soils")
         still = ~moves_to_new_soil(evaluation, p.tip_diameter_m)
         if noise.cycles > 1 and still.any():  # it probes one patch: its trial's first
             first = np.repeat(np.arange(0, rows, noise.cycles), noise.cycles)

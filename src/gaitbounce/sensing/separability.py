@@ -28,9 +28,17 @@ import numpy as np
 
 from gaitbounce.errors import ConfigError
 from gaitbounce.model.evaluator import Evaluation, Evaluator
+from gaitbounce.model.soils import eq1_coefficients
 from gaitbounce.sensing.blas import deterministic_blas
 from gaitbounce.sensing.classify import feature_map
-from gaitbounce.sensing.noise import NoiseSettings, simulate_trials, trial_seed
+from gaitbounce.sensing.noise import (
+    NoiseSettings,
+    draw_noise,
+    moves_to_new_soil,
+    patch_coefficients,
+    trial_seed,
+)
+from gaitbounce.sensing.trial_kernel import cycle_amplitudes, min_distances, spectrum_matrix
 
 __all__ = [
     "CLASSIFICATION_FEATURES",
@@ -39,6 +47,7 @@ __all__ = [
     "classification_fitness",
     "mahalanobis_distances",
     "min_mahalanobis",
+    "trial_separation",
     "unsupported_fraction",
 ]
 
@@ -166,11 +175,8 @@ def classification_fitness(
     if unit not in ("cycle", "trial"):
         raise ConfigError(f"unit must be 'cycle' or 'trial', got {unit!r}")
     rng = np.random.default_rng(trial_seed("ga", seed))
-    result = simulate_trials(evaluator, evaluation.genomes, noise, trials, rng, evaluation)
-    spectra = result.spectra
-    if unit == "trial":  # rows r C + c -> (R, C, ...) -> mean over the trial's cycles
-        spectra = spectra.reshape(trials, noise.cycles, *spectra.shape[1:]).mean(axis=1)
-    fitness = -np.minimum(min_mahalanobis(spectra), MAX_DISTANCE)
+    distance = trial_separation(evaluator, evaluation, noise, trials, rng, unit)
+    fitness = -np.minimum(distance, MAX_DISTANCE)
     unsupported = unsupported_fraction(evaluator, evaluation)
     return np.where(unsupported > 0.0, unsupported, fitness)
 
@@ -198,6 +204,109 @@ def unsupported_fraction(evaluator: Evaluator, evaluation: Evaluation) -> np.nda
     at_cap = contact & (np.asarray(evaluation.load) >= half_weight * (1.0 - 1e-9))
     counts = contact.sum(axis=1)
     return np.where(counts > 0, at_cap.sum(axis=1) / np.maximum(counts, 1), 0.0)
+
+
+_CHUNK_GAITS = 32
+"""Gaits per compiled call (their R x T cycle spectra stay a few MB)."""
+
+RIDGE = 1e-12
+"""The covariance's ridge, relative to the mean squared residual (a gait whose cycles barely
+scatter keeps a solvable system)."""
+
+
+@deterministic_blas
+def trial_separation(
+    evaluator: Evaluator,
+    evaluation: Evaluation,
+    noise: NoiseSettings,
+    trials: int,
+    rng: np.random.Generator,
+    unit: str = "trial",
+) -> np.ndarray:
+    """D_min (P,) of each gait's noisy trials, compiled (`gaitbounce.sensing.trial_kernel`).
+
+    `min_mahalanobis` of `simulate_trials`' spectra (of their trial means for `unit` "trial"),
+    computed without them.
+
+    The same draws from `rng` as `simulate_trials(evaluator, genomes, noise, trials, rng,
+    evaluation)`, the same numbers to rounding (tests/test_trial_kernel.py); the per-gait work
+    does not depend on the other gaits of the batch.
+
+    Args:
+        evaluator: the evaluator that made `evaluation`.
+        evaluation: with intermediates.
+        noise: the noise settings.
+        trials: R >= 2 trials per soil.
+        rng: the generator the draws are spawned from.
+        unit: "trial" (D_min of trial means) or "cycle" (of cycle spectra).
+
+    """
+    traj, tip = evaluation.trajectory, evaluation.contact_point
+    if traj is None or tip is None or evaluation.load is None or evaluation.sinkage is None:
+        raise ConfigError("the separation needs an evaluation with intermediates")
+    p = evaluator.robot.params
+    soils = evaluator.soils
+    n_pop, n_samples = traj.mask.shape
+    draws = draw_noise(rng, trials, len(soils), n_samples, noise)
+    scale, exponent = eq1_coefficients(tuple(soils), p.tip_width_m, p.tip_diameter_m)
+    row_scale, row_exponent = patch_coefficients(  # (R C, T)
+        soils, draws.soil_factors, p.tip_width_m, p.tip_diameter_m
+    )
+    same_exponent = bool(
+        np.array_equal(row_exponent, np.broadcast_to(exponent, row_exponent.shape))
+    )
+    with np.errstate(divide="ignore", invalid="ignore"):
+        factor = np.where(
+            scale > 0, np.power(row_scale / np.where(scale > 0, scale, 1.0), exponent), 1.0
+        )
+        log_scale = np.where(
+            row_scale > 0, np.log(np.where(row_scale > 0, row_scale, 1.0)), -np.inf
+        )
+        load = np.asarray(evaluation.load, dtype=float)
+        log_load = np.where(load > 0, np.log(np.where(load > 0, load, 1.0)), -np.inf)
+    contact_z = tip[..., 2]
+    arrays = {
+        "tip_y": np.ascontiguousarray(tip[..., 1]),
+        "depth": np.ascontiguousarray(-p.body_radius_m - contact_z),
+        "contact": np.ascontiguousarray((contact_z < -p.body_radius_m) & traj.mask),
+        "log_load": log_load,
+        "sinkage": np.asarray(evaluation.sinkage, dtype=float),
+        "rate": 1.0 / np.asarray(traj.sample_interval_s, dtype=float),
+        "still": ~moves_to_new_soil(evaluation, p.tip_diameter_m),
+    }
+    constants = {
+        "closed": bool(traj.closed),
+        "cycles": noise.cycles,
+        "factor": np.ascontiguousarray(factor),
+        "exponent": np.ascontiguousarray(row_exponent),
+        "log_scale": np.ascontiguousarray(log_scale),
+        "same_exponent": same_exponent or noise.soil_variability == 0,
+        "offsets": np.ascontiguousarray(draws.time_offsets_s),
+        "noise": np.ascontiguousarray(draws.sensor_noise_rad),
+        "body_length": float(p.body_length_m),
+        "paper_model": evaluator.settings.bounce_model == "paper",
+    }
+    lengths = np.asarray(traj.lengths)
+    out = np.empty(n_pop)
+    for length in np.unique(lengths):
+        members = np.flatnonzero(lengths == length)
+        transform = spectrum_matrix(int(length))
+        for start in range(0, len(members), _CHUNK_GAITS):
+            gaits = members[start : start + _CHUNK_GAITS]
+            part = {
+                key: np.ascontiguousarray(
+                    value[:, gaits, :length]
+                    if key == "sinkage"
+                    else value[gaits, :length]
+                    if np.ndim(value) == 2
+                    else value[gaits]
+                )
+                for key, value in arrays.items()
+            }
+            per_mean = noise.cycles if unit == "trial" else 1
+            spectra = cycle_amplitudes({**part, **constants}, transform, per_mean)
+            out[gaits] = min_distances(spectra, RIDGE)
+    return out
 
 
 MAX_DISTANCE = 1e6

@@ -1,0 +1,100 @@
+"""The compiled classification objective (sensing/trial_kernel.py) against two independent forms.
+
+1. `simulate_trials` + `min_mahalanobis`: the numpy model of every trial (all intermediate
+   arrays, sklearn's Ledoit-Wolf on the 128 x 128 covariance).
+2. `classification_fitness_loop`: a loop over trial cycles and soils through the public
+   functions (the straightforward implementation `scripts/bench_eval.py` times it against).
+
+Both must agree with it to 1e-9 relative on random gaits, both noise soil models, both units,
+open and closed cycles and the paper's Eq. 4; and each gait's value must not depend on the
+other gaits of its batch (bit for bit), which `--workers` relies on.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.fft
+
+from gaitbounce.collision.cull import make_culler
+from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
+from gaitbounce.model.gait import Gait, random_genomes
+from gaitbounce.model.kernel import resample_cycles
+from gaitbounce.model.soils import default_soils
+from gaitbounce.sensing.noise import NoiseSettings, simulate_trials, trial_seed
+from gaitbounce.sensing.separability import (
+    classification_fitness,
+    min_mahalanobis,
+    trial_separation,
+)
+from gaitbounce.sensing.trial_kernel import spectrum_matrix
+from gaitbounce.sensing.trial_reference import classification_fitness_loop
+
+
+@pytest.fixture(scope="module")
+def population(robot):
+    genomes = random_genomes(robot, 24, np.random.default_rng(11))
+    presets = [Gait.preset(name, robot).genome for name in ("swimming", "probe")]
+    return np.vstack([presets, genomes])
+
+
+def test_the_spectrum_matrix_is_the_resampling_and_the_fft(robot):
+    rng = np.random.default_rng(5)
+    for length in (2, 17, 63, 300):
+        signal = rng.normal(size=(3, length))
+        bins = scipy.fft.rfft(resample_cycles(signal, np.full(3, length)), axis=-1)[:, :128]
+        product = signal @ spectrum_matrix(length)
+        np.testing.assert_allclose(product[:, :128], bins.real, atol=1e-13)
+        np.testing.assert_allclose(product[:, 128:], bins.imag, atol=1e-13)
+
+
+@pytest.mark.parametrize(
+    ("soil_model", "unit", "cycle", "bounce_model"),
+    [
+        ("stiffness", "trial", "closed", "geometric"),
+        ("stiffness", "cycle", "closed", "geometric"),
+        ("independent", "trial", "closed", "geometric"),
+        ("stiffness", "trial", "open", "paper"),
+    ],
+)
+def test_the_compiled_separation_equals_the_numpy_model(
+    robot, population, soil_model, unit, cycle, bounce_model
+):
+    settings = EvaluatorSettings(cycle=cycle, bounce_model=bounce_model)
+    evaluator = Evaluator(robot, default_soils(), settings, cull=make_culler(robot))
+    evaluation = evaluator.evaluate(population, keep_intermediates=True)
+    noise = NoiseSettings(soil_model=soil_model)
+    fast = trial_separation(
+        evaluator, evaluation, noise, 6, np.random.default_rng(trial_seed("ga", 2)), unit
+    )
+    trials = simulate_trials(
+        evaluator,
+        evaluation.genomes,
+        noise,
+        6,
+        np.random.default_rng(trial_seed("ga", 2)),
+        evaluation,
+    )
+    spectra = trials.spectra
+    if unit == "trial":
+        spectra = spectra.reshape(6, noise.cycles, *spectra.shape[1:]).mean(axis=1)
+    np.testing.assert_allclose(fast, min_mahalanobis(spectra), rtol=1e-9)
+
+
+def test_the_compiled_fitness_equals_the_loop_over_trials(robot, population):
+    evaluator = Evaluator(robot, default_soils(), cull=make_culler(robot))
+    evaluation = evaluator.evaluate(population[:10], keep_intermediates=True)
+    noise = NoiseSettings()
+    fast = classification_fitness(evaluator, evaluation, noise, trials=16, seed=4)
+    loop = classification_fitness_loop(evaluator, evaluation, noise, trials=16, seed=4)
+    assert (fast < 0).sum() >= 3  # supported gaits with a real distance are among them
+    np.testing.assert_allclose(fast, loop, rtol=1e-9)
+
+
+def test_a_gaits_value_does_not_depend_on_its_batch(robot, population):
+    evaluator = Evaluator(robot, default_soils(), cull=make_culler(robot))
+    whole = evaluator.evaluate(population, keep_intermediates=True)
+    together = classification_fitness(evaluator, whole, seed=1)
+    for i in (0, 5, 17):
+        alone = evaluator.evaluate(population[i], keep_intermediates=True)
+        assert classification_fitness(evaluator, alone, seed=1)[0] == together[i]
