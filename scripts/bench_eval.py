@@ -34,6 +34,12 @@ from gaitbounce.model.evaluator import EvaluatorSettings  # noqa: E402
 from gaitbounce.model.objectives import OBJECTIVE_SCALES  # noqa: E402
 from gaitbounce.model.parallel import ParallelEvaluator  # noqa: E402
 from gaitbounce.reference import NaiveEvaluator  # noqa: E402
+from gaitbounce.sensing.noise import NoiseSettings  # noqa: E402
+from gaitbounce.sensing.separability import (  # noqa: E402
+    CLASSIFICATION_TRIALS,
+    classification_fitness,
+)
+from gaitbounce.sensing.trial_reference import classification_fitness_loop  # noqa: E402
 
 
 def emit(**fields):
@@ -255,7 +261,18 @@ def main():
             half_alone_vs_together=alone / together,
         )
 
+    classify = _classification_fitness(robot, soils, cull, population[1024], args.quick)
+    closed = _closed_cycles(robot, soils, cull, population[1024], results[1024], args.repeats)
+    evolve = _evolve_workers(cpus, args.quick) if len(cpus) >= 2 else {}
+    start = _start_times()
+
     emit(
+        classify_fitness_gaits_per_s=classify["gaits_per_s"],
+        classify_fitness_ratio_vs_loop=classify["ratio_vs_loop"],
+        closed_gaits_per_s=closed["gaits_per_s"],
+        workers2_speedup=evolve.get("speedup"),
+        warm_cli_s=start.get("warm_cli_s"),
+        cold_cli_s=start.get("cold_cli_s"),
         gaits_per_s=results[1024]["gaits_per_s"],
         samples_per_s=max(default_sps, float(dense_samples / seconds)),
         ratio_vs_naive=results[1024]["ratio_vs_naive"],
@@ -263,6 +280,132 @@ def main():
         two_worker_speedup=None if two is None else two["speedup"],
         mean_samples_per_gait=float(samples.mean()),
     )
+
+
+def _classification_fitness(robot, soils, cull, genomes, quick):
+    """The classification objective (16 trials x 3 cycles per soil, default noise) on one core:
+    its whole cost per gait (the evaluation with intermediates and the fitness), the fitness
+    alone, and the straightforward loop over trial cycles on the same population, same values."""
+    evaluator = gb.Evaluator(robot, soils, cull=cull)
+    noise = NoiseSettings()
+    evaluation = evaluator.evaluate(genomes[:64], keep_intermediates=True)
+    classification_fitness(evaluator, evaluation, noise, seed=0)  # compiled code from the cache
+
+    def whole():
+        ev = evaluator.evaluate(genomes, keep_intermediates=True)
+        return ev, classification_fitness(evaluator, ev, noise, seed=0)
+
+    repeats = 1 if quick else 3
+    seconds = best_time(whole, repeats)
+    evaluation, fast = whole()
+    fitness_s = best_time(lambda: classification_fitness(evaluator, evaluation, noise), repeats)
+    eval_s = best_time(lambda: evaluator.evaluate(genomes, keep_intermediates=True), repeats)
+    looped = genomes[:256] if quick else genomes
+    loop_evaluation = evaluator.evaluate(looped, keep_intermediates=True)
+    start = time.process_time()
+    loop = classification_fitness_loop(evaluator, loop_evaluation, noise, CLASSIFICATION_TRIALS)
+    loop_s = time.process_time() - start + eval_s * len(looped) / len(genomes)
+    worst = float(np.max(np.abs(fast[: len(looped)] - loop) / np.maximum(np.abs(loop), 1e-300)))
+    assert worst < 1e-9, f"the compiled objective disagrees with the loop ({worst:.2e})"
+    per_gait = seconds / len(genomes)
+    return emit(
+        kind="classification_fitness",
+        population=len(genomes),
+        trials_per_soil=CLASSIFICATION_TRIALS,
+        cycles_per_trial=noise.cycles,
+        gaits_per_s=1.0 / per_gait,
+        us_per_gait=per_gait * 1e6,
+        fitness_only_us_per_gait=fitness_s / len(genomes) * 1e6,
+        evaluation_with_intermediates_us_per_gait=eval_s / len(genomes) * 1e6,
+        loop_us_per_gait=loop_s / len(looped) * 1e6,
+        ratio_vs_loop=loop_s / len(looped) / per_gait,
+        max_relative_diff_vs_loop=worst,
+        target_gaits_per_s=5000,
+    )
+
+
+def _closed_cycles(robot, soils, cull, genomes, default, repeats):
+    """Closed cycles (the default: return segment, tip-shape contact, exact culling) against
+    open ones: gaits/s and samples per gait."""
+    closed = gb.Evaluator(robot, soils, cull=cull)
+    opened = gb.Evaluator(robot, soils, EvaluatorSettings(cycle="open"), cull=cull)
+    opened.evaluate(genomes[:64])
+    open_s = best_time(lambda: opened.evaluate(genomes), repeats)
+    samples = {
+        name: float(ev.evaluate(genomes, keep_intermediates=True).trajectory.lengths.mean())
+        for name, ev in (("closed", closed), ("open", opened))
+    }
+    return emit(
+        kind="closed_cycles",
+        population=len(genomes),
+        gaits_per_s=default["gaits_per_s"],
+        open_gaits_per_s=len(genomes) / open_s,
+        samples_per_gait_closed=samples["closed"],
+        samples_per_gait_open=samples["open"],
+        us_per_sample_closed=default["us_per_gait"] / samples["closed"],
+        us_per_sample_open=open_s / len(genomes) * 1e6 / samples["open"],
+        target_gaits_per_s=30000,
+    )
+
+
+def _evolve_workers(cpus, quick):
+    """`gaitbounce evolve --workers 1` and `2` at population 1,024, wall time on both cores:
+    the whole command and its generations (timings.csv), with identical output files."""
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    os.sched_setaffinity(0, set(cpus))
+    found = {}
+    for objective, generations in (("discriminability", 8), ("classification", 3)):
+        walls = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            for workers in (1, 2):
+                out = Path(tmp) / f"w{workers}"
+                argv = [sys.executable, "-m", "gaitbounce", "evolve", "--objective", objective,
+                        "--population", "1024", "--generations", str(generations), "--seed", "1",
+                        "--out", str(out), "--no-progress", "--no-figures",
+                        "--workers", str(workers)]  # fmt: skip
+                start = time.perf_counter()
+                subprocess.run(argv, check=True, capture_output=True)
+                wall = time.perf_counter() - start
+                rows = (out / "timings.csv").read_text().split()[1:]
+                loop = float(rows[-1].split(",")[1]) - float(rows[0].split(",")[1])
+                walls[workers] = (wall, loop)
+            same = all(
+                (Path(tmp) / "w1" / name).read_bytes() == (Path(tmp) / "w2" / name).read_bytes()
+                for name in ("history.csv", "evaluations.csv", "best_gait.json")
+            )
+        found[objective] = emit(
+            kind="evolve_workers",
+            objective=objective,
+            population=1024,
+            generations=generations,
+            wall_s_1=walls[1][0],
+            wall_s_2=walls[2][0],
+            speedup=walls[1][0] / walls[2][0],
+            generations_speedup=walls[1][1] / walls[2][1],
+            identical=same,
+            target=1.7,
+        )
+        if quick:
+            break
+    return found["discriminability"]
+
+
+def _start_times():
+    """warm and cold `gaitbounce evaluate swimming` (scripts/bench_start.py)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).with_name("bench_start.py")
+    if not path.exists():
+        return {}
+    spec = importlib.util.spec_from_file_location("bench_start", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return emit(kind="start", **module.measure_start(path.resolve().parents[1]))
 
 
 if __name__ == "__main__":

@@ -43,3 +43,20 @@ def test_a_bad_worker_count_is_one_line_and_writes_nothing(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "workers must be an integer in [1, " in err[0]
     assert not out.exists()
+
+
+def test_classify_study_on_two_workers_writes_the_one_process_files_bit_for_bit(tmp_path):
+    soils = "snow_sweden,dry_sand_lll,grenville_loam"
+    args = ["--soils", soils, "--trials", "4", "--noise-levels", "0,0.5,1,2,4", "--seeds", "0", "1"]
+    outputs = []
+    for workers in ("1", "2"):
+        out = tmp_path / workers
+        done = subprocess.run(
+            [sys.executable, "-m", "gaitbounce", "classify-study", "--out", str(out), *args,
+             "--workers", workers],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        outputs.append(out)
+    for name in ("study.json", "study.csv", "study.md"):
+        assert (outputs[1] / name).read_bytes() == (outputs[0] / name).read_bytes(), name

@@ -253,6 +253,13 @@ def _add_study(parser: argparse.ArgumentParser) -> None:
         help="comma-separated noise models to run (default all three)",
     )
     _add_noise_options(parser, sensor=False)
+    parser.add_argument(
+        "--workers",
+        type=int_at_least(1),
+        default=1,
+        metavar="N",
+        help="processes scoring the cases (1); the results do not depend on N",
+    )
     parser.set_defaults(seed=None)  # none given: the default test seeds
 
 
@@ -329,6 +336,7 @@ def _run_study(args: argparse.Namespace) -> int:
         features=args.features,
         models=models,
         log=print,
+        workers=args.workers,
     )
     for path in write_study(summary, args.out):
         print(f"wrote {path}")

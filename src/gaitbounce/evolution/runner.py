@@ -433,7 +433,11 @@ def _run(
         )
         return fitness, evaluation.genomes, evaluation.objectives
 
-    parallel = ParallelEvaluator(setup.evaluator, workers, min_chunk=1, task=task)
+    parallel = ParallelEvaluator(
+        setup.evaluator, workers, min_chunk=1, task=task, cull=setup.cull
+    )
+    if workers > 1 and ga.cull is not None:  # the GA culls each batch it asks for: on N workers
+        ga.cull = parallel.cull
     evaluated: list[Any] = []  # (genomes, objectives, fitness) of this generation, until told
 
     def problem(genomes: np.ndarray):

@@ -32,17 +32,27 @@ Task = Callable[[Evaluator, np.ndarray], tuple[Any, ...]]
 
 _WORKER_EVALUATOR: Evaluator | None = None
 _WORKER_TASK: Task | None = None
+_WORKER_CULL: Callable[[np.ndarray], np.ndarray] | None = None
 
 
-def _init_worker(evaluator: Evaluator, task: Task | None = None) -> None:
-    global _WORKER_EVALUATOR, _WORKER_TASK
+def _init_worker(
+    evaluator: Evaluator,
+    task: Task | None = None,
+    cull: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> None:
+    global _WORKER_EVALUATOR, _WORKER_TASK, _WORKER_CULL
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the main process's to handle
-    _WORKER_EVALUATOR, _WORKER_TASK = evaluator, task
+    _WORKER_EVALUATOR, _WORKER_TASK, _WORKER_CULL = evaluator, task, cull
 
 
 def _run_chunk(genomes: np.ndarray) -> tuple[Any, ...]:
     assert _WORKER_EVALUATOR is not None and _WORKER_TASK is not None
     return _WORKER_TASK(_WORKER_EVALUATOR, genomes)
+
+
+def _cull_chunk(genomes: np.ndarray) -> np.ndarray:
+    assert _WORKER_CULL is not None
+    return np.asarray(_WORKER_CULL(genomes))
 
 
 def check_workers(workers: object) -> None:
@@ -80,6 +90,8 @@ class ParallelEvaluator:
         min_chunk: populations smaller than `workers * min_chunk` are evaluated in-process.
         task: what `run` applies to each chunk (a `Task`); its result for a gait must depend
             on that gait alone, so that chunking does not change it.
+        cull: the culling function `cull` applies chunk by chunk (a genome's culled form
+            depends on that genome alone), e.g. the GA's, which culls every batch it asks for.
 
     Use as a context manager, or call `close()`, to end the workers.
 
@@ -94,19 +106,21 @@ class ParallelEvaluator:
         workers: int = 2,
         min_chunk: int = 64,
         task: Task | None = None,
+        cull: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         check_workers(workers)
         self.evaluator = evaluator
         self.workers = workers
         self.min_chunk = min_chunk
         self.task = task
+        self._cull = cull
         self._pool: ProcessPoolExecutor | None = None
         if workers > 1:  # this process evaluates one chunk itself, workers - 1 forked helpers
             self._pool = ProcessPoolExecutor(
                 max_workers=workers - 1,
                 mp_context=multiprocessing.get_context("fork"),
                 initializer=_init_worker,
-                initargs=(evaluator, task),
+                initargs=(evaluator, task, cull),
             )
 
     def evaluate(self, genomes: object) -> Evaluation:
@@ -143,6 +157,23 @@ class ParallelEvaluator:
         parts = [self.task(self.evaluator, chunks[0])]
         parts += [future.result() for future in futures]
         return _join(parts)
+
+    def cull(self, genomes: np.ndarray) -> np.ndarray:
+        """The culling function given to the constructor on the whole batch, chunk by chunk.
+
+        Raises:
+            ConfigError: no culling function was given.
+
+        """
+        if self._cull is None:
+            raise ConfigError("ParallelEvaluator.cull needs the cull given to the constructor")
+        if self._pool is None or len(genomes) < self.workers * self.min_chunk:
+            return np.asarray(self._cull(genomes))
+        chunks = np.array_split(genomes, self.workers)
+        futures = [self._pool.submit(_cull_chunk, chunk) for chunk in chunks[1:]]
+        parts = [np.asarray(self._cull(chunks[0]))]
+        parts += [future.result() for future in futures]
+        return np.concatenate(parts)
 
     def close(self) -> None:
         """End the worker processes."""

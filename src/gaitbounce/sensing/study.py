@@ -25,7 +25,10 @@ from __future__ import annotations
 import csv
 import io
 import math
+import multiprocessing
+import signal
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
@@ -36,6 +39,7 @@ from gaitbounce.errors import ConfigError, unknown_text
 from gaitbounce.files import json_text, non_finite_as_none, write_or_raise
 from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import Gait
+from gaitbounce.model.parallel import check_workers
 from gaitbounce.plots import pyplot, save_figure
 from gaitbounce.sensing.ceiling import ceiling_accuracy
 from gaitbounce.sensing.classify import ROBUST_TRIALS, classify_gait, fisher_ratio
@@ -105,6 +109,7 @@ def run_study(
     features: str = "spectrum",
     models: Sequence[str] | None = None,
     log: Callable[[str], None] | None = None,
+    workers: int = 1,
 ) -> dict[str, Any]:
     """Accuracy of each gait at each sensor-noise level under each noise model, on test seeds.
 
@@ -120,6 +125,8 @@ def run_study(
         features: `FEATURES` name.
         models: names of `noise_models` to run (default all three).
         log: where to print one line per gait and model (None: silent).
+        workers: processes scoring the (gait, level, seed) cases; the summary does not depend
+            on it (each case is computed from its own seed alone).
 
     Returns:
         The summary (what `study.json` holds).
@@ -130,6 +137,7 @@ def run_study(
     """
     if default_noise_deg not in levels:
         raise ConfigError(f"default noise {default_noise_deg:g} deg is not one of {list(levels)}")
+    check_workers(workers)
     seeds = tuple(seeds)
     if not seeds:
         raise ConfigError("the study needs at least one test seed")
@@ -172,20 +180,23 @@ def run_study(
         }
         for k, (label, _) in enumerate(gaits)
     ]
+    jobs = [
+        (name, k, j, seed, gait.genome, replace(every[name], sensor_noise_deg=level))
+        for name in names
+        for k, (_, gait) in enumerate(gaits)
+        for j, level in enumerate(levels)
+        for seed in seeds
+    ]
+    scored = iter(_classify_jobs(evaluator, jobs, trials, classifier, features, workers))
     for name in names:
         correct: dict[tuple[int, int], list[np.ndarray]] = {}
         per_seed: dict[tuple[int, int], list[float]] = {}
-        for k, (_, gait) in enumerate(gaits):
-            for j, level in enumerate(levels):
-                noise = replace(every[name], sensor_noise_deg=level)
-                for seed in seeds:
-                    result = classify_gait(
-                        evaluator, gait.genome, noise, trials, seed,
-                        classifier=classifier, features=features,
-                    )  # fmt: skip
-                    per_seed.setdefault((k, j), []).append(result.accuracy)
-                    assert result.correct is not None
-                    correct.setdefault((k, j), []).append(result.correct)
+        for k in range(len(gaits)):
+            for j in range(len(levels)):
+                for _ in seeds:
+                    accuracy, hits = next(scored)
+                    per_seed.setdefault((k, j), []).append(accuracy)
+                    correct.setdefault((k, j), []).append(hits)
         for k, row in enumerate(rows):
             entries = []
             for j, level in enumerate(levels):
@@ -236,6 +247,57 @@ def run_study(
         "robust_trials": ROBUST_TRIALS,
         "gaits": rows,
     }
+
+
+_WORKER_EVALUATOR: Evaluator | None = None
+
+
+def _init_worker(evaluator: Evaluator) -> None:
+    global _WORKER_EVALUATOR
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the main process's to handle
+    _WORKER_EVALUATOR = evaluator
+
+
+def _classify_job(job: tuple[Any, ...]) -> tuple[float, np.ndarray]:
+    assert _WORKER_EVALUATOR is not None
+    return _classify_case(_WORKER_EVALUATOR, *job)
+
+
+def _classify_case(
+    evaluator: Evaluator,
+    genome: np.ndarray,
+    noise: NoiseSettings,
+    trials: int,
+    seed: int,
+    classifier: str,
+    features: str,
+) -> tuple[float, np.ndarray]:
+    """(accuracy, correct per test trial) of one gait at one noise setting and test seed."""
+    result = classify_gait(
+        evaluator, genome, noise, trials, seed, classifier=classifier, features=features
+    )
+    assert result.correct is not None
+    return result.accuracy, result.correct
+
+
+def _classify_jobs(
+    evaluator: Evaluator,
+    jobs: list[tuple[Any, ...]],
+    trials: int,
+    classifier: str,
+    features: str,
+    workers: int,
+) -> list[tuple[float, np.ndarray]]:
+    """Every (model, gait, level, seed, genome, noise) case scored, in order, on `workers`."""
+    cases = [
+        (genome, noise, trials, seed, classifier, features) for *_, seed, genome, noise in jobs
+    ]
+    if workers == 1 or len(cases) < 2:
+        return [_classify_case(evaluator, *case) for case in cases]
+    context = multiprocessing.get_context("fork")  # workers start with the evaluator copied
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
+                             initargs=(evaluator,)) as pool:  # fmt: skip
+        return list(pool.map(_classify_job, cases, chunksize=max(1, len(cases) // (8 * workers))))
 
 
 def write_study(summary: dict[str, Any], out: str | Path) -> list[Path]:

@@ -125,11 +125,14 @@ def _cycle_amplitudes(
     period = float(max(last, 1))
     ideal = np.zeros((length, n_rows))  # sample-major: the loop over a sample's cycles is inner
     patch = np.empty(n_rows, dtype=np.int64)
+    patch_factor = np.empty(n_rows)
     signal = np.empty((n_rows * n_soils, length))
     for g in range(n_gaits):
         for r in range(n_rows):
             patch[r] = r - r % cycles if still[g] else r
         for t in range(n_soils):
+            for r in range(n_rows):
+                patch_factor[r] = factor[patch[r], t]
             # Eq. 1, 3, 4 on the contact samples (0 elsewhere), for every cycle's patch.
             for k in range(length):
                 if not contact[g, k]:
@@ -138,10 +141,15 @@ def _cycle_amplitudes(
                 lever = max(body_length + tip_y[g, k], MIN_LEVER_M)
                 d = depth[g, k]
                 nominal = sinkage[t, g, k]
+                row = ideal[k]
+                if same_exponent and not paper_model:  # the default: a loop that vectorises
+                    for r in range(n_rows):
+                        row[r] = max(_atan(max(d - nominal * patch_factor[r], 0.0) / lever), 0.0)
+                    continue
                 lifted = _atan(max(d, 0.0) / lever)
                 for r in range(n_rows):
                     if same_exponent:
-                        sink = nominal * factor[patch[r], t]
+                        sink = nominal * patch_factor[r]
                     else:
                         sink = math.exp(
                             exponent[patch[r], t] * (log_load[g, k] + log_scale[patch[r], t])
@@ -150,7 +158,7 @@ def _cycle_amplitudes(
                         value = lifted - sink / lever
                     else:
                         value = _atan(max(d - sink, 0.0) / lever)
-                    ideal[k, r] = max(value, 0.0)
+                    row[r] = max(value, 0.0)
             # Reading at the jittered times (wrapped around a closed cycle, clipped to an open
             # one), plus sensor noise; a closed cycle's end is its first sample again.
             for r in range(n_rows):
