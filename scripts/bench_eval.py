@@ -283,22 +283,26 @@ def main():
 
 
 def _classification_fitness(robot, soils, cull, genomes, quick):
-    """The classification objective (16 trials x 3 cycles per soil, default noise) on one core:
-    its whole cost per gait (the evaluation with intermediates and the fitness), the fitness
-    alone, and the straightforward loop over trial cycles on the same population, same values."""
+    """The classification objective (16 trials x 3 cycles per soil, default noise) on one core.
+
+    Its whole cost per gait (the evaluation with the per-sample contact data, as evolve asks for
+    it, and the fitness), the fitness alone, and the straightforward loop over trial cycles (on
+    the evaluation with intermediates it needs) on the same population, with the same values.
+    """
     evaluator = gb.Evaluator(robot, soils, cull=cull)
     noise = NoiseSettings()
-    evaluation = evaluator.evaluate(genomes[:64], keep_intermediates=True)
+    evaluation = evaluator.evaluate(genomes[:64], keep_samples=True)
     classification_fitness(evaluator, evaluation, noise, seed=0)  # compiled code from the cache
 
-    def whole():
-        ev = evaluator.evaluate(genomes, keep_intermediates=True)
+    def whole():  # what `evolve --objective classification` computes per generation
+        ev = evaluator.evaluate(genomes, keep_samples=True)
         return ev, classification_fitness(evaluator, ev, noise, seed=0)
 
     repeats = 1 if quick else 3
     seconds = best_time(whole, repeats)
     evaluation, fast = whole()
     fitness_s = best_time(lambda: classification_fitness(evaluator, evaluation, noise), repeats)
+    samples_s = best_time(lambda: evaluator.evaluate(genomes, keep_samples=True), repeats)
     eval_s = best_time(lambda: evaluator.evaluate(genomes, keep_intermediates=True), repeats)
     looped = genomes[:256] if quick else genomes
     loop_evaluation = evaluator.evaluate(looped, keep_intermediates=True)
@@ -316,6 +320,7 @@ def _classification_fitness(robot, soils, cull, genomes, quick):
         gaits_per_s=1.0 / per_gait,
         us_per_gait=per_gait * 1e6,
         fitness_only_us_per_gait=fitness_s / len(genomes) * 1e6,
+        evaluation_with_samples_us_per_gait=samples_s / len(genomes) * 1e6,
         evaluation_with_intermediates_us_per_gait=eval_s / len(genomes) * 1e6,
         loop_us_per_gait=loop_s / len(looped) * 1e6,
         ratio_vs_loop=loop_s / len(looped) / per_gait,

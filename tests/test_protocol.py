@@ -231,13 +231,21 @@ def test_the_objective_and_the_classifier_do_not_depend_on_the_blas_thread_count
 def test_the_unsupported_share_counts_contact_samples_clipped_at_half_the_weight(robot):
     from types import SimpleNamespace
 
+    from gaitbounce.model.evaluator import ContactSamples
     from gaitbounce.sensing.separability import unsupported_fraction
 
     half = 0.5 * robot.params.weight_n
     evaluator = SimpleNamespace(robot=robot)
+    below, above = -robot.params.body_radius_m - 0.001, 0.0  # contact: below the resting ground
     evaluation = SimpleNamespace(
-        contact=np.array([[True, True, True, False], [False, False, False, False]]),
-        load=np.array([[half, 0.5 * half, half, 0.0], [0.0, 0.0, 0.0, 0.0]]),
+        samples=ContactSamples(
+            tip_y_m=np.zeros((2, 5)),
+            tip_z_m=np.array([[below, below, below, above, below], [above] * 5]),
+            load_n=np.array([[half, 0.5 * half, half, 0.0, half], [0.0] * 5]),
+            lengths=np.array([4, 4]),  # sample 4 is padding: not counted
+            sample_interval_s=np.array([0.02, 0.02]),
+            closed=True,
+        )
     )
     assert unsupported_fraction(evaluator, evaluation) == pytest.approx([2 / 3, 0.0])  # type: ignore[arg-type]
     # Eq. 2 reaches W/2 exactly when the tip's lever from the back edge equals the COM's

@@ -98,3 +98,31 @@ def test_a_gaits_value_does_not_depend_on_its_batch(robot, population):
     for i in (0, 5, 17):
         alone = evaluator.evaluate(population[i], keep_intermediates=True)
         assert classification_fitness(evaluator, alone, seed=1)[0] == together[i]
+
+
+def test_the_compiled_loops_samples_are_the_intermediates_contact_and_load(robot, population):
+    evaluator = Evaluator(robot, default_soils(), cull=make_culler(robot))
+    full = evaluator.evaluate(population, keep_intermediates=True)
+    light = evaluator.evaluate(population, keep_samples=True)
+    assert light.samples is not None and light.trajectory is None
+    for key, value in evaluator.evaluate(population).objectives.items():
+        np.testing.assert_array_equal(light.objectives[key], value)  # the same numbers
+    assert full.trajectory is not None and full.contact_point is not None
+    np.testing.assert_array_equal(light.samples.lengths, full.trajectory.lengths)
+    np.testing.assert_array_equal(
+        light.samples.sample_interval_s, full.trajectory.sample_interval_s
+    )
+    mask = full.trajectory.mask
+    np.testing.assert_allclose(
+        light.samples.tip_y_m[mask], full.contact_point[..., 1][mask], atol=1e-13
+    )
+    np.testing.assert_allclose(
+        light.samples.tip_z_m[mask], full.contact_point[..., 2][mask], atol=1e-13
+    )
+    np.testing.assert_allclose(light.samples.load_n[mask], np.asarray(full.load)[mask], atol=1e-12)
+    # ... so the objective is the same from either (the GA asks for the samples only).
+    np.testing.assert_allclose(
+        classification_fitness(evaluator, light, seed=5),
+        classification_fitness(evaluator, full, seed=5),
+        rtol=1e-9,
+    )

@@ -56,6 +56,8 @@ class EvolveObjective:
         score: `(evaluation, weights, evaluator) -> (P,)` or `(P, M)` values to minimise
             (and `seed=` when `seeded`).
         keep_intermediates: the score needs spectra / bounce arrays (slower evaluation).
+        keep_samples: the score needs the per-sample contact point and load
+            (`ContactSamples`, from the compiled loop; cheaper than the intermediates).
         weight_keys: objective keys the `[weights]` table may name for this entry.
         seeded: the score also takes `seed=` (the run's seed): its noisy trials then differ
             from run to run as the search does.
@@ -73,6 +75,7 @@ class EvolveObjective:
     columns: tuple[str, ...]
     score: Callable[..., np.ndarray]
     keep_intermediates: bool = False
+    keep_samples: bool = False
     weight_keys: tuple[str, ...] = ()
     seeded: bool = False
     reference: tuple[float, ...] | None = None
@@ -220,7 +223,7 @@ register_objective(
         ),
         columns=("-min_mahalanobis",),
         score=_classification_score,
-        keep_intermediates=True,
+        keep_samples=True,
         seeded=True,
         describe=_describe_separation,
     )
@@ -234,7 +237,7 @@ register_objective(
         ),
         columns=("-min_mahalanobis_cycle",),
         score=partial(_classification_score, unit="cycle"),
-        keep_intermediates=True,
+        keep_samples=True,
         seeded=True,
         describe=_describe_separation,
     )
@@ -245,7 +248,7 @@ register_objective(
         help="as classification, with the independent-n-and-k soil model of the noise",
         columns=("-min_mahalanobis",),
         score=partial(_classification_score, soil_model="independent"),
-        keep_intermediates=True,
+        keep_samples=True,
         seeded=True,
         describe=_describe_separation,
     )
@@ -256,7 +259,7 @@ register_objective(
         help="NSGA-II front of the classification separation vs distance vs energy",
         columns=("-min_mahalanobis", "-distance/scale", "energy/scale"),
         score=_classification_pareto_score,
-        keep_intermediates=True,
+        keep_samples=True,
         reference=PARETO_REFERENCE,
         seeded=True,
         describe=_describe_separation,

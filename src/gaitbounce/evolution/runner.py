@@ -427,7 +427,9 @@ def _run(
     extra = {"seed": config.seed} if entry.seeded else {}
 
     def task(evaluator: Evaluator, genomes: np.ndarray):
-        evaluation = evaluator.evaluate(genomes, keep_intermediates=entry.keep_intermediates)
+        evaluation = evaluator.evaluate(
+            genomes, keep_intermediates=entry.keep_intermediates, keep_samples=entry.keep_samples
+        )
         fitness = np.asarray(
             entry.score(evaluation, config.weights, evaluator, **extra), dtype=float
         )

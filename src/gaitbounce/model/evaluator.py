@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -44,6 +44,8 @@ from gaitbounce.model.trajectory import (
     check_trajectory_size,
     close_vias,
     sample_trajectory,
+    segment_times,
+    trajectory_sampling,
 )
 from gaitbounce.settings import from_mapping as table_to_settings
 
@@ -52,6 +54,7 @@ __all__ = [
     "MAX_JOINT_SPEED_RAD_S",
     "MAX_SAMPLE_RATE_HZ",
     "MODEL_VERSION",
+    "ContactSamples",
     "Evaluation",
     "Evaluator",
     "EvaluatorSettings",
@@ -173,6 +176,34 @@ class EvaluatorSettings:
 
 
 @dataclass(frozen=True)
+class ContactSamples:
+    """Per-sample contact data of P gaits from the compiled loop (`keep_samples=True`).
+
+    What the noisy-trial objectives need, without the intermediates' padded kinematics.
+
+    Attributes:
+        tip_y_m, tip_z_m: (P, S) the contact point's y and z in the body frame, m.
+        load_n: (P, S) fingertip load, N (Eq. 2), zero off contact.
+        lengths: (P,) valid samples per gait (padding after them is zero).
+        sample_interval_s: (P,) time between samples, s (`Trajectory.sample_interval_s`).
+        closed: True for closed cycles (the last valid sample is the first again).
+
+    """
+
+    tip_y_m: np.ndarray
+    tip_z_m: np.ndarray
+    load_n: np.ndarray
+    lengths: np.ndarray
+    sample_interval_s: np.ndarray
+    closed: bool
+
+    @property
+    def mask(self) -> np.ndarray:
+        """(P, S) bool: the valid samples."""
+        return np.arange(self.tip_y_m.shape[1]) < self.lengths[:, None]
+
+
+@dataclass(frozen=True)
 class Evaluation:
     """Result of `Evaluator.evaluate` for P gaits and T soils.
 
@@ -194,6 +225,7 @@ class Evaluation:
         contact: (P, S) bool alpha; load: (P, S) N per fingertip (Eq. 2), zero off contact.
         sinkage: (T, P, S) m (Eq. 1), zero off contact; bounce: (T, P, S) rad (Eq. 3, 4);
         spectra: (T, P, 128) rad.
+        samples: the `ContactSamples`, when asked for (`keep_samples`).
 
     """
 
@@ -211,6 +243,7 @@ class Evaluation:
     sinkage: np.ndarray | None = None
     bounce: np.ndarray | None = None
     spectra: np.ndarray | None = None
+    samples: ContactSamples | None = None
 
     def row(self, index: int) -> dict[str, float]:
         """Objective values of gait `index` as plain floats."""
@@ -292,13 +325,17 @@ class Evaluator:
         vias = np.cumsum(genomes.reshape(-1, N_VIAS + 1, 3), axis=1)
         return encode_vias(np.clip(vias, self._lower_deg, self._upper_deg))
 
-    def evaluate(self, genomes: object, keep_intermediates: bool = False) -> Evaluation:
+    def evaluate(
+        self, genomes: object, keep_intermediates: bool = False, keep_samples: bool = False
+    ) -> Evaluation:
         """Evaluate a population of genomes on every soil.
 
         Args:
             genomes: (P, 27) or (27,) integers, degrees; a 1-D genome is a batch of one.
             keep_intermediates: also return vias, trajectory, kinematics, contact, load,
                 sinkage, bounce and spectra (memory grows with T x P x S).
+            keep_samples: also return the compiled loop's per-sample contact point and load
+                (`ContactSamples`; 3 x P x S numbers, no second kinematic pass).
 
         Returns:
             The `Evaluation`.
@@ -329,20 +366,28 @@ class Evaluator:
             s.sample_rate_hz,
             len(self.soils),
             closed=s.closed,
-            padded=keep_intermediates,
+            padded=keep_intermediates or keep_samples,
         )
         check_soil_batch(len(self.soils) * len(g) * SPECTRUM_BINS, "spectra (T x P x 128)")
         # The compiled loop (gaitbounce.model.kernel) in chunks that stay in cache: trajectory,
         # kinematics, Eq. 1-4 and 6-8 per sample, then each soil's cycle resampled and
         # transformed (Eq. 5's F).
         n_soils, n_pop = len(self.soils), len(g)
+        samples = None
+        if keep_samples:
+            lengths, interval = trajectory_sampling(
+                segment_times(path, s.joint_speed_rad_s)[2], s.sample_rate_hz, s.closed
+            )
+            per_sample = np.zeros((n_pop, int(lengths.max()), 3))
         spectra = np.empty((n_soils, n_pop, SPECTRUM_BINS))
         sums = np.empty((n_pop, 3))
         disc = np.empty(n_pop)
         invalid = np.empty((n_soils, n_pop), dtype=np.int64)
         for start in range(0, n_pop, _CHUNK_GAITS):
             part = slice(start, start + _CHUNK_GAITS)
-            cycles, sums[part], invalid[:, part] = evaluate_vias(path[part], self._constants)
+            cycles, sums[part], invalid[:, part] = evaluate_vias(
+                path[part], self._constants, per_sample[part] if keep_samples else None
+            )
             spectra[:, part] = cycle_spectrum(cycles)
             valid = obj.valid_pairs(invalid[:, part])
             disc[part] = obj.discriminability(spectra[:, part], valid)
@@ -354,11 +399,25 @@ class Evaluator:
             "efficiency": obj.efficiency(sums[:, 0], sums[:, 2]),
         }
         names = tuple(soil.name for soil in self.soils)
+        if keep_samples:
+            samples = ContactSamples(
+                tip_y_m=np.ascontiguousarray(per_sample[..., 0]),
+                tip_z_m=np.ascontiguousarray(per_sample[..., 1]),
+                load_n=np.ascontiguousarray(per_sample[..., 2]),
+                lengths=lengths,
+                sample_interval_s=interval,
+                closed=s.closed,
+            )
         if not keep_intermediates:
             return Evaluation(
-                objectives=values, genomes=g, soil_names=names, invalid_samples=invalid
+                objectives=values,
+                genomes=g,
+                soil_names=names,
+                invalid_samples=invalid,
+                samples=samples,
             )
-        return self._with_intermediates(values, g, names, invalid, vias, spectra)
+        full = self._with_intermediates(values, g, names, invalid, vias, spectra)
+        return full if samples is None else replace(full, samples=samples)
 
     def _with_intermediates(
         self,

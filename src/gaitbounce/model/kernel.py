@@ -335,8 +335,10 @@ def _kernel(
     cycles,
     objectives,
     invalid,
+    samples,
 ):  # pragma: no cover - compiled
     n_pop, n_vias = vias.shape[0], vias.shape[1]
+    keep = samples.shape[1] > 0  # per sample: contact point y, z (m) and load (N, 0 off contact)
     n_seg = n_vias - 1
     n_soils = soil_scale.shape[0]
     seg = np.empty(max(n_seg, 1))
@@ -419,6 +421,10 @@ def _kernel(
                 f0, f1, f2 = _chain_point(push_w, push_t, contact_ends[1], c0, s0, c1, s1, c2, s2)
                 _, tip_y, tip_z = _lowest_point(e0, e1, e2, f0, f1, f2, contact_radius)
             contact = tip_z < -body_radius
+            if keep:
+                samples[p, k, 0] = tip_y
+                samples[p, k, 1] = tip_z
+                samples[p, k, 2] = 0.0
             # Load (Eq. 2), sinkage (Eq. 1) and bounce (Eq. 3, 4) per soil.
             if contact:
                 _, com_y, _ = _arm_com(push_w, push_t, levers, masses, c0, s0, c1, s1, c2, s2)
@@ -428,6 +434,8 @@ def _kernel(
                 if lever_tip > LOAD_LEVER_M:
                     load = half_weight * (com_y + body_length) / lever_tip
                 load = min(max(load, 0.0), half_weight)
+                if keep:
+                    samples[p, k, 2] = load
                 log_load = math.log(load)
                 depth = -body_radius - tip_z
                 lever = max(body_length + tip_y, MIN_LEVER_M)
@@ -484,6 +492,7 @@ def _kernel(
 def evaluate_vias(
     vias_rad: np.ndarray,
     constants: dict[str, object],
+    samples: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Run the fused loop on (P, V, 3) absolute vias, rad.
 
@@ -491,11 +500,14 @@ def evaluate_vias(
         vias_rad: (P, V, 3) float, finite, validated by the caller; for a closed cycle the last
             via is the start (`gaitbounce.model.gait.close_vias`).
         constants: from `gaitbounce.model.evaluator.kernel_constants`.
+        samples: optional (P, S, 3) output, S >= every gait's sample count (see Returns).
 
     Returns:
         (cycles (T, P, 256) rad: each soil's bounce resampled over one cycle; objectives (P, 3):
         distance m (Eq. 6), probe m^2 (Eq. 7), energy J (Eq. 8); invalid (T, P) int: samples of
-        one cycle whose sinkage exceeds Eq. 1's range, `max_sinkage`).
+        one cycle whose sinkage exceeds Eq. 1's range, `max_sinkage`). With `samples`, a
+        (P, S, 3) float array with S >= every gait's sample count, each sample's contact point
+        y, z (m) and fingertip load (N, Eq. 2; 0 off contact) are written into it.
 
     """
     vias = np.ascontiguousarray(vias_rad, dtype=np.float64)
@@ -503,5 +515,9 @@ def evaluate_vias(
     cycles = np.empty((n_soils, len(vias), N_RESAMPLE))
     objectives = np.empty((len(vias), 3))
     invalid = np.empty((n_soils, len(vias)), dtype=np.int64)
-    _kernel(vias, cycles=cycles, objectives=objectives, invalid=invalid, **constants)
+    if samples is None:
+        samples = np.empty((len(vias), 0, 3))
+    _kernel(
+        vias, cycles=cycles, objectives=objectives, invalid=invalid, samples=samples, **constants
+    )
     return cycles, objectives, invalid

@@ -154,15 +154,16 @@ def classification_fitness(
 
     Args:
         evaluator: the evaluator that made `evaluation`.
-        evaluation: `evaluator.evaluate(genomes, keep_intermediates=True)` of the population.
+        evaluation: `evaluator.evaluate(genomes, keep_samples=True)` of the population (or
+            with `keep_intermediates=True`).
         noise: the noise settings (default `NoiseSettings()`); some noise must be on.
         trials: trials per soil, >= 2.
         seed: int >= 0.
         unit: "trial" or "cycle".
 
     Raises:
-        ConfigError: no noise, too few trials, a bad unit, or an evaluation without
-            intermediates.
+        ConfigError: no noise, too few trials, a bad unit, or an evaluation without samples
+            or intermediates.
 
     """
     noise = NoiseSettings() if noise is None else noise
@@ -197,11 +198,11 @@ def unsupported_fraction(evaluator: Evaluator, evaluation: Evaluation) -> np.nda
         ConfigError: an evaluation without intermediates.
 
     """
-    if evaluation.load is None or evaluation.contact is None:
-        raise ConfigError("the support check needs an evaluation with intermediates")
+    _, tip_z, load, lengths, _, _ = contact_data(evaluation)
     half_weight = 0.5 * evaluator.robot.params.weight_n
-    contact = np.asarray(evaluation.contact, dtype=bool)
-    at_cap = contact & (np.asarray(evaluation.load) >= half_weight * (1.0 - 1e-9))
+    mask = np.arange(tip_z.shape[1]) < lengths[:, None]
+    contact = (tip_z < -evaluator.robot.params.body_radius_m) & mask
+    at_cap = contact & (load >= half_weight * (1.0 - 1e-9))
     counts = contact.sum(axis=1)
     return np.where(counts > 0, at_cap.sum(axis=1) / np.maximum(counts, 1), 0.0)
 
@@ -241,12 +242,10 @@ def trial_separation(
         unit: "trial" (D_min of trial means) or "cycle" (of cycle spectra).
 
     """
-    traj, tip = evaluation.trajectory, evaluation.contact_point
-    if traj is None or tip is None or evaluation.load is None or evaluation.sinkage is None:
-        raise ConfigError("the separation needs an evaluation with intermediates")
+    tip_y, tip_z, load, lengths, interval, closed = contact_data(evaluation)
     p = evaluator.robot.params
     soils = evaluator.soils
-    n_pop, n_samples = traj.mask.shape
+    n_pop, n_samples = tip_y.shape
     draws = draw_noise(rng, trials, len(soils), n_samples, noise)
     scale, exponent = eq1_coefficients(tuple(soils), p.tip_width_m, p.tip_diameter_m)
     row_scale, row_exponent = patch_coefficients(  # (R C, T)
@@ -262,20 +261,19 @@ def trial_separation(
         log_scale = np.where(
             row_scale > 0, np.log(np.where(row_scale > 0, row_scale, 1.0)), -np.inf
         )
-        load = np.asarray(evaluation.load, dtype=float)
+        soil_log_scale = np.where(scale > 0, np.log(np.where(scale > 0, scale, 1.0)), -np.inf)
         log_load = np.where(load > 0, np.log(np.where(load > 0, load, 1.0)), -np.inf)
-    contact_z = tip[..., 2]
+    mask = np.arange(n_samples) < lengths[:, None]
     arrays = {
-        "tip_y": np.ascontiguousarray(tip[..., 1]),
-        "depth": np.ascontiguousarray(-p.body_radius_m - contact_z),
-        "contact": np.ascontiguousarray((contact_z < -p.body_radius_m) & traj.mask),
+        "tip_y": tip_y,
+        "depth": -p.body_radius_m - tip_z,
+        "contact": (tip_z < -p.body_radius_m) & mask,
         "log_load": log_load,
-        "sinkage": np.asarray(evaluation.sinkage, dtype=float),
-        "rate": 1.0 / np.asarray(traj.sample_interval_s, dtype=float),
+        "rate": 1.0 / interval,
         "still": ~moves_to_new_soil(evaluation, p.tip_diameter_m),
     }
     constants = {
-        "closed": bool(traj.closed),
+        "closed": closed,
         "cycles": noise.cycles,
         "factor": np.ascontiguousarray(factor),
         "exponent": np.ascontiguousarray(row_exponent),
@@ -283,10 +281,11 @@ def trial_separation(
         "same_exponent": same_exponent or noise.soil_variability == 0,
         "offsets": np.ascontiguousarray(draws.time_offsets_s),
         "noise": np.ascontiguousarray(draws.sensor_noise_rad),
+        "soil_exponent": np.ascontiguousarray(exponent, dtype=float),
+        "soil_log_scale": soil_log_scale,
         "body_length": float(p.body_length_m),
         "paper_model": evaluator.settings.bounce_model == "paper",
     }
-    lengths = np.asarray(traj.lengths)
     out = np.empty(n_pop)
     for length in np.unique(lengths):
         members = np.flatnonzero(lengths == length)
@@ -295,11 +294,7 @@ def trial_separation(
             gaits = members[start : start + _CHUNK_GAITS]
             part = {
                 key: np.ascontiguousarray(
-                    value[:, gaits, :length]
-                    if key == "sinkage"
-                    else value[gaits, :length]
-                    if np.ndim(value) == 2
-                    else value[gaits]
+                    value[gaits, :length] if value.ndim == 2 else value[gaits]
                 )
                 for key, value in arrays.items()
             }
@@ -307,6 +302,36 @@ def trial_separation(
             spectra = cycle_amplitudes({**part, **constants}, transform, per_mean)
             out[gaits] = min_distances(spectra, RIDGE)
     return out
+
+
+def contact_data(
+    evaluation: Evaluation,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """(tip_y, tip_z, load (P, S), lengths, interval (P,), closed) of an evaluation.
+
+    From its `samples` (`keep_samples=True`, the compiled loop's) when present, else from its
+    intermediates (`keep_intermediates=True`).
+
+    Raises:
+        ConfigError: an evaluation with neither.
+
+    """
+    if evaluation.samples is not None:
+        c = evaluation.samples
+        return c.tip_y_m, c.tip_z_m, c.load_n, c.lengths, c.sample_interval_s, c.closed
+    traj, tip, load = evaluation.trajectory, evaluation.contact_point, evaluation.load
+    if traj is None or tip is None or load is None:
+        raise ConfigError(
+            "the noisy-trial objectives need an evaluation with samples or intermediates"
+        )
+    return (
+        np.ascontiguousarray(tip[..., 1]),
+        np.ascontiguousarray(tip[..., 2]),
+        np.asarray(load, dtype=float),
+        np.asarray(traj.lengths),
+        np.asarray(traj.sample_interval_s, dtype=float),
+        bool(traj.closed),
+    )
 
 
 MAX_DISTANCE = 1e6

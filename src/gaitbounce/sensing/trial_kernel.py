@@ -91,7 +91,8 @@ def _cycle_amplitudes(
     depth,
     contact,
     log_load,
-    sinkage,
+    soil_exponent,
+    soil_log_scale,
     rate,
     closed,
     still,
@@ -112,7 +113,8 @@ def _cycle_amplitudes(
 
     Each is the mean of `per_mean` consecutive cycles (C: trial means; 1: the cycles).
 
-    tip_y, depth, log_load (G, S); contact (G, S) bool; sinkage (T, G, S) nominal; rate (G,)
+    tip_y, depth, log_load (G, S); contact (G, S) bool; soil_exponent, soil_log_scale (T,)
+    Eq. 1 of the nominal soils (s = exp(e (log W + log scale))); rate (G,)
     samples per s; still (G,) bool (the trial's first patch under every cycle); factor (R, T)
     sinkage factor of each cycle's patch (stiffness model) or exponent/log_scale (R, T) of
     Eq. 1 for the patch (independent model); offsets (R, T, S) s; noise (R, T, S) rad;
@@ -140,7 +142,8 @@ def _cycle_amplitudes(
                     continue
                 lever = max(body_length + tip_y[g, k], MIN_LEVER_M)
                 d = depth[g, k]
-                nominal = sinkage[t, g, k]
+                # Eq. 1 on the nominal soil, as the evaluator's compiled loop computes it
+                nominal = math.exp(soil_exponent[t] * (log_load[g, k] + soil_log_scale[t]))
                 row = ideal[k]
                 if same_exponent and not paper_model:  # the default: a loop that vectorises
                     for r in range(n_rows):
@@ -187,12 +190,12 @@ def _cycle_amplitudes(
         for r in range(n_rows):
             group = r // per_mean  # the cycle's trial (per_mean = C) or the cycle itself (1)
             for t in range(n_soils):
-                row = r * n_soils + t
-                re, im = bins[row, 0], bins[row, SPECTRUM_BINS]
-                out[g, group, t, 0] += math.sqrt(re * re + im * im) / N_RESAMPLE
+                real = bins[r * n_soils + t, :SPECTRUM_BINS]
+                imag = bins[r * n_soils + t, SPECTRUM_BINS:]
+                total = out[g, group, t]
+                total[0] += math.sqrt(real[0] * real[0] + imag[0] * imag[0]) / N_RESAMPLE
                 for m in range(1, SPECTRUM_BINS):
-                    re, im = bins[row, m], bins[row, SPECTRUM_BINS + m]
-                    out[g, group, t, m] += scale * math.sqrt(re * re + im * im)
+                    total[m] += scale * math.sqrt(real[m] * real[m] + imag[m] * imag[m])
         if per_mean > 1:
             for group in range(out.shape[1]):
                 for t in range(n_soils):
