@@ -264,6 +264,7 @@ def main():
     classify = _classification_fitness(robot, soils, cull, population[1024], args.quick)
     closed = _closed_cycles(robot, soils, cull, population[1024], results[1024], args.repeats)
     evolve = _evolve_workers(cpus, args.quick) if len(cpus) >= 2 else {}
+    study = _classify_study(cpus[0])
     start = _start_times()
 
     emit(
@@ -271,6 +272,7 @@ def main():
         classify_fitness_ratio_vs_loop=classify["ratio_vs_loop"],
         closed_gaits_per_s=closed["gaits_per_s"],
         workers2_speedup=evolve.get("speedup"),
+        classify_study_s=study["wall_s"],
         warm_cli_s=start.get("warm_cli_s"),
         cold_cli_s=start.get("cold_cli_s"),
         gaits_per_s=results[1024]["gaits_per_s"],
@@ -397,6 +399,25 @@ def _evolve_workers(cpus, quick):
         if quick:
             break
     return found["discriminability"]
+
+
+def _classify_study(cpu):
+    """`gaitbounce classify-study` at its defaults (swimming and probe, 5 test seeds, 7 noise
+    levels, 3 noise models, 100 + 100 trials per soil) on one core, wall time."""
+    import subprocess
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-m", "gaitbounce", "classify-study", "--out", tmp],
+            check=True,
+            capture_output=True,
+            preexec_fn=lambda: os.sched_setaffinity(0, {cpu}),
+        )
+        wall = time.perf_counter() - start
+    return emit(kind="classify_study", defaults=True, cores=1, wall_s=wall, target_s=30)
 
 
 def _start_times():

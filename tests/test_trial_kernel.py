@@ -126,3 +126,34 @@ def test_the_compiled_loops_samples_are_the_intermediates_contact_and_load(robot
         classification_fitness(evaluator, full, seed=5),
         rtol=1e-9,
     )
+
+
+@pytest.mark.parametrize(
+    "noise",
+    [
+        NoiseSettings(soil_variability=0.0),
+        NoiseSettings(sensor_noise_deg=0.0),
+        NoiseSettings(timing_jitter_s=0.0, cycles=1),
+        NoiseSettings(soil_model="independent", sensor_noise_deg=0.0),
+    ],
+    ids=["no-soil-variability", "no-sensor-noise", "no-jitter-one-cycle", "independent-only"],
+)
+def test_edge_cases_rigid_ground_a_motionless_gait_and_single_noise_sources(robot, noise):
+    from gaitbounce.model.soils import load_soils
+
+    library = load_soils()
+    soils = [library["hard_floor"], *default_soils()[:3]]  # a rigid soil: no sinkage, ever
+    evaluator = Evaluator(robot, soils, cull=make_culler(robot))
+    genomes = random_genomes(robot, 6, np.random.default_rng(3))
+    still = np.zeros((1, 27), dtype=np.int64)
+    still[0, :3] = genomes[0, :3]  # no motion at all: a closed cycle of 2 samples
+    evaluation = evaluator.evaluate(np.vstack([genomes, still]), keep_intermediates=True)
+    assert evaluation.trajectory is not None and evaluation.trajectory.lengths[-1] == 2
+    rng = np.random.default_rng(trial_seed("ga", 1))
+    fast = trial_separation(evaluator, evaluation, noise, 4, rng)
+    trials = simulate_trials(
+        evaluator, evaluation.genomes, noise, 4, np.random.default_rng(trial_seed("ga", 1)),
+        evaluation,
+    )  # fmt: skip
+    means = trials.spectra.reshape(4, noise.cycles, *trials.spectra.shape[1:]).mean(axis=1)
+    np.testing.assert_allclose(fast, min_mahalanobis(means), rtol=1e-9)
