@@ -1,14 +1,12 @@
 """gaitbounce: evolve gaits whose gait bounce tells soils apart (Larson et al., Eq. 1-8).
 
-The model (robot, soils, gaits, evaluator, culling) is imported eagerly; the heavier layers
-(GA runner, viewer, classifier) load on first use of one of their names (`_LAZY`).
+Only the version and the exceptions are imported eagerly; every other public name loads its
+module on first use (`_LAZY`), so that a command imports only what it needs.
 """
 
 import importlib
 
 from gaitbounce._version import __version__
-from gaitbounce.collision.cull import cull_genomes, make_culler
-from gaitbounce.collision.exact import collides_exact
 from gaitbounce.errors import (
     ConfigError,
     GaitbounceError,
@@ -17,15 +15,31 @@ from gaitbounce.errors import (
     SoilError,
     UnreachableTargetError,
 )
-from gaitbounce.model.evaluator import Evaluation, Evaluator, EvaluatorSettings
-from gaitbounce.model.gait import Gait, decode_genomes, encode_vias, random_genomes
-from gaitbounce.model.objectives import OBJECTIVE_KEYS, OBJECTIVE_SETS, scalar_fitness
-from gaitbounce.model.robot import ArmKinematics, Robot, RobotParams
-from gaitbounce.model.soils import Soil, bekker_sinkage, default_soils, get_soil, load_soils
-from gaitbounce.model.spectrum import bounce_spectrum
-from gaitbounce.model.trajectory import Trajectory
 
 _LAZY = {
+    "OBJECTIVE_KEYS": "gaitbounce.model.objectives",
+    "OBJECTIVE_SETS": "gaitbounce.model.objectives",
+    "scalar_fitness": "gaitbounce.model.objectives",
+    "ArmKinematics": "gaitbounce.model.robot",
+    "Robot": "gaitbounce.model.robot",
+    "RobotParams": "gaitbounce.model.robot",
+    "Evaluation": "gaitbounce.model.evaluator",
+    "Evaluator": "gaitbounce.model.evaluator",
+    "EvaluatorSettings": "gaitbounce.model.evaluator",
+    "Gait": "gaitbounce.model.gait",
+    "decode_genomes": "gaitbounce.model.gait",
+    "encode_vias": "gaitbounce.model.gait",
+    "random_genomes": "gaitbounce.model.gait",
+    "Soil": "gaitbounce.model.soils",
+    "bekker_sinkage": "gaitbounce.model.soils",
+    "default_soils": "gaitbounce.model.soils",
+    "get_soil": "gaitbounce.model.soils",
+    "load_soils": "gaitbounce.model.soils",
+    "bounce_spectrum": "gaitbounce.model.spectrum",
+    "Trajectory": "gaitbounce.model.trajectory",
+    "collides_exact": "gaitbounce.collision.exact",
+    "cull_genomes": "gaitbounce.collision.cull",
+    "make_culler": "gaitbounce.collision.cull",
     "GASettings": "gaitbounce.evolution.ga",
     "GeneticAlgorithm": "gaitbounce.evolution.ga",
     "Termination": "gaitbounce.evolution.ga",
@@ -58,36 +72,17 @@ def __getattr__(name: str) -> object:
     return value
 
 
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
+
 __all__ = [
-    "OBJECTIVE_KEYS",
-    "OBJECTIVE_SETS",
-    "ArmKinematics",
     "ConfigError",
-    "Evaluation",
-    "Evaluator",
-    "EvaluatorSettings",
-    "Gait",
     "GaitError",
     "GaitbounceError",
-    "Robot",
     "RobotModelError",
-    "RobotParams",
-    "Soil",
     "SoilError",
-    "Trajectory",
     "UnreachableTargetError",
     "__version__",
-    "bekker_sinkage",
-    "bounce_spectrum",
-    "decode_genomes",
-    "default_soils",
-    "encode_vias",
-    "get_soil",
-    "load_soils",
-    "random_genomes",
-    "scalar_fitness",
-    "collides_exact",
-    "cull_genomes",
-    "make_culler",
     *_LAZY,
 ]

@@ -98,8 +98,12 @@ def commands() -> list[Command]:
     return found
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Return the top-level parser with every subcommand."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """Return the top-level parser with every subcommand.
+
+    With `only` (a command's name), the other commands get no options of their own: they are
+    listed, but only `only` can be parsed (`main` builds just the command it runs).
+    """
     parser = _Parser(
         prog="gaitbounce",
         description="Evolve gaits whose gait bounce tells soils apart (Larson et al.).",
@@ -110,13 +114,23 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, help_text, add, _ in commands():
         command = sub.add_parser(name, help=help_text, description=help_text)
-        add(command)
+        if only is None or name == only:
+            add(command)
         # after the command too; SUPPRESS keeps a `--debug` given before it
         command.add_argument(
             "--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP
         )
         _add_loudness(command, "verbose_after", "quiet_after", default=argparse.SUPPRESS)
     return parser
+
+
+def _command_named(argv: Sequence[str]) -> str | None:
+    """The command `argv` runs, or None (then every command is built).
+
+    Its first word not starting with "-": the options before the command take no value.
+    """
+    word = next((a for a in argv if not a.startswith("-")), None)
+    return word if word in {c[0] for c in commands()} else None
 
 
 def _add_loudness(
@@ -182,7 +196,8 @@ def configure_logging(verbosity: int) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `gaitbounce` console script; returns the exit code."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command_named(argv))
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()

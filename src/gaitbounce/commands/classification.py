@@ -30,18 +30,6 @@ from gaitbounce.commands import (
 )
 from gaitbounce.errors import ConfigError
 from gaitbounce.files import write_or_raise
-from gaitbounce.sensing.classify import CLASSIFIERS, FEATURES
-from gaitbounce.sensing.noise import (
-    DEFAULT_CYCLES,
-    DEFAULT_SENSOR_NOISE_DEG,
-    DEFAULT_SOIL_VARIABILITY,
-    DEFAULT_TIMING_JITTER_S,
-    MAX_CYCLES,
-    MAX_SENSOR_NOISE_DEG,
-    MAX_SOIL_VARIABILITY,
-    MAX_TIMING_JITTER_S,
-    SOIL_MODELS,
-)
 
 if TYPE_CHECKING:
     from gaitbounce.model.gait import Gait
@@ -51,37 +39,46 @@ DEFAULT_STUDY_NOISE_DEG = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 DEFAULT_STUDY_PRESETS = ("swimming", "probe")
 MIN_TRIALS = 2
 """Fewest training (and test) trials per soil: the classifier needs a spread within each soil."""
-NOISE_DEG = number_in(0.0, MAX_SENSOR_NOISE_DEG, "deg")
 
 
 # ------------------------------------------------------------------------------- helpers
+def _add_noise_deg(parser: argparse.ArgumentParser, flag: str, help_text: str) -> None:
+    """A sensor noise level flag, deg (the sensing modules load with the command's options)."""
+    from gaitbounce.sensing.noise import DEFAULT_SENSOR_NOISE_DEG, MAX_SENSOR_NOISE_DEG
+
+    parser.add_argument(
+        flag,
+        type=number_in(0.0, MAX_SENSOR_NOISE_DEG, "deg"),
+        default=DEFAULT_SENSOR_NOISE_DEG,
+        help=f"{help_text} (default {DEFAULT_SENSOR_NOISE_DEG})",
+    )
+
+
 def _add_noise_options(parser: argparse.ArgumentParser, sensor: bool = True) -> None:
+    from gaitbounce.sensing import noise
+    from gaitbounce.sensing.classify import CLASSIFIERS, FEATURES
+
     if sensor:
-        parser.add_argument(
-            "--noise-deg",
-            type=NOISE_DEG,
-            default=DEFAULT_SENSOR_NOISE_DEG,
-            help=f"sensor noise sigma on the pitch, deg (default {DEFAULT_SENSOR_NOISE_DEG})",
-        )
+        _add_noise_deg(parser, "--noise-deg", "sensor noise sigma on the pitch, deg")
     parser.add_argument(
         "--soil-var",
-        type=number_in(0.0, MAX_SOIL_VARIABILITY),
-        default=DEFAULT_SOIL_VARIABILITY,
+        type=number_in(0.0, noise.MAX_SOIL_VARIABILITY),
+        default=noise.DEFAULT_SOIL_VARIABILITY,
         help="per-trial soil variability v: the log-normal sigma of the soil's stiffness, or "
         f"(--soil-model independent) U(1-v, 1+v) on n, k_c, k_phi (default "
-        f"{DEFAULT_SOIL_VARIABILITY})",
+        f"{noise.DEFAULT_SOIL_VARIABILITY})",
     )
     parser.add_argument(
         "--soil-model",
-        choices=SOIL_MODELS,
-        default=SOIL_MODELS[0],
+        choices=noise.SOIL_MODELS,
+        default=noise.SOIL_MODELS[0],
         help="how a trial's soil patch varies (default stiffness; docs/classification.md)",
     )
     parser.add_argument(
         "--cycles",
-        type=int_at_least(1, MAX_CYCLES),
-        default=DEFAULT_CYCLES,
-        help=f"cycles per trial, which vote (default {DEFAULT_CYCLES})",
+        type=int_at_least(1, noise.MAX_CYCLES),
+        default=noise.DEFAULT_CYCLES,
+        help=f"cycles per trial, which vote (default {noise.DEFAULT_CYCLES})",
     )
     parser.add_argument(
         "--classifier",
@@ -97,9 +94,9 @@ def _add_noise_options(parser: argparse.ArgumentParser, sensor: bool = True) -> 
     )
     parser.add_argument(
         "--jitter-ms",
-        type=number_in(0.0, MAX_TIMING_JITTER_S * 1000, "ms"),
-        default=DEFAULT_TIMING_JITTER_S * 1000,
-        help=f"sample-time jitter sigma, ms (default {DEFAULT_TIMING_JITTER_S * 1000:g})",
+        type=number_in(0.0, noise.MAX_TIMING_JITTER_S * 1000, "ms"),
+        default=noise.DEFAULT_TIMING_JITTER_S * 1000,
+        help=f"sample-time jitter sigma, ms (default {noise.DEFAULT_TIMING_JITTER_S * 1000:g})",
     )
     parser.add_argument(
         "--trials",
@@ -232,12 +229,10 @@ def _add_study(parser: argparse.ArgumentParser) -> None:
         default=",".join(f"{v:g}" for v in DEFAULT_STUDY_NOISE_DEG),
         help="comma-separated sensor noise levels, deg (>= 5 of them)",
     )
-    parser.add_argument(
+    _add_noise_deg(
+        parser,
         "--default-noise-deg",
-        type=NOISE_DEG,
-        default=DEFAULT_SENSOR_NOISE_DEG,
-        help="noise level (one of --noise-levels) at which errors are compared "
-        f"(default {DEFAULT_SENSOR_NOISE_DEG})",
+        "noise level (one of --noise-levels) at which errors are compared",
     )
     parser.add_argument(
         "--seeds",
