@@ -161,3 +161,19 @@ def test_the_mean_pitch_enters_eq_5_as_any_bin_does():
     wave = bounce_spectrum(np.stack([base, base + c * np.sin(2 * phase)]))[:, None, :]
     assert discriminability(offset)[0] == pytest.approx(c**2, rel=1e-12)
     assert discriminability(wave)[0] == pytest.approx(c**2, rel=1e-12)
+
+
+def test_numpy_rfft_is_scipys_bit_for_bit():
+    # The spectrum uses numpy.fft (scipy.fft costs ~0.1 s to import); numpy >= 2 and scipy both
+    # wrap the C++ pocketfft, and the pinned results rely on the two agreeing exactly.
+    import scipy.fft
+
+    rng = np.random.default_rng(7)
+    for scale in (1e-6, 1e-2, 1.0, 1e3):
+        x = scale * rng.standard_normal((300, N_RESAMPLE))
+        x[::3] = np.abs(x[::3]) * (rng.random((100, N_RESAMPLE)) < 0.3)
+        for rows in (x, x[:1], x[:7]):
+            expected = scipy.fft.rfft(rows, axis=-1)
+            assert np.array_equal(
+                np.fft.rfft(rows, axis=-1).view(np.uint64), expected.view(np.uint64)
+            )

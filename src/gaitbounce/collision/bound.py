@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import coal
 import numpy as np
-import scipy.sparse
 from numba import njit
 
 from gaitbounce.model.robot import MIRROR
@@ -199,7 +198,7 @@ class ClearanceBound:
         self._slices = [slice(int(sizes[k]), int(sizes[k + 1])) for k in range(len(blocks))]
         linear = np.vstack(blocks)
         linear[np.abs(linear) < 1e-15 * max(1.0, np.abs(linear).max())] = 0.0
-        self._linear = scipy.sparse.csr_array(linear)
+        self._linear = _csr(linear)
         self._n_dots = n_dots
         self._n_seg = len(seg)
         first = np.array([k[4] for k in seg], dtype=int)
@@ -244,8 +243,9 @@ class ClearanceBound:
         per pair (`_clearance_state`). Both are compiled loops with the poses innermost.
         """
         q = np.ascontiguousarray(q, dtype=np.float64)
-        y = np.zeros((len(self._linear.indptr) - 1, len(q)))
-        _pose_coordinates(q, self._linear.data, self._linear.indices, self._linear.indptr, y)
+        data, indices, indptr = self._linear
+        y = np.zeros((len(indptr) - 1, len(q)))
+        _pose_coordinates(q, data, indices, indptr, y)
         out = np.empty((self.n_state, len(q)))
         _clearance_state(y, *self._state_constants, out)
         return out
@@ -380,6 +380,14 @@ class ClearanceBound:
             saving = np.maximum(self._var_static - measured, 0.0) * dq[self._var_joint]
             out -= self._var_use @ saving
         return out * (1.0 + 1e-9)
+
+
+def _csr(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(data, column indices, row pointers) of a dense matrix's nonzeros, row by row (CSR)."""
+    rows, columns = np.nonzero(matrix)
+    indptr = np.zeros(len(matrix) + 1, dtype=np.int32)
+    np.cumsum(np.count_nonzero(matrix, axis=1), out=indptr[1:])
+    return matrix[rows, columns], columns.astype(np.int32), indptr
 
 
 @njit(cache=True, nogil=True)

@@ -10,8 +10,9 @@ Convention (exact, so that spectra of different gaits are comparable):
 2. The samples are resampled by linear interpolation to `N_RESAMPLE` = 256 points spread
    uniformly over the cycle, t_j = j / 256 of the cycle for j = 0..255 (the end point is left
    out because it repeats the start).
-3. `scipy.fft.rfft` of those 256 points, without a window (one period of a periodic signal needs
-   none); bins 0..127 are kept and the Nyquist bin 128 is dropped.
+3. `numpy.fft.rfft` of those 256 points (numpy's C++ pocketfft, bit for bit `scipy.fft.rfft`),
+   without a window (one period of a periodic signal needs none); bins 0..127 are kept and the
+   Nyquist bin 128 is dropped.
 4. Magnitudes are scaled so that bin k reads "amplitude at k cycles per gait": a sinusoid of
    amplitude A completing k cycles over the gait gives A at bin k (1 <= k <= 127). Bin k is the
    k-th harmonic of the gait cycle, k / T Hz for a cycle of T s (`bin_frequencies_hz`).
@@ -28,7 +29,6 @@ A signal with one valid sample is a constant; one with none gives zeros.
 from __future__ import annotations
 
 import numpy as np
-import scipy.fft
 
 from gaitbounce.errors import GaitbounceError
 from gaitbounce.model.kernel import N_RESAMPLE, amplitudes, resample_cycles
@@ -89,7 +89,7 @@ def cycle_spectrum(cycles: np.ndarray) -> np.ndarray:
     x = np.asarray(cycles, dtype=float)
     if x.shape[-1] != N_RESAMPLE:
         raise GaitbounceError(f"cycles must have {N_RESAMPLE} points per row, got {x.shape}")
-    bins = scipy.fft.rfft(x.reshape(-1, N_RESAMPLE), axis=-1)
+    bins = np.fft.rfft(x.reshape(-1, N_RESAMPLE), axis=-1)
     return amplitudes(bins, SPECTRUM_BINS).reshape(*x.shape[:-1], SPECTRUM_BINS)
 
 
