@@ -12,8 +12,10 @@ resampling of `spectrum`'s step 2, `resample_cycles`). The numpy functions stay 
 model (and give the intermediate arrays); tests hold the two to ~1e-13 (tests/test_kernel.py)
 and the whole pipeline to a per-sample Pinocchio reference.
 
-`cache=True`: the first call in a fresh install compiles (a few seconds per function) and stores
-the machine code in `__pycache__` next to this file; later processes load it.
+`cache=True`: the first call in a fresh install compiles (about a second per function) and
+stores the machine code in `__pycache__` next to this file; later processes load it. Numba's own
+inlining (`inline="always"`) copies a callee into every call site before typing, so it is kept
+for the helpers called once or twice per loop and left off `_push`, which LLVM inlines anyway.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, vectorize
+from numba import njit
 
 __all__ = [
     "LOAD_LEVER_M",
@@ -51,26 +53,35 @@ _SMALL_STEP_RAD = 0.05  # joint steps up to this use the rotation recurrence for
 _TRIG_REFRESH = 32  # samples between direct cos / sin evaluations (bounds the drift)
 
 
-@vectorize(["int64(float64, float64)"], cache=True)
-def sample_count(duration_s, rate_hz):  # pragma: no cover - compiled
-    """Samples of a cycle lasting `duration_s` s at `rate_hz` Hz: floor(T f) + 1 (t_k = k / f).
-
-    The first sample is the start pose (t = 0); a tail shorter than one sensor period is not
-    sampled. A numpy ufunc (any shape of finite, non-negative durations), also called by the
-    compiled loop.
-    """
+@njit(cache=True, nogil=True)
+def _sample_count(duration_s, rate_hz):  # pragma: no cover - compiled
     return math.floor(duration_s * rate_hz + _SAMPLE_TOLERANCE) + 1
 
 
-@vectorize(["int64(float64, float64)"], cache=True)
-def period_count(duration_s, rate_hz):  # pragma: no cover - compiled
+@njit(cache=True, nogil=True)
+def _period_count(duration_s, rate_hz):  # pragma: no cover - compiled
+    return max(math.floor(duration_s * rate_hz + 0.5), 1)
+
+
+def sample_count(duration_s: object, rate_hz: float) -> np.ndarray:
+    """Samples of a cycle lasting `duration_s` s at `rate_hz` Hz: floor(T f) + 1 (t_k = k / f).
+
+    The first sample is the start pose (t = 0); a tail shorter than one sensor period is not
+    sampled. Any shape of finite, non-negative durations -> int64 of that shape; the compiled
+    loop applies the same rule (`_sample_count`, run here as plain Python).
+    """
+    return np.vectorize(_sample_count.py_func, otypes=[np.int64])(duration_s, rate_hz)
+
+
+def period_count(duration_s: object, rate_hz: float) -> np.ndarray:
     """Sample intervals N of a closed cycle lasting `duration_s` s at about `rate_hz` Hz.
 
     N = round(T f), at least 1: the cycle is sampled at t_k = k T / N, k = 0..N, so that it
     holds a whole number of intervals (the sensor rate adjusted by at most half an interval per
-    cycle) and sample N, the end of the cycle, is sample 0 of the next one.
+    cycle) and sample N, the end of the cycle, is sample 0 of the next one. Any shape -> int64,
+    by the rule of the compiled loop (`_period_count`).
     """
-    return max(math.floor(duration_s * rate_hz + 0.5), 1)
+    return np.vectorize(_period_count.py_func, otypes=[np.int64])(duration_s, rate_hz)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -140,7 +151,7 @@ def resample_cycles(signals: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)  # not numba-inlined: LLVM inlines it (compile 2.5x faster)
 def _push(w, t, x0, x1, x2, c, s):  # pragma: no cover - compiled
     """Move x one joint outward: t + W0 x + cos W1 x + sin W2 x (see robot._push_matrices)."""
     y0 = t[0] + (w[0, 0] + c * w[3, 0] + s * w[6, 0]) * x0
@@ -302,8 +313,8 @@ def _segments(vias, p, speed, seg, ends):  # pragma: no cover - compiled
 def _cycle_length(total, rate, closed):  # pragma: no cover - compiled
     """Samples of a gait: N + 1 for a closed cycle (`period_count`), else `sample_count`."""
     if closed:
-        return period_count(total, rate) + 1
-    return sample_count(total, rate)
+        return _period_count(total, rate) + 1
+    return _sample_count(total, rate)
 
 
 @njit(cache=True, nogil=True)
