@@ -70,7 +70,7 @@ def sample_count(duration_s: object, rate_hz: float) -> np.ndarray:
     sampled. Any shape of finite, non-negative durations -> int64 of that shape; the compiled
     loop applies the same rule (`_sample_count`, run here as plain Python).
     """
-    return np.vectorize(_sample_count.py_func, otypes=[np.int64])(duration_s, rate_hz)
+    return np.vectorize(_python(_sample_count), otypes=[np.int64])(duration_s, rate_hz)
 
 
 def period_count(duration_s: object, rate_hz: float) -> np.ndarray:
@@ -81,7 +81,12 @@ def period_count(duration_s: object, rate_hz: float) -> np.ndarray:
     cycle) and sample N, the end of the cycle, is sample 0 of the next one. Any shape -> int64,
     by the rule of the compiled loop (`_period_count`).
     """
-    return np.vectorize(_period_count.py_func, otypes=[np.int64])(duration_s, rate_hz)
+    return np.vectorize(_python(_period_count), otypes=[np.int64])(duration_s, rate_hz)
+
+
+def _python(function):
+    """The Python function of a compiled one (the function itself under NUMBA_DISABLE_JIT)."""
+    return getattr(function, "py_func", function)
 
 
 @njit(cache=True, nogil=True, inline="always")
