@@ -44,10 +44,8 @@ def spectrum_matrix(length: int) -> np.ndarray:
     Row k holds the complex bins 0..127 (real parts, then imaginary parts) of the cycle of L
     samples that is 1 at sample k and 0 elsewhere.
     """
-    import scipy.fft
-
     unit = resample_cycles(np.eye(length), np.full(length, length))
-    bins = scipy.fft.rfft(unit, axis=-1)[:, :SPECTRUM_BINS]
+    bins = np.fft.rfft(unit, axis=-1)[:, :SPECTRUM_BINS]  # as `model.spectrum`
     out = np.ascontiguousarray(np.concatenate([bins.real, bins.imag], axis=1))
     out.setflags(write=False)
     return out
