@@ -1,7 +1,7 @@
 """Shared fixtures: the shipped robot, URDF text built by scripts/make_urdf.py, and a warm-up.
 
-The numba functions compile on their first call in a fresh clone (~15 s in all) and are cached
-on disk; `_compiled_once` calls each of them once before any test, so that command-line tests
+The numba functions compile on their first call in a fresh clone (a few seconds in all) and are
+cached on disk; `_compiled_once` calls each of them once before any test, so that command-line tests
 with timeouts start from the cache instead of compiling.
 """
 

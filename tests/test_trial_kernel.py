@@ -157,3 +157,57 @@ def test_edge_cases_rigid_ground_a_motionless_gait_and_single_noise_sources(robo
     )  # fmt: skip
     means = trials.spectra.reshape(4, noise.cycles, *trials.spectra.shape[1:]).mean(axis=1)
     np.testing.assert_allclose(fast, min_mahalanobis(means), rtol=1e-9)
+
+
+def test_the_spectrum_matrix_grows_with_l_not_l_squared_and_is_cached():
+    import tracemalloc
+
+    from gaitbounce.sensing import trial_kernel
+
+    tracemalloc.start()
+    matrix = spectrum_matrix(20_000)  # a 5 kHz cycle: an L x L matrix would need 3.2 GB
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert matrix.shape == (20_000, 256) and peak < 20_000 * 256 * 8 * 6
+    assert not matrix.flags.writeable and spectrum_matrix(20_000) is matrix
+    assert sum(m.nbytes for m in trial_kernel._MATRICES.values()) <= trial_kernel._CACHE_BYTES
+    single = spectrum_matrix(1)  # one sample: the constant's bin 0 only
+    np.testing.assert_array_equal(single[0, 1:128], 0.0)
+    assert single[0, 0] == 256.0
+
+
+def test_without_soil_variability_the_nominal_soil_is_used_even_with_n_near_three(robot):
+    from gaitbounce.model.soils import Soil
+
+    near = Soil("near three", 2.9999995, 0.0, 1e20, 0.0, 0.0, "synthetic")  # capped when perturbed
+    soils = [*default_soils()[:2], near]
+    evaluator = Evaluator(robot, soils)
+    genomes = np.stack([Gait.preset(name, robot).genome for name in ("swimming", "probe")])
+    evaluation = evaluator.evaluate(genomes, keep_intermediates=True)
+    noise = NoiseSettings(soil_variability=0.0)
+    fast = trial_separation(evaluator, evaluation, noise, 4, np.random.default_rng(3))
+    trials = simulate_trials(evaluator, genomes, noise, 4, np.random.default_rng(3), evaluation)
+    means = trials.spectra.reshape(4, 3, *trials.spectra.shape[1:]).mean(axis=1)
+    np.testing.assert_allclose(fast, min_mahalanobis(means), rtol=1e-9)
+
+
+def test_d_min_with_almost_no_shrinkage_matches_the_direct_solve():
+    from sklearn.covariance import ledoit_wolf
+
+    from gaitbounce.sensing.trial_kernel import min_distances
+
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=8)
+    wobble = v + 1e-3 * rng.normal(size=8)  # residuals all +-v, nearly: shrinkage 4e-7
+    spectra = np.stack(  # (G=1, N=2 observations, T=2 soils, K=8); soil means 0 and v / 2
+        [np.stack([v, 0.5 * v + wobble]), np.stack([-v, 0.5 * v - wobble])]
+    )[None]
+    x = spectra[0]
+    means = x.mean(axis=0)
+    residuals = (x - means).reshape(-1, 8)
+    cov, shrinkage = ledoit_wolf(residuals, assume_centered=True)
+    cov += 1e-12 * np.mean(residuals**2) * np.eye(8)
+    d = means[0] - means[1]
+    expected = np.sqrt(d @ np.linalg.solve(cov, d))
+    assert shrinkage < 1e-4  # the case the Woodbury form cannot take
+    assert min_distances(spectra, 1e-12)[0] == pytest.approx(expected, rel=1e-9)

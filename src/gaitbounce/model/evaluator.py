@@ -335,7 +335,8 @@ class Evaluator:
             keep_intermediates: also return vias, trajectory, kinematics, contact, load,
                 sinkage, bounce and spectra (memory grows with T x P x S).
             keep_samples: also return the compiled loop's per-sample contact point and load
-                (`ContactSamples`; 3 x P x S numbers, no second kinematic pass).
+                (`ContactSamples`: 6 x P x S numbers while it is built, 3 x P x S kept; no
+                second kinematic pass). The padded-batch limits apply as with intermediates.
 
         Returns:
             The `Evaluation`.

@@ -413,7 +413,8 @@ def simulate_trials(
 
     Pipeline (no loop over samples or gaits): the noise-free evaluation gives fingertip
     positions and loads (Eq. 2); the soils are perturbed per trial and Eq. 1 gives the sinkage
-    of all R x T trial soils at once (`sinkage_table`); Eq. 3, 4 (`bounce.bounce`) give the
+    of all R x T trial soils at once (`patch_coefficients`: the coefficients `sinkage_table`
+    would use for each perturbed soil); Eq. 3, 4 (`bounce.bounce`) give the
     per-trial bounce; it is read at the jittered sample times, sensor noise is added to the
     valid samples, and `bounce_spectrum` gives F. With `NOISE_FREE` every trial's bounce is
     exactly the evaluator's (its spectra agree to the last bit of the transform).

@@ -195,7 +195,7 @@ def unsupported_fraction(evaluator: Evaluator, evaluation: Evaluation) -> np.nda
     of -D_min (< 0).
 
     Raises:
-        ConfigError: an evaluation without intermediates.
+        ConfigError: an evaluation without samples or intermediates.
 
     """
     _, tip_z, load, lengths, _, _ = contact_data(evaluation)
@@ -235,7 +235,7 @@ def trial_separation(
 
     Args:
         evaluator: the evaluator that made `evaluation`.
-        evaluation: with intermediates.
+        evaluation: with samples (`keep_samples`) or intermediates.
         noise: the noise settings.
         trials: R >= 2 trials per soil.
         rng: the generator the draws are spawned from.
@@ -263,6 +263,8 @@ def trial_separation(
         )
         soil_log_scale = np.where(scale > 0, np.log(np.where(scale > 0, scale, 1.0)), -np.inf)
         log_load = np.where(load > 0, np.log(np.where(load > 0, load, 1.0)), -np.inf)
+    if noise.soil_variability == 0:  # every patch is the nominal soil (its n not capped)
+        factor = np.ones_like(factor)
     mask = np.arange(n_samples) < lengths[:, None]
     arrays = {
         "tip_y": tip_y,

@@ -27,7 +27,7 @@ import io
 import math
 import multiprocessing
 import signal
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -187,7 +187,7 @@ def run_study(
         for j, level in enumerate(levels)
         for seed in seeds
     ]
-    scored = iter(_classify_jobs(evaluator, jobs, trials, classifier, features, workers))
+    scored = _classify_jobs(evaluator, jobs, trials, classifier, features, workers)
     for name in names:
         correct: dict[tuple[int, int], list[np.ndarray]] = {}
         per_seed: dict[tuple[int, int], list[float]] = {}
@@ -287,17 +287,22 @@ def _classify_jobs(
     classifier: str,
     features: str,
     workers: int,
-) -> list[tuple[float, np.ndarray]]:
-    """Every (model, gait, level, seed, genome, noise) case scored, in order, on `workers`."""
+) -> Iterator[tuple[float, np.ndarray]]:
+    """Every (model, gait, level, seed, genome, noise) case scored, in order, on `workers`.
+
+    Yielded as they come, so that each model's lines print when it is done.
+    """
     cases = [
         (genome, noise, trials, seed, classifier, features) for *_, seed, genome, noise in jobs
     ]
     if workers == 1 or len(cases) < 2:
-        return [_classify_case(evaluator, *case) for case in cases]
+        for case in cases:
+            yield _classify_case(evaluator, *case)
+        return
     context = multiprocessing.get_context("fork")  # workers start with the evaluator copied
     with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
                              initargs=(evaluator,)) as pool:  # fmt: skip
-        return list(pool.map(_classify_job, cases, chunksize=max(1, len(cases) // (8 * workers))))
+        yield from pool.map(_classify_job, cases, chunksize=max(1, len(cases) // (8 * workers)))
 
 
 def write_study(summary: dict[str, Any], out: str | Path) -> list[Path]:

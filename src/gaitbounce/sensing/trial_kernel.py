@@ -20,34 +20,61 @@ compiled pass that keeps nothing but the result (tests/test_trial_kernel.py hold
 
 from __future__ import annotations
 
-import functools
 import math
+from collections import OrderedDict
 
 import numpy as np
 from numba import njit
 
-from gaitbounce.model.kernel import MIN_LEVER_M, N_RESAMPLE, resample_cycles
+from gaitbounce.model.kernel import MIN_LEVER_M, N_RESAMPLE
 
 __all__ = ["cycle_amplitudes", "min_distances", "spectrum_matrix"]
 
 SPECTRUM_BINS = 128
+
+_WOODBURY_MIN_SHRINKAGE = 1e-4
+"""Below this Ledoit-Wolf shrinkage the Woodbury form loses about 1e-16 / shrinkage of its
+precision (the two terms of d.d - b u^T (.)^-1 u nearly cancel); D_min then comes from the
+K x K covariance. Spectra of noisy trials give 0.016 and more."""
 
 _SUMS = {"reassoc", "contract"}
 """Fast-math flags of the distance loops: sums may be reordered (vectorised) and fused, which
 moves them by rounding only; no flag that changes inf, NaN or a division."""
 
 
-@functools.lru_cache(maxsize=256)
+_CACHE_BYTES = 64 * 2**20
+"""Bytes of `spectrum_matrix` results kept for reuse (one per sample count L, 2 kB x L each)."""
+
+_MATRICES: OrderedDict[int, np.ndarray] = OrderedDict()
+
+
 def spectrum_matrix(length: int) -> np.ndarray:
     """(L, 256) read-only: F before the magnitudes, as a matrix.
 
     Row k holds the complex bins 0..127 (real parts, then imaginary parts) of the cycle of L
-    samples that is 1 at sample k and 0 elsewhere.
+    samples that is 1 at sample k and 0 elsewhere. Built from the resampling weights (two per
+    point, as `resample_cycles` applies them): memory and time grow with L, not L^2. The most
+    recently used matrices are kept, up to 64 MB (the last one always).
     """
-    unit = resample_cycles(np.eye(length), np.full(length, length))
-    bins = np.fft.rfft(unit, axis=-1)[:, :SPECTRUM_BINS]  # as `model.spectrum`
+    length = int(length)
+    if length in _MATRICES:
+        _MATRICES.move_to_end(length)
+        return _MATRICES[length]
+    weights = np.zeros((max(length, 1), N_RESAMPLE))
+    if length > 0:
+        last = length - 1
+        position = last * (np.arange(N_RESAMPLE) / N_RESAMPLE)
+        lower = np.floor(position).astype(np.intp)
+        weight = position - lower
+        points = np.arange(N_RESAMPLE)
+        weights[lower, points] += 1.0 - weight  # (1 - w) y[low] + w y[high], as resampled
+        weights[np.minimum(lower + 1, last), points] += weight
+    bins = np.fft.rfft(weights[:length], axis=-1)[:, :SPECTRUM_BINS]  # as `model.spectrum`
     out = np.ascontiguousarray(np.concatenate([bins.real, bins.imag], axis=1))
     out.setflags(write=False)
+    _MATRICES[length] = out
+    while sum(m.nbytes for m in _MATRICES.values()) > _CACHE_BYTES and len(_MATRICES) > 1:
+        _MATRICES.popitem(last=False)
     return out
 
 
@@ -271,6 +298,15 @@ def _min_distances(spectra, ridge, out):  # pragma: no cover - compiled
         # Sigma = b X^T X + c I;  d^T Sigma^-1 d = (d.d - b u^T (c I + b K)^-1 u) / c, u = X d
         b = (1.0 - shrinkage) / n
         c = shrinkage * mu + ridge * mu
+        if shrinkage < _WOODBURY_MIN_SHRINKAGE:  # Woodbury would cancel: Sigma itself, K x K
+            sigma = b * np.dot(residuals.T, residuals)
+            for m in range(k):
+                sigma[m, m] += c
+            _cholesky(sigma)
+            for p in range(n_pairs):
+                best = min(best, math.sqrt(_forward_norm2(sigma, diffs[p].copy())))
+            out[g] = best
+            continue
         system = b * gram
         for i in range(n):
             system[i, i] += c
