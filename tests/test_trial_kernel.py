@@ -170,7 +170,7 @@ def test_the_spectrum_matrix_grows_with_l_not_l_squared_and_is_cached():
     tracemalloc.stop()
     assert matrix.shape == (20_000, 256) and peak < 20_000 * 256 * 8 * 6
     assert not matrix.flags.writeable and spectrum_matrix(20_000) is matrix
-    assert sum(m.nbytes for m in trial_kernel._MATRICES.values()) <= trial_kernel._CACHE_BYTES
+    assert trial_kernel.cached_matrix_bytes() <= trial_kernel.MATRIX_CACHE_BYTES
     single = spectrum_matrix(1)  # one sample: the constant's bin 0 only
     np.testing.assert_array_equal(single[0, 1:128], 0.0)
     assert single[0, 0] == 256.0

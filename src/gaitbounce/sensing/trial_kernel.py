@@ -28,7 +28,13 @@ from numba import njit
 
 from gaitbounce.model.kernel import MIN_LEVER_M, N_RESAMPLE
 
-__all__ = ["cycle_amplitudes", "min_distances", "spectrum_matrix"]
+__all__ = [
+    "MATRIX_CACHE_BYTES",
+    "cached_matrix_bytes",
+    "cycle_amplitudes",
+    "min_distances",
+    "spectrum_matrix",
+]
 
 SPECTRUM_BINS = 128
 
@@ -42,10 +48,15 @@ _SUMS = {"reassoc", "contract"}
 moves them by rounding only; no flag that changes inf, NaN or a division."""
 
 
-_CACHE_BYTES = 64 * 2**20
+MATRIX_CACHE_BYTES = 64 * 2**20
 """Bytes of `spectrum_matrix` results kept for reuse (one per sample count L, 2 kB x L each)."""
 
 _MATRICES: OrderedDict[int, np.ndarray] = OrderedDict()
+
+
+def cached_matrix_bytes() -> int:
+    """Bytes the `spectrum_matrix` cache holds now (at most `MATRIX_CACHE_BYTES`, or one)."""
+    return sum(m.nbytes for m in _MATRICES.values())
 
 
 def spectrum_matrix(length: int) -> np.ndarray:
@@ -73,7 +84,7 @@ def spectrum_matrix(length: int) -> np.ndarray:
     out = np.ascontiguousarray(np.concatenate([bins.real, bins.imag], axis=1))
     out.setflags(write=False)
     _MATRICES[length] = out
-    while sum(m.nbytes for m in _MATRICES.values()) > _CACHE_BYTES and len(_MATRICES) > 1:
+    while cached_matrix_bytes() > MATRIX_CACHE_BYTES and len(_MATRICES) > 1:
         _MATRICES.popitem(last=False)
     return out
 
