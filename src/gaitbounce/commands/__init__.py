@@ -213,6 +213,17 @@ def load_robot(args: argparse.Namespace) -> Robot:
     return Robot.from_urdf(args.urdf, allow_outside_meshes=allow)
 
 
+def add_workers_option(parser: argparse.ArgumentParser, what: str) -> None:
+    """`--workers N` (default 1): processes doing `what`; results do not depend on N."""
+    parser.add_argument(
+        "--workers",
+        type=int_at_least(1),
+        default=1,
+        metavar="N",
+        help=f"processes {what} (1); the results do not depend on N",
+    )
+
+
 def add_model_options(parser: argparse.ArgumentParser) -> None:
     """Add `--rate-hz HZ` (sensor rate f) and `--joint-speed RAD_S` (omega) of the model."""
     from gaitbounce.model.evaluator import (

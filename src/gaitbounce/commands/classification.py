@@ -19,6 +19,7 @@ from gaitbounce.commands import (
     add_model_options,
     add_soils_option,
     add_urdf_option,
+    add_workers_option,
     cycle_text,
     evaluator_settings,
     gait_cycle,
@@ -248,13 +249,7 @@ def _add_study(parser: argparse.ArgumentParser) -> None:
         help="comma-separated noise models to run (default all three)",
     )
     _add_noise_options(parser, sensor=False)
-    parser.add_argument(
-        "--workers",
-        type=int_at_least(1),
-        default=1,
-        metavar="N",
-        help="processes scoring the cases (1); the results do not depend on N",
-    )
+    add_workers_option(parser, "scoring the cases")
     parser.set_defaults(seed=None)  # none given: the default test seeds
 
 

@@ -9,6 +9,7 @@ from gaitbounce.commands import (
     add_model_options,
     add_soils_option,
     add_urdf_option,
+    add_workers_option,
     int_at_least,
     model_overrides,
 )
@@ -64,13 +65,7 @@ def _add_budget(parser: argparse.ArgumentParser) -> None:
     add_model_options(parser)
     add_urdf_option(parser)
     parser.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
-    parser.add_argument(
-        "--workers",
-        type=int_at_least(1),
-        default=1,
-        metavar="N",
-        help="processes evaluating each generation (1); the results do not depend on N",
-    )
+    add_workers_option(parser, "evaluating each generation")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
