@@ -36,6 +36,8 @@ COMPARED = (
 # so the signal lands while generation N - 1 is being evaluated.
 SIGINT_CHILD = """
 import os, signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as a terminal's Ctrl-C finds it, also
+# when the suite runs as a background job (whose children inherit SIGINT ignored)
 from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.cli import main
 at, calls, evaluate = int(sys.argv[1]), [0], Evaluator.evaluate
