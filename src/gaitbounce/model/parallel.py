@@ -73,12 +73,18 @@ def _join(parts: list[tuple[Any, ...]]) -> tuple[Any, ...]:
     return tuple(joined)
 
 
+def _parts_of(
+    evaluator: Evaluator, genomes: np.ndarray
+) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
+    result = evaluator.evaluate(genomes)
+    return result.genomes, result.objectives, result.invalid_samples
+
+
 def _evaluate_chunk(
     genomes: np.ndarray,
 ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
     assert _WORKER_EVALUATOR is not None
-    result = _WORKER_EVALUATOR.evaluate(genomes)
-    return result.genomes, result.objectives, result.invalid_samples
+    return _parts_of(_WORKER_EVALUATOR, genomes)
 
 
 class ParallelEvaluator:
@@ -128,11 +134,7 @@ class ParallelEvaluator:
         g = validate_genomes(genomes)
         if self._pool is None or len(g) < self.workers * self.min_chunk:
             return self.evaluator.evaluate(g)
-        chunks = np.array_split(g, self.workers)
-        futures = [self._pool.submit(_evaluate_chunk, chunk) for chunk in chunks[1:]]
-        own = self.evaluator.evaluate(chunks[0])
-        parts = [(own.genomes, own.objectives, own.invalid_samples)]
-        parts += [future.result() for future in futures]
+        parts = self._in_chunks(g, _evaluate_chunk, lambda chunk: _parts_of(self.evaluator, chunk))
         objectives = {key: np.concatenate([part[1][key] for part in parts]) for key in parts[0][1]}
         return Evaluation(
             objectives=objectives,
@@ -152,11 +154,8 @@ class ParallelEvaluator:
             raise ConfigError("ParallelEvaluator.run needs the task given to the constructor")
         if self._pool is None or len(genomes) < self.workers * self.min_chunk:
             return self.task(self.evaluator, genomes)
-        chunks = np.array_split(genomes, self.workers)
-        futures = [self._pool.submit(_run_chunk, chunk) for chunk in chunks[1:]]
-        parts = [self.task(self.evaluator, chunks[0])]
-        parts += [future.result() for future in futures]
-        return _join(parts)
+        task = self.task
+        return _join(self._in_chunks(genomes, _run_chunk, lambda c: task(self.evaluator, c)))
 
     def cull(self, genomes: np.ndarray) -> np.ndarray:
         """The culling function given to the constructor on the whole batch, chunk by chunk.
@@ -169,11 +168,21 @@ class ParallelEvaluator:
             raise ConfigError("ParallelEvaluator.cull needs the cull given to the constructor")
         if self._pool is None or len(genomes) < self.workers * self.min_chunk:
             return np.asarray(self._cull(genomes))
+        cull = self._cull
+        return np.concatenate(self._in_chunks(genomes, _cull_chunk, lambda c: np.asarray(cull(c))))
+
+    def _in_chunks(
+        self, genomes: np.ndarray, remote: Callable[[np.ndarray], Any], local: Callable[[Any], Any]
+    ) -> list[Any]:
+        """The parts of one contiguous chunk per process, in order.
+
+        The first chunk by `local` in this process, the others by `remote` on the workers at
+        the same time.
+        """
+        assert self._pool is not None
         chunks = np.array_split(genomes, self.workers)
-        futures = [self._pool.submit(_cull_chunk, chunk) for chunk in chunks[1:]]
-        parts = [np.asarray(self._cull(chunks[0]))]
-        parts += [future.result() for future in futures]
-        return np.concatenate(parts)
+        futures = [self._pool.submit(remote, chunk) for chunk in chunks[1:]]
+        return [local(chunks[0])] + [future.result() for future in futures]
 
     def close(self) -> None:
         """End the worker processes."""
