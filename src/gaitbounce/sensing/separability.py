@@ -254,17 +254,15 @@ def trial_separation(
     same_exponent = bool(
         np.array_equal(row_exponent, np.broadcast_to(exponent, row_exponent.shape))
     )
-    with np.errstate(divide="ignore", invalid="ignore"):
-        factor = np.where(
-            scale > 0, np.power(row_scale / np.where(scale > 0, scale, 1.0), exponent), 1.0
-        )
-        log_scale = np.where(
-            row_scale > 0, np.log(np.where(row_scale > 0, row_scale, 1.0)), -np.inf
-        )
-        soil_log_scale = np.where(scale > 0, np.log(np.where(scale > 0, scale, 1.0)), -np.inf)
-        log_load = np.where(load > 0, np.log(np.where(load > 0, load, 1.0)), -np.inf)
     if noise.soil_variability == 0:  # every patch is the nominal soil (its n not capped)
-        factor = np.ones_like(factor)
+        factor = np.ones_like(row_scale)
+    else:
+        ratio = row_scale / np.where(scale > 0, scale, 1.0)
+        factor = np.where(scale > 0, np.power(ratio, exponent), 1.0)  # rigid: no sinkage
+    with np.errstate(divide="ignore"):  # scales and loads are >= 0: log 0 = -inf, exp -> 0
+        log_scale = np.log(row_scale)
+        soil_log_scale = np.log(scale)
+        log_load = np.log(load)
     mask = np.arange(n_samples) < lengths[:, None]
     arrays = {
         "tip_y": tip_y,
