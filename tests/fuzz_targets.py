@@ -241,7 +241,7 @@ def check_gait_document(data: bytes, folder: Path, robot: Robot) -> str:
 
 # ------------------------------------------------------------------------------ soils
 _FIELDS = ("key", "name", "n", "k_c_kN", "k_phi_kN", "cohesion_kPa", "friction_angle_deg")
-_VALID = {
+VALID_SOIL = {
     "key": "fuzz_soil",
     "name": "Fuzz soil",
     "n": 0.9,
@@ -289,7 +289,7 @@ def soil_files(draw: st.DrawFn) -> tuple[str, bytes]:
         return suffix, draw(st.binary(max_size=80) | st.sampled_from(special))
     records = []
     for i in range(draw(st.integers(0, 3))):
-        record = dict(_VALID, key=f"fuzz_{i}", name=f"Fuzz {i}")
+        record = dict(VALID_SOIL, key=f"fuzz_{i}", name=f"Fuzz {i}")
         for _ in range(draw(st.integers(0, 3))):
             field = draw(st.sampled_from((*_FIELDS, "k_c_MN", "rigid", "source", "colour")))
             if draw(st.integers(0, 3)) == 0:
@@ -506,7 +506,7 @@ class CliFiles:
         (folder / "bad_gait.json").write_bytes(b'{"genome": [1, 2.5]}')
         (folder / "binary.bin").write_bytes(b"\xff\xfe\x00\x01")
         (folder / "good_soils.toml").write_text(
-            "[[soil]]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in _VALID.items())
+            "[[soil]]\n" + "".join(f"{k} = {_toml_value(v)}\n" for k, v in VALID_SOIL.items())
         )
         (folder / "bad_soils.toml").write_text("[[soil]]\nkey = 'x'\nn = 4\n")
         (folder / "bad_soils.csv").write_text("key,name,n\nx,X,nan\n")

@@ -44,6 +44,7 @@ from tests.fuzz_targets import (
     COUNTS,
     SHIPPED_URDF,
     SWIMMING,
+    VALID_SOIL,
     _toml_value,
     assert_finite,
     expect_package_error,
@@ -420,15 +421,7 @@ def extreme_inputs(draw: st.DrawFn) -> tuple[str, str]:
             if draw(st.booleans()):
                 lines.append(f"{key} = {_toml_number(draw(_number))}")
         return "config", "\n".join(lines) + "\n"
-    values = {
-        "key": "fuzz_soil",
-        "name": "Fuzz soil",
-        "n": 0.9,
-        "k_c_kN": 20.0,
-        "k_phi_kN": 1500.0,
-        "cohesion_kPa": 4.0,
-        "friction_angle_deg": 28.0,
-    }
+    values = dict(VALID_SOIL)
     for key in draw(st.lists(st.sampled_from(list(values)[2:]), min_size=1, unique=True)):
         values[key] = draw(_number)
     body = "".join(f"{k} = {_toml_value(v)}\n" for k, v in values.items())
