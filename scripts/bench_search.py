@@ -81,12 +81,10 @@ class Kit:
         evaluation = s.evaluator.evaluate(
             culled, keep_intermediates=entry.keep_intermediates, keep_samples=entry.keep_samples
         )
-        extra = {"seed": seed} if entry.seeded else {}
-        fitness = np.asarray(
-            entry.score(evaluation, self.config.weights, s.evaluator, **extra), dtype=float
-        )
+        fitness = entry.fitness(evaluation, self.config.weights, s.evaluator, seed)
         if self.objective == "discriminability":
             value = np.asarray(evaluation.objectives["discriminability"], dtype=float)
+            value = np.where(np.isposinf(fitness), -np.inf, value)  # a pose is not a gait
         else:
             value = -fitness  # D_min (an unsupported gait: minus its unsupported share)
         return evaluation.genomes, fitness, value

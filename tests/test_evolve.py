@@ -27,7 +27,7 @@ from gaitbounce.evolution.nsga2 import non_dominated_sort
 from gaitbounce.evolution.reproduce import reproduce
 from gaitbounce.model.evaluator import Evaluator
 from gaitbounce.model.gait import Gait
-from gaitbounce.model.objectives import OBJECTIVE_SCALES, in_user_units
+from gaitbounce.model.objectives import OBJECTIVE_SCALES, in_user_units, valid_pairs
 from gaitbounce.model.robot import Robot
 from gaitbounce.model.soils import default_soils
 
@@ -367,11 +367,12 @@ def test_claim_discriminability_gaits_spread_the_soils_more_than_efficiency(clai
 
 
 def test_finding_stars_and_triangles_spread_the_soils_alike(claims):
-    # The paper's stars > triangles does not hold: adding distance leaves Eq. 5 as it is
-    # (the disc+distance gaits do not move either, see below).
+    # The paper's stars > triangles does not hold: adding distance changes nothing, because no
+    # gait that spreads the soils walks: both runs of a seed end on the same gait, on every seed.
     _, summary, _ = claims
     claim = _claim(summary, "the discriminability-only gait spreads them more")
-    assert not claim["holds"] and claim["test"]["p_value"] > 0.05
+    assert not claim["holds"] and claim["test"]["seeds_tied"] == 5
+    assert claim["test"]["p_value"] is None  # no paired t-test on five zero differences
 
 
 def test_finding_the_discriminability_only_gait_makes_no_forward_progress(claims):
@@ -380,9 +381,27 @@ def test_finding_the_discriminability_only_gait_makes_no_forward_progress(claims
     _, summary, _ = claims
     claim = _claim(summary, "the discriminability-only gait is a probing gait")
     assert claim["holds"] and np.all(np.abs(claim["distance_mm"]) <= 1.0)
-    # ... but its planted tip scrubs back and forth more than 10 cm along y (Eq. 7).
+    # ... and it hardly moves at all: on three seeds its tip travels under 2 mm per cycle
+    # (sqrt Eq. 7), so Eq. 7's claim fails only on the two seeds that twitch 13 and 31 mm.
     claim = _claim(summary, "the discriminability-only gait probes in Eq. 7's sense")
-    assert not claim["holds"] and min(claim["probe_mm2"]) > 100.0**2
+    travel = np.sqrt(claim["probe_mm2"])
+    assert not claim["holds"] and np.sum(travel < 2.0) >= 3 and travel.max() < 100.0
+
+
+def test_finding_eq5_of_the_discriminability_gaits_is_their_resting_pitch(claims):
+    # Why: bin 0 of F is the mean pitch, which a pose pressed into the soil already sets.
+    # Over the pairs of soils within Eq. 1's range (the others add 0), bin 0 carries >= 99 % of the
+    # discriminability gaits' Eq. 5 and under half of the efficiency gaits'.
+    _, _, out = claims
+    evaluator = Evaluator(Robot.default(), default_soils())
+    for kind, low, high in (("discriminability", 0.99, 1.0), ("efficiency", 0.0, 0.5)):
+        for seed in range(5):
+            path = out / "runs" / kind / f"seed-{seed}" / "best_gait.json"
+            ev = evaluator.evaluate_gait(Gait.from_json(path))
+            valid = valid_pairs(ev.invalid_samples)[:, 0]  # the pairs Eq. 5 counts
+            step = np.diff(ev.spectra[:, 0, :], axis=0)[valid] ** 2
+            assert valid.sum() >= 3
+            assert low <= step[:, 0].sum() / step.sum() <= high, (kind, seed)
 
 
 def test_claim_the_efficiency_gait_locomotes_and_the_disc_distance_gait_does_not(claims):
@@ -393,10 +412,10 @@ def test_claim_the_efficiency_gait_locomotes_and_the_disc_distance_gait_does_not
     assert not claim["holds"] and max(np.abs(claim["distance_mm"])) <= 1.0
 
 
-def test_finding_in_mujoco_the_efficiency_gait_slips_and_the_probing_gait_ratchets(claims):
+def test_finding_in_mujoco_the_efficiency_gait_slips_and_the_probing_gait_stays_put(claims):
     """docs/physics.md: on the hard floor MuJoCo follows Eq. 3 on every best gait, the
-    efficiency gaits advance but less than Eq. 6 says (the body slides), and the always-planted
-    discriminability gaits, which Eq. 6 scores 0, ratchet along."""
+    efficiency gaits advance but less than Eq. 6 says (the body slides), and the planted
+    discriminability gaits, which Eq. 6 scores 0, stay put but for one that creeps."""
     _, summary, out = claims
     for seed in map(str, range(5)):
         for kind in ("efficiency", "disc+distance", "discriminability"):
@@ -404,7 +423,8 @@ def test_finding_in_mujoco_the_efficiency_gait_slips_and_the_probing_gait_ratche
         row = summary["rows"][seed]["efficiency"]
         assert 20.0 < row["mujoco_advance_mm"] < row["distance_mm"]
     claim = _claim(summary, "in MuJoCo too (hard floor) the discriminability-only gait stays put")
-    assert not claim["holds"] and max(np.abs(claim["mujoco_advance_mm"])) > 10.0
+    advance = np.sort(np.abs(claim["mujoco_advance_mm"]))
+    assert not claim["holds"] and advance[3] < 1.0 < advance[4]  # four stay, one creeps 8 mm
     claim = _claim(summary, "in MuJoCo too (hard floor) the efficiency gait locomotes")
     assert claim["test"]["seeds"] == 5 and claim["test"]["seeds_in_order"] >= 4
     assert summary["simulation"]["soil"] == "hard_floor" and summary["simulation"]["cycles"] == 2
@@ -632,3 +652,27 @@ def test_with_one_seed_a_claim_resting_on_a_paired_test_is_untested(tmp_path):
     table = (tmp_path / "one" / "table.md").read_text()
     assert table.count(f"- {UNTESTED}: ") >= 3
     assert "p = n/a" not in table and "no paired t-test (it needs two or more seeds)" in table
+
+
+def test_a_gait_that_does_not_move_is_ranked_behind_every_gait_that_does(robot):
+    from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES
+    from gaitbounce.model.gait import random_genomes
+
+    moving = random_genomes(robot, 1, np.random.default_rng(5))[0]  # the tip starts in contact
+    pose = moving.copy()
+    pose[3:] = 0  # the start alone: a "cycle" of 0 s
+    evaluator = Evaluator(robot, default_soils())
+    evaluation = evaluator.evaluate(np.stack([moving, pose]), keep_intermediates=True)
+    # what the rule is for: the resting pitch differs by soil, so Eq. 5 counts a pose
+    dc, rest = evaluation.spectra[:, 1, 0], evaluation.spectra[:, 1, 1:]
+    assert np.all(rest < 1e-15) and np.all(dc[1:] > 0.04)  # bin 0 only; > 2 deg beyond the snow
+    assert evaluation.objectives["discriminability"][1] > 0.0
+    for name in ("discriminability", "disc+distance", "pareto", "classification"):
+        entry = EVOLVE_OBJECTIVES[name]
+        raw = np.asarray(
+            entry.score(evaluation, {}, evaluator, **({"seed": 3} if entry.seeded else {}))
+        )
+        fitness = entry.fitness(evaluation, {}, evaluator, 3)
+        assert np.all(np.isfinite(raw)), name  # the entry itself would rank the pose
+        assert np.array_equal(fitness[0], raw[0]), name  # a moving gait keeps its score
+        assert np.all(fitness[1] == np.inf), name

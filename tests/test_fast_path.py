@@ -15,7 +15,9 @@ from gaitbounce.reference import NaiveEvaluator
 @pytest.fixture(scope="module")
 def setup(robot):
     soils = default_soils()
-    genomes = random_genomes(robot, 40, np.random.default_rng(11))
+    # starts from the box of before run format 3, where these seeds' gaits exercise every cull
+    box = ((-0.100, -0.060), (0.030, 0.080), (-0.047, -0.041))
+    genomes = random_genomes(robot, 40, np.random.default_rng(11), region_m=box)
     # Large deltas (as in tests/test_collision.py): some returns to the start collide.
     genomes[:12, 3:] = np.random.default_rng(2).integers(-40, 41, size=(12, 24))
     genomes = np.vstack([genomes, Gait.preset("swimming", robot).genome])

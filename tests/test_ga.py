@@ -24,6 +24,7 @@ from gaitbounce.evolution.operators import (
     BLOCKS,
     StartMutation,
     crossover,
+    move_vias,
     mutate_deltas,
     one_point_crossover,
     proportional_select,
@@ -127,6 +128,37 @@ def test_via_toggle_switches_defined_vias_off_and_undefined_ones_on():
 def test_zero_rates_leave_genomes_unchanged():
     g = _genomes_with_defined_vias()
     np.testing.assert_array_equal(mutate_deltas(g, np.random.default_rng(7), 0.0, 3, 0.0), g)
+
+
+def test_via_move_moves_one_pose_and_leaves_the_later_ones_in_place():
+    g = _genomes_with_defined_vias()
+    g[:, 3:].reshape(-1, N_VIAS, 3)[:, ::2] = [5, -5, 10]  # far from the bound 30: no clipping
+    out = move_vias(g, np.random.default_rng(11), 1.0, 3)
+    np.testing.assert_array_equal(out[:, :3], g[:, :3])
+    # Poses after each defined via (0, 2, 4, 6): the start plus the cumulative deltas.
+    poses_in = np.cumsum(g[:, 3:].reshape(-1, N_VIAS, 3), axis=1)[:, ::2]
+    poses_out = np.cumsum(out[:, 3:].reshape(-1, N_VIAS, 3), axis=1)[:, ::2]
+    moved = np.any(poses_out != poses_in, axis=2)
+    np.testing.assert_array_equal(moved.sum(axis=1), 1)  # exactly one pose per genome
+    step = (poses_out - poses_in)[moved]
+    assert np.abs(step).max() <= 3 and np.all(np.any(step != 0, axis=1))
+    counts = moved.sum(axis=0)  # each of the four defined vias picked about a quarter of the time
+    assert counts.min() > 40, counts
+    d_out = out[:, 3:].reshape(-1, N_VIAS, 3)
+    np.testing.assert_array_equal(d_out[:, 1::2], 0)  # undefined vias stay undefined
+    last = moved[:, 3]  # the last via moved: nothing after it compensates, the deltas sum moves
+    np.testing.assert_array_equal(
+        d_out[last].sum(axis=1) - np.array([20, -20, 40]), step[last[moved.any(axis=1)]]
+    )
+
+
+def test_via_move_clips_to_the_delta_bound_and_skips_genomes_without_vias():
+    g = _genomes_with_defined_vias()  # deltas (10, -10, 28): a step of up to 8 may pass 30
+    g[:5, 3:] = 0
+    out = move_vias(g, np.random.default_rng(12), 1.0, 8, max_delta_deg=30)
+    np.testing.assert_array_equal(out[:5], g[:5])
+    assert np.abs(out[:, 3:]).max() == 30
+    np.testing.assert_array_equal(move_vias(g, np.random.default_rng(13), 0.0, 8), g)
 
 
 def test_start_mutation_keeps_the_fingertip_in_the_contact_region(robot):
@@ -403,9 +435,14 @@ def test_termination_criteria_are_separate():
     ga = _toy_ga(41)
     assert minimize(ga, _toy_problem, Termination(max_evaluations=50)).reason == "evaluations"
     assert ga.evaluations == 16 + 14 + 14 + 14  # stops at the first generation >= 50
-    ga = _toy_ga(
-        42, gene_mutation_rate=0.0, via_toggle_rate=0.0, start_mutation_rate=0.0, crossover_rate=0.0
-    )
+    no_variation = {
+        "gene_mutation_rate": 0.0,
+        "via_toggle_rate": 0.0,
+        "via_move_rate": 0.0,
+        "start_mutation_rate": 0.0,
+        "crossover_rate": 0.0,
+    }
+    ga = _toy_ga(42, **no_variation)
     result = minimize(ga, _toy_problem, Termination(max_generations=100, stall_generations=3))
     assert result.reason == "stall" and ga.generation == 3  # clones never improve
     with pytest.raises(ConfigError):

@@ -108,7 +108,7 @@ def test_best_gait_json_records_its_objectives_in_user_units(run):
     assert recorded["efficiency_mm_per_j"] == raw["efficiency"] * 1e3
     assert recorded["discriminability_rad2"] == raw["discriminability"]
     assert recorded["energy_j"] == raw["energy"]
-    assert json.loads((run / "config.json").read_text())["run_format"] == 2
+    assert json.loads((run / "config.json").read_text())["run_format"] == 3
 
 
 def test_the_progress_bar_shows_the_best_gaits_objectives_in_user_units(tmp_path, capsys):
@@ -130,17 +130,31 @@ def test_the_progress_bar_shows_the_best_gaits_objectives_in_user_units(tmp_path
     assert separation(np.array([-2.345])) == "min Mahalanobis distance 2.345"
 
 
-def test_a_run_of_the_old_si_file_format_is_refused_on_resume_and_kept(tmp_path, run, capsys):
+@pytest.mark.parametrize(
+    ("run_format", "named"),
+    [
+        (None, "run format 1 (objective values in SI units"),  # before units were named
+        (2, "run format 2 (user units"),  # before via moves and the wider start region
+        ([3], "run format [3] (unknown to this gaitbounce)"),  # tampered: not a number
+    ],
+)
+def test_a_run_of_an_old_file_format_is_refused_on_resume_and_kept(
+    tmp_path, run, capsys, run_format, named
+):
     old = tmp_path / "old"
     shutil.copytree(run, old)
     doc = json.loads((old / "config.json").read_text())
-    del doc["run_format"]  # as written before units were named
+    if run_format is None:
+        del doc["run_format"]
+    else:
+        doc["run_format"] = run_format
     (old / "config.json").write_text(json.dumps(doc))
     before = {p.name: p.read_bytes() for p in old.iterdir() if p.is_file()}
     assert main(["evolve", "--resume", str(old), "--no-progress"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"error: cannot resume {old}: ")
-    assert "run format 1" in err[0] and "start a new run in another folder" in err[0]
+    assert named in err[0] and "writes run format 3 (" in err[0]
+    assert "start a new run in another folder" in err[0]
     assert {p.name: p.read_bytes() for p in old.iterdir() if p.is_file()} == before
 
 

@@ -327,7 +327,7 @@ def test_a_finished_run_of_the_old_si_format_is_reused_and_summarised_in_user_un
     for run in spec.runs:
         folder = out / "runs" / run.id
         records.append(execute_run(run.id, run.settings, run.settings_sha256, str(folder)))
-        assert records[-1]["run_format"] == 2
+        assert records[-1]["run_format"] == 3
         assert sorted(records[-1]["objectives"]) == sorted(OBJECTIVE_COLUMNS.values())
     old = dict(records[0])  # run 0's done.json as written before units were named: SI, bare keys
     del old["run_format"]

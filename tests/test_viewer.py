@@ -272,7 +272,8 @@ def test_view_summary_counts_a_phase_across_the_cycle_end_once_and_prints_the_cy
     from gaitbounce.model.evaluator import Evaluator
     from gaitbounce.model.gait import random_genomes
 
-    genome = random_genomes(robot, 60, np.random.default_rng(7))[8]
+    box = ((-0.100, -0.060), (0.030, 0.080), (-0.047, -0.041))  # the start box before format 3
+    genome = random_genomes(robot, 60, np.random.default_rng(7), region_m=box)[8]
     soil = get_soil("north_gower_clayey_loam")
     motion = gait_motion(robot, Gait(genome), soil)
     c = motion.contact

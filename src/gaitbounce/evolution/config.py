@@ -42,6 +42,7 @@ __all__ = [
     "INT_MINIMUMS",
     "RESUME_CHANGEABLE",
     "RUN_FORMAT",
+    "RUN_FORMATS",
     "RunConfig",
     "check_model_version",
     "check_run_document",
@@ -63,14 +64,23 @@ INT_MINIMUMS = {
 }
 """Smallest value of each integer setting (max_evaluations and stall_generations may be None)."""
 
-RUN_FORMAT = 2
-"""Version of the layout of a run's files, recorded as `run_format` in config.json (and a sweep's
-done.json). 1 (not recorded): objective values in SI units under bare names (`distance`, m), and
-history.csv's `*_best` columns the population's per-column extremes. 2: user units with the unit
-in every name (`gaitbounce.model.objectives.OBJECTIVE_COLUMNS`: `distance_mm`, ...) in
-history.csv, best_gait.json, pareto.json and done.json, and history.csv's `*_best` the values of
-the generation's best gait. `--resume` refuses a run of another format (its checkpoint holds
-history rows of the old layout)."""
+RUN_FORMAT = 3
+"""Version of a run's files and of what its settings breed, recorded as `run_format` in
+config.json (and a sweep's done.json); `RUN_FORMATS` says what each one is. `--resume` refuses a
+run of another format: its checkpoint holds history rows of an old layout, or its settings would
+breed differently from the start under this GA."""
+
+RUN_FORMATS = {
+    1: "objective values in SI units under bare names (`distance`, m), history.csv's `*_best` "
+    "the population's per-column extremes",
+    2: "user units with the unit in every name (`distance_mm`, ...; "
+    "`gaitbounce.model.objectives.OBJECTIVE_COLUMNS`) in history.csv, best_gait.json, "
+    "pareto.json and done.json, history.csv's `*_best` the values of the generation's best gait",
+    3: "the files of format 2, bred with the wider start region (`START_REGION_M`), via moves "
+    "(`GASettings.via_move_rate`) and tournaments of 5",
+}
+"""Run format -> what distinguishes it (1 was not recorded: a config.json without
+`run_format` is format 1)."""
 
 RESUME_CHANGEABLE = ("generations", "max_evaluations", "stall_generations")
 """Settings a resume may change: when the run stops, not what it breeds. Every random draw comes
@@ -334,11 +344,12 @@ def check_run_document(doc: Mapping[str, Any], out: Path) -> None:
     check_model_version(doc, out)
     found = doc.get("run_format", 1)
     if found != RUN_FORMAT or isinstance(found, bool):
+        known = type(found) is int and found in RUN_FORMATS  # JSON may hold a list or a dict
+        what = RUN_FORMATS[found] if known else "unknown to this gaitbounce"
         raise ModelVersionError(
-            f"cannot resume {out}: its files are in run format {found!r} (objective values in "
-            f"SI units without units in their names), and this gaitbounce writes run format "
-            f"{RUN_FORMAT} (user units named in every column); start a new run in another "
-            "folder (the old run's files are kept)"
+            f"cannot resume {out}: it is in run format {found!r} ({what}), and this gaitbounce "
+            f"writes run format {RUN_FORMAT} ({RUN_FORMATS[RUN_FORMAT]}); start a new run in "
+            "another folder (the old run's files are kept)"
         )
 
 

@@ -28,6 +28,7 @@ from gaitbounce.evolution.operators import (
     SELECTIONS,
     clean_fitness,
     crossover,
+    move_vias_in_place,
     mutate_deltas_in_place,
     proportional_select,
     rank_positions,
@@ -63,13 +64,17 @@ class GASettings:
             NSGA-II keeps the best by rank and crowding), 0..population-2.
         selection: parent selection, "tournament" or "proportional" (fitness-proportional,
             roulette wheel, as the paper describes; scalar mode only).
-        tournament_size: contestants per tournament, 2..population.
+        tournament_size: contestants per tournament, 2..100 (drawn with replacement, so it
+            may exceed the population).
         crossover: "one_point", "two_point" or "uniform", all at via boundaries.
         crossover_rate: probability that a pair of parents is recombined, [0, 1].
         gene_mutation_rate: probability per delta gene of a defined via of a small step, [0, 1].
         mutation_step_deg: largest small step, deg, 1..30 (a step is +-1..this, never 0).
         via_toggle_rate: probability per via of switching it on (a fresh delta uniform in
             [-15, 15] deg) or off (set to (0, 0, 0)), [0, 1].
+        via_move_rate: probability per genome of moving one via pose while the later ones
+            stay where they were (`gaitbounce.evolution.operators.move_vias`), [0, 1].
+        via_move_step_deg: largest joint step of a via move, deg, 1..30.
         max_delta_deg: mutated deltas are clipped to [-max, max] deg, 1..180.
         start_mutation_rate: probability per genome of moving its start, [0, 1].
         start_step_deg: largest joint step of a start move, deg, 1..30 (see `StartMutation`).
@@ -84,12 +89,14 @@ class GASettings:
     population: int = 40
     elite: int = 2
     selection: str = "tournament"
-    tournament_size: int = 3
+    tournament_size: int = 5
     crossover: str = "two_point"
     crossover_rate: float = 0.9
     gene_mutation_rate: float = 0.15
     mutation_step_deg: int = 4
     via_toggle_rate: float = 0.04
+    via_move_rate: float = 0.3
+    via_move_step_deg: int = 8
     max_delta_deg: int = 30
     start_mutation_rate: float = 0.2
     start_step_deg: int = 3
@@ -99,8 +106,9 @@ class GASettings:
         ints = {
             "population": (MIN_POPULATION, MAX_POPULATION),
             "elite": (0, max(self.population - 2, 0) if isinstance(self.population, int) else 0),
-            "tournament_size": (2, self.population if isinstance(self.population, int) else 2),
+            "tournament_size": (2, 100),
             "mutation_step_deg": (1, 30),
+            "via_move_step_deg": (1, 30),
             "max_delta_deg": (1, 180),
             "start_step_deg": (1, 30),
         }
@@ -111,7 +119,13 @@ class GASettings:
             if not low <= value <= high:
                 raise ConfigError(f"ga.{name} = {value} is out of range; allowed [{low}, {high}]")
             object.__setattr__(self, name, int(value))
-        rates = ("crossover_rate", "gene_mutation_rate", "via_toggle_rate", "start_mutation_rate")
+        rates = (
+            "crossover_rate",
+            "gene_mutation_rate",
+            "via_toggle_rate",
+            "via_move_rate",
+            "start_mutation_rate",
+        )
         for name in rates:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float):
@@ -242,6 +256,7 @@ class GeneticAlgorithm:
             s.max_delta_deg,
             DELTA_RANGE_DEG,
         )
+        move_vias_in_place(children, rng, s.via_move_rate, s.via_move_step_deg, s.max_delta_deg)
         if self.mutate_start is not None:
             moving = rng.random(count) < s.start_mutation_rate
             if moving.any():

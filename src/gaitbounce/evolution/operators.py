@@ -4,8 +4,9 @@ Pure functions of arrays and one `numpy.random.Generator`, vectorised and free o
 (the DEAP / pymoo split of operators from the loop): tournament and fitness-proportional parent
 selection, crossover that cuts only at via boundaries (one-point, two-point, uniform over the 9
 blocks start + 8 deltas), integer mutation of the deltas (small steps, and a via switched on or
-off: "effectively increasing or decreasing the number of vias"), and `StartMutation`, which moves
-the start fingertip inside the contact region.
+off: "effectively increasing or decreasing the number of vias"), `move_vias`, which moves one via
+pose and leaves the others where they were, and `StartMutation`, which moves the start fingertip
+inside the contact region.
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ __all__ = [
     "StartMutation",
     "clean_fitness",
     "crossover",
+    "move_vias",
+    "move_vias_in_place",
     "mutate_deltas",
     "mutate_deltas_in_place",
     "one_point_crossover",
@@ -320,6 +323,82 @@ def _apply_mutation(
                 if toggle[i, v]:
                     value = fresh[i, v, j] if not defined[i, v] else 0
                 g[i, 3 + 3 * v + j] = value
+
+
+def move_vias(
+    genomes: np.ndarray,
+    rng: np.random.Generator,
+    rate: float,
+    step_deg: int,
+    max_delta_deg: int = 30,
+) -> np.ndarray:
+    """Move one via pose of a genome, with probability `rate`, and keep the later vias in place.
+
+    A delta step moves its via and every via after it (the poses are cumulative sums of the
+    deltas). This operator picks one defined via k uniformly, adds an integer step uniform in
+    +-[0, step_deg] deg per joint (not all zero) to delta k and subtracts it from the next defined
+    via's delta, so only pose k moves; with k the last defined via, the closing return segment
+    absorbs the step (on an open cycle the end pose moves). Both deltas are clipped to
+    +-max_delta_deg (a clipped step moves the later poses by what was clipped). A genome without
+    a defined via is left alone. A delta that the step makes (0, 0, 0) leaves its via undefined:
+    one via fewer, as a toggle does.
+
+    Args:
+        genomes: (N, 27) int genomes, deg.
+        rng: the run's generator.
+        rate: per-genome probability of a move, [0, 1].
+        step_deg: largest joint step, deg, >= 1.
+        max_delta_deg: bound of a moved delta, deg.
+
+    Returns:
+        (N, 27) int64 copy with the moves applied.
+
+    """
+    g = validate_genomes(genomes).copy()
+    move_vias_in_place(g, rng, rate, step_deg, max_delta_deg)
+    return g
+
+
+def move_vias_in_place(
+    g: np.ndarray, rng: np.random.Generator, rate: float, step_deg: int, max_delta_deg: int
+) -> None:
+    """`move_vias` on a valid, C-contiguous (N, 27) int64 array that it may overwrite."""
+    n = len(g)
+    moving = rng.random(n) < rate
+    pick = rng.random(n)  # which defined via, as a fraction of their count
+    step = rng.integers(-step_deg, step_deg + 1, size=(n, 3))
+    zero = ~_any_joint(step)
+    step[zero, rng.integers(0, 3, size=int(zero.sum()))] = 1
+    _apply_via_moves(g, moving, pick, step, max_delta_deg)
+
+
+@njit(cache=True, nogil=True)
+def _apply_via_moves(g, moving, pick, step, max_delta):  # pragma: no cover - compiled
+    """`move_vias` in place on g (N, 27) from its random draws."""
+    defined = _defined_vias(g)
+    for i in range(g.shape[0]):
+        count = 0
+        for v in range(N_VIAS):
+            count += defined[i, v]
+        if not moving[i] or count == 0:
+            continue
+        target = min(int(pick[i] * count), count - 1)
+        k = -1
+        nxt = -1
+        seen = 0
+        for v in range(N_VIAS):
+            if defined[i, v]:
+                if seen == target:
+                    k = v
+                elif seen == target + 1:
+                    nxt = v
+                seen += 1
+        for j in range(3):
+            a = 3 + 3 * k + j
+            g[i, a] = min(max(g[i, a] + step[i, j], -max_delta), max_delta)
+            if nxt >= 0:
+                b = 3 + 3 * nxt + j
+                g[i, b] = min(max(g[i, b] - step[i, j], -max_delta), max_delta)
 
 
 class StartMutation:

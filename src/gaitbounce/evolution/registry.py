@@ -86,6 +86,29 @@ class EvolveObjective:
         """True when the entry has several fitness columns (NSGA-II)."""
         return len(self.columns) > 1
 
+    def fitness(
+        self,
+        evaluation: Evaluation,
+        weights: Mapping[str, float],
+        evaluator: Evaluator,
+        seed: int,
+    ) -> np.ndarray:
+        """What the GA minimises: `score`, with every gait that does not move ranked last.
+
+        A genome without a defined via (none bred, or none left after culling) is a pose, not
+        a cycle the robot repeats: its "cycle" lasts 0 s and its spectrum is bin 0 only, the
+        resting pitch, which Eq. 5 would still count. Such gaits get +inf in every column,
+        behind every gait that moves (`operators.clean_fitness`: the GA's worst value).
+
+        Returns:
+            (P,) or (P, M) float, as `score`.
+
+        """
+        extra = {"seed": seed} if self.seeded else {}
+        fitness = np.array(self.score(evaluation, weights, evaluator, **extra), dtype=float)
+        fitness[~np.any(evaluation.genomes[:, 3:] != 0, axis=1)] = np.inf
+        return fitness
+
 
 EVOLVE_OBJECTIVES: dict[str, EvolveObjective] = {}
 """name -> `EvolveObjective`; `gaitbounce evolve --objective` offers every entry."""

@@ -424,20 +424,14 @@ def _run(
         stall_generations=config.stall_generations,
     )
 
-    extra = {"seed": config.seed} if entry.seeded else {}
-
     def task(evaluator: Evaluator, genomes: np.ndarray):
         evaluation = evaluator.evaluate(
             genomes, keep_intermediates=entry.keep_intermediates, keep_samples=entry.keep_samples
         )
-        fitness = np.asarray(
-            entry.score(evaluation, config.weights, evaluator, **extra), dtype=float
-        )
+        fitness = entry.fitness(evaluation, config.weights, evaluator, config.seed)
         return fitness, evaluation.genomes, evaluation.objectives
 
-    parallel = ParallelEvaluator(
-        setup.evaluator, workers, min_chunk=1, task=task, cull=setup.cull
-    )
+    parallel = ParallelEvaluator(setup.evaluator, workers, min_chunk=1, task=task, cull=setup.cull)
     if workers > 1 and ga.cull is not None:  # the GA culls each batch it asks for: on N workers
         ga.cull = parallel.cull
     evaluated: list[Any] = []  # (genomes, objectives, fitness) of this generation, until told

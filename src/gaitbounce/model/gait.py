@@ -59,15 +59,17 @@ GENOME_LENGTH = 3 + 3 * N_VIAS
 DELTA_RANGE_DEG = 15
 """A newly defined via's joint deltas are drawn uniformly from [-15, 15] deg (integers)."""
 
-START_REGION_M = ((-0.100, -0.060), (0.030, 0.080), (-0.047, -0.041))
+START_REGION_M = ((-0.160, -0.060), (-0.060, 0.100), (-0.047, -0.041))
 """Cartesian box (x, y, z ranges, m) from which random starts are drawn for the left arm.
 
-x in [-100, -60] mm: to the left of the body, clear of its 37.5 mm radius, so the fingertip lies
-outside the body; y in [30, 80] mm: ahead of the shoulders (y = -25 mm), where a swimming stroke
-begins and the arm is extended enough (reach >= 92 mm) to keep the elbow mostly below 90 deg of
-flexion; z in [-47, -41] mm: 3.5 to 9.5 mm below the resting ground z = -r = -37.5 mm, so the tip
-stays in contact after the IK angles are rounded to whole degrees (rounding moves the tip by at
-most about 2 mm). About 95 % of the box is reachable within the joint limits.
+x in [-160, -60] mm: to the left of the body, clear of its 37.5 mm radius, so the fingertip lies
+outside the body, out to near full reach; y in [-60, 100] mm: from behind the shoulders
+(y = -25 mm) to well ahead of them, so a stroke may begin anywhere along the side; z in
+[-47, -41] mm: 3.5 to 9.5 mm below the resting ground z = -r = -37.5 mm, so the tip stays in
+contact after the IK angles are rounded to whole degrees (rounding moves the tip by at most about
+2 mm). About 62 % of the box is reachable within the joint limits (random starts outside are
+redrawn). Run format 3 widened it from x [-100, -60], y [30, 80] mm (95 % reachable): the best
+gaits of both GAs in `scripts/bench_search.py` start behind y = 30 mm (docs/evolution.md).
 """
 
 _INT_LIMIT_TOL_DEG = 1e-3
