@@ -2,8 +2,9 @@
 
 Every method scores gaits exactly as `gaitbounce evolve --objective OBJECTIVE` does: the pieces
 come from the product's own `gaitbounce.evolution.runner.setup_run` (the Evaluator, the exact
-Coal culling with swept motions before fitness, the registry's score function with the run's
-seed, `random_genomes` for the initial gaits), and every method gets the same number of fitness
+Coal culling with swept motions before fitness, the registry's fitness with the run's seed,
+`EvolveObjective.fitness`, which ranks a gait that does not move last, `random_genomes` for the
+initial gaits), and every method gets the same number of fitness
 evaluations (`population + generations * (population - elite)`; pymoo's evaluations beyond it
 are not counted).
 

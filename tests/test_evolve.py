@@ -676,3 +676,22 @@ def test_a_gait_that_does_not_move_is_ranked_behind_every_gait_that_does(robot):
         assert np.all(np.isfinite(raw)), name  # the entry itself would rank the pose
         assert np.array_equal(fitness[0], raw[0]), name  # a moving gait keeps its score
         assert np.all(fitness[1] == np.inf), name
+
+
+def test_a_run_with_gaits_ranked_last_records_finite_statistics_and_resumes_identically(
+    tmp_path,
+):
+    # Every via switched on or off: a child of a gait with all 8 vias has none, ranked last.
+    config = tmp_path / "poses.toml"
+    config.write_text("[ga]\nvia_toggle_rate = 1.0\n")  # 8 vias defined -> none
+    common = ["--config", str(config), "--population", "12", "--seed", "1", "--no-progress"]
+    short, direct = tmp_path / "short", tmp_path / "direct"
+    assert main(["evolve", "--out", str(short), *common, "--generations", "1"]) == 0
+    state = json.loads((short / "checkpoint" / "state.json").read_text())
+    fitness = np.load(short / "checkpoint" / state["npz"])["fitness"]
+    assert np.isposinf(fitness).any() and np.isfinite(fitness).any()  # the case under test
+    rows = list(csv.DictReader((short / "history.csv").open()))
+    assert all(math.isfinite(float(r[k])) for r in rows for k in ("fitness_mean", "fitness_std"))
+    assert main(["evolve", "--resume", str(short), "--generations", "4", "--no-progress"]) == 0
+    assert main(["evolve", "--out", str(direct), *common, "--generations", "4"]) == 0
+    _compare_runs(short, direct, names=("history.csv", "evaluations.csv", "best_gait.json"))

@@ -17,7 +17,8 @@ regular file (no symbolic link, no device) of bounded size (`MAX_FILE_BYTES`,
 `MAX_CHECKPOINT_BYTES`) read before it is parsed; the npz is named by the writer's exact
 pattern (`state-GGGGGG.npz` of its generation) inside the checkpoint folder; it is an
 uncompressed zip of exactly the writer's members; every field is type- and range-checked
-against config.json's settings (shapes, finite values, genes within `MAX_GENE_ABS_DEG`,
+against config.json's settings (shapes, finite values but the +inf fitness of a gait ranked
+last, genes within `MAX_GENE_ABS_DEG`,
 generation, evaluations and stall consistent with the history, the generator's state); and
 `check_scores` re-scores the population, which must reproduce its stored fitness.
 """
@@ -327,7 +328,8 @@ def restore_ga(
         value = arrays[key]
         if value.dtype != np.float64 or value.shape != shape:
             raise bad(key, f"must be float64 of shape {shape}, got {value.dtype} {value.shape}")
-        if not np.all(np.isfinite(value)):
+        ranked_last = key in ("fitness", "best_key") and np.isposinf(value)  # a pose's fitness
+        if not np.all(np.isfinite(value) | ranked_last):
             raise bad(key, "holds a value that is not finite")
     # history: one row per generation, consistent with the GA's counters
     history, timings = state["history"], state["timings"]
@@ -346,8 +348,8 @@ def restore_ga(
             raise bad("history", f"row {g} has {len(row)} columns, not {len(history_header)}")
         if row[0] != str(g) or row[1] != str(pop_size + g * breed):
             raise bad("history", f"row {g} does not count generation {g} and its evaluations")
-        if not all(_finite(v) for v in row[2:]):
-            raise bad("history", f"row {g} holds a value that is not a finite number")
+        if not all(_finite(v) or v == "inf" for v in row[2:]):  # inf: every gait ranked last
+            raise bad("history", f"row {g} holds a value that is not a number or inf")
     for g, row in enumerate(timings):
         if (
             len(row) != 3

@@ -4,7 +4,8 @@ history.csv has one row per generation:
 
 - `generation`, `evaluations` (so far);
 - scalar mode: `fitness_best`, `fitness_mean`, `fitness_std` of the fitness the GA minimises
-  (the chosen objective set divided by `OBJECTIVE_SCALES`, dimensionless); Pareto mode:
+  (the chosen objective set divided by `OBJECTIVE_SCALES`, dimensionless; mean and std over the
+  gaits of finite fitness, leaving out those ranked last at +inf, which do not move); Pareto mode:
   `front_size`, the non-dominated gaits, and `hypervolume`, the front's hypervolume in the
   fitness columns (dimensionless) bounded by the objective's reference point
   (`EvolveObjective.reference`, recorded in config.json; none for an objective without one);
@@ -111,7 +112,9 @@ def history_row(
             row.append(_num(volume))
     else:
         f = ga.fitness[:, 0]
-        row += [_num(f[best]), _num(np.mean(f)), _num(np.std(f))]
+        ranked = f[np.isfinite(f)]  # not the gaits ranked last (+inf: they do not move)
+        spread = (np.mean(ranked), np.std(ranked)) if len(ranked) else (np.inf, 0.0)
+        row += [_num(f[best]), _num(spread[0]), _num(spread[1])]
     for key in obj.OBJECTIVE_KEYS:
         v = np.asarray(ga.info[key], dtype=float) * obj.OBJECTIVE_UNITS[key][1]
         extreme = np.max(v) if OBJECTIVE_SENSES[key] == "max" else np.min(v)

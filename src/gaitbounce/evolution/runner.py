@@ -616,7 +616,7 @@ def _write_outputs(
             "cycle": config.evaluator.cycle,
             "model_version": MODEL_VERSION,
             "objectives": obj.in_user_units(values),
-            "fitness": [float(v) for v in ga.fitness[best]],
+            "fitness": _fitness_json(ga.fitness[best]),
             "soils": [s.name for s in setup.soils],
             "eq1_out_of_range_samples": {
                 s.name: int(n)
@@ -644,7 +644,7 @@ def _write_outputs(
                     "objectives": obj.in_user_units(
                         {k: float(ga.info[k][i]) for k in obj.OBJECTIVE_KEYS}
                     ),
-                    "fitness": [float(v) for v in ga.fitness[i]],
+                    "fitness": _fitness_json(ga.fitness[i]),
                 }
             )
         files.write_text(
@@ -668,3 +668,8 @@ def _write_outputs(
         reason=reason,
         front=tuple(front_rows),
     )
+
+
+def _fitness_json(values: np.ndarray) -> list[float | None]:
+    """A fitness row for JSON: null for +inf, a gait ranked last (`EvolveObjective.fitness`)."""
+    return [float(v) if np.isfinite(v) else None for v in values]
