@@ -476,3 +476,29 @@ def test_unknown_setting_and_proportional_pareto_are_errors():
             lambda n, r: np.zeros((n, 27), int),
             n_objectives=2,
         )
+
+
+def test_a_pareto_population_of_gaits_all_ranked_last_sorts_and_measures_zero_volume():
+    # Every gait at +inf (none moves, `EvolveObjective.fitness`): one front of equals, no
+    # NaN from the crowding distance, and a hypervolume of 0 rather than an error.
+    import warnings
+
+    from gaitbounce.evolution.history import leaders
+    from gaitbounce.evolution.nsga2 import crowding_distance
+    from gaitbounce.evolution.registry import EVOLVE_OBJECTIVES
+
+    ga = GeneticAlgorithm(
+        GASettings(population=6),
+        np.random.default_rng(0),
+        lambda n, rng: rng.integers(-15, 16, size=(n, GENOME_LENGTH)),
+        mutate_start=lambda s, rng: s,
+        n_objectives=3,
+    )
+    ga.ask()
+    ga.tell(np.full((6, 3), np.inf))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        distance = crowding_distance(ga.fitness, np.zeros(6, dtype=np.int64))
+        best, front_size, volume = leaders(ga, EVOLVE_OBJECTIVES["pareto"])
+    assert not np.isnan(distance).any()
+    assert front_size == 6 and volume == 0.0 and best == 0

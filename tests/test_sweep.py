@@ -21,7 +21,7 @@ from gaitbounce.evolution.sweep import (
     parse_sweep,
     run_sweep,
 )
-from gaitbounce.model.objectives import OBJECTIVE_COLUMNS, OBJECTIVE_UNITS, in_user_units
+from gaitbounce.model.objectives import OBJECTIVE_COLUMNS, in_user_units
 
 pytest.importorskip("distributed", reason="the sweep tests need the 'sweep' extra (Dask)")
 
@@ -320,29 +320,27 @@ def test_a_run_folder_of_another_model_version_is_kept_and_recorded_as_failed(tm
     assert {k: v for k, v in after.items() if k != "error.txt"} == before
 
 
-def test_a_finished_run_of_the_old_si_format_is_reused_and_summarised_in_user_units(tmp_path):
+@pytest.mark.parametrize("old_format", [None, 2])  # None: written before units were named
+def test_a_finished_run_of_an_earlier_run_format_is_not_reused_and_is_kept(tmp_path, old_format):
     spec = parse_sweep({"fixed": {"population": 12, "generations": 1}, "grid": {"seed": [3, 4]}})
     out = tmp_path / "sweep"
-    records = []
     for run in spec.runs:
-        folder = out / "runs" / run.id
-        records.append(execute_run(run.id, run.settings, run.settings_sha256, str(folder)))
-        assert records[-1]["run_format"] == 3
-        assert sorted(records[-1]["objectives"]) == sorted(OBJECTIVE_COLUMNS.values())
-    old = dict(records[0])  # run 0's done.json as written before units were named: SI, bare keys
-    del old["run_format"]
-    old["objectives"] = {
-        key: records[0]["objectives"][OBJECTIVE_COLUMNS[key]] / factor
-        for key, (_, factor) in OBJECTIVE_UNITS.items()
-    }
-    (out / "runs" / spec.runs[0].id / "done.json").write_text(json.dumps(old))
-    # both finished: no cluster is needed (an unreachable scheduler is never asked)
-    result = run_sweep(spec, out, scheduler="tcp://127.0.0.1:9", progress=False)
-    assert result.skipped == 2 and result.count("done") == 2
-    rows = _read_csv(out / "summary.csv")
-    for row, record in zip(rows, records, strict=True):
-        for column, value in record["objectives"].items():
-            assert float(row[column]) == pytest.approx(value, rel=1e-15), column
-    by_config = _read_csv(out / "summary_by_config.csv")[0]
-    energies = [r["objectives"]["energy_j"] for r in records]
-    assert float(by_config["energy_j_mean"]) == pytest.approx(np.mean(energies), rel=1e-12)
+        record = execute_run(run.id, run.settings, run.settings_sha256, str(out / "runs" / run.id))
+        assert record["run_format"] == 3
+        assert sorted(record["objectives"]) == sorted(OBJECTIVE_COLUMNS.values())
+    old = out / "runs" / spec.runs[0].id
+    for name in ("done.json", "config.json"):  # run 0 as an earlier gaitbounce wrote it
+        doc = json.loads((old / name).read_text())
+        if old_format is None:
+            del doc["run_format"]
+        else:
+            doc["run_format"] = old_format
+        (old / name).write_text(json.dumps(doc))
+    before = {p.name: p.read_bytes() for p in old.iterdir() if p.is_file()}
+    result = run_sweep(spec, out, workers=1, progress=False)
+    assert result.skipped == 1 and result.count("done") == 1 and result.count("failed") == 1
+    failed = next(o for o in result.outcomes if o.status == "failed")
+    assert failed.run.id == spec.runs[0].id and failed.error is not None
+    assert f"run format {old_format or 1} (" in failed.error  # bred by another GA: not mixed in
+    after = {p.name: p.read_bytes() for p in old.iterdir() if p.is_file()}
+    assert {k: v for k, v in after.items() if k != "error.txt"} == before

@@ -18,7 +18,8 @@ regular file (no symbolic link, no device) of bounded size (`MAX_FILE_BYTES`,
 pattern (`state-GGGGGG.npz` of its generation) inside the checkpoint folder; it is an
 uncompressed zip of exactly the writer's members; every field is type- and range-checked
 against config.json's settings (shapes, finite values but the +inf fitness of a gait ranked
-last, genes within `MAX_GENE_ABS_DEG`,
+last, in the fitness, the best-so-far key and history's fitness_best/_mean, genes within
+`MAX_GENE_ABS_DEG`,
 generation, evaluations and stall consistent with the history, the generator's state); and
 `check_scores` re-scores the population, which must reproduce its stored fitness.
 """
@@ -343,13 +344,17 @@ def restore_ga(
             "timings", f"has {len(timings)} rows; generation {generation} needs {generation + 1}"
         )
     breed = pop_size if n_obj > 1 else pop_size - config.ga.elite
+    ranked_last_ok = {
+        i for i, name in enumerate(history_header) if name in ("fitness_best", "fitness_mean")
+    }
     for g, row in enumerate(history):
         if len(row) != len(history_header):
             raise bad("history", f"row {g} has {len(row)} columns, not {len(history_header)}")
         if row[0] != str(g) or row[1] != str(pop_size + g * breed):
             raise bad("history", f"row {g} does not count generation {g} and its evaluations")
-        if not all(_finite(v) or v == "inf" for v in row[2:]):  # inf: every gait ranked last
-            raise bad("history", f"row {g} holds a value that is not a number or inf")
+        for i, v in enumerate(row[2:], start=2):  # "inf": every gait ranked last (+inf)
+            if not (_finite(v) or (v == "inf" and i in ranked_last_ok)):
+                raise bad("history", f"row {g} holds a value that is not a finite number")
     for g, row in enumerate(timings):
         if (
             len(row) != 3

@@ -347,7 +347,7 @@ def check_run_document(doc: Mapping[str, Any], out: Path) -> None:
         known = type(found) is int and found in RUN_FORMATS  # JSON may hold a list or a dict
         what = RUN_FORMATS[found] if known else "unknown to this gaitbounce"
         raise ModelVersionError(
-            f"cannot resume {out}: it is in run format {found!r} ({what}), and this gaitbounce "
+            f"cannot resume {out}: it is in run format {found!r:.40} ({what}), and this gaitbounce "
             f"writes run format {RUN_FORMAT} ({RUN_FORMATS[RUN_FORMAT]}); start a new run in "
             "another folder (the old run's files are kept)"
         )

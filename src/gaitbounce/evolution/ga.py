@@ -393,6 +393,8 @@ class GeneticAlgorithm:
         if not self.pareto:
             return int(np.argmin(f[:, 0]))
         front = np.flatnonzero(non_dominated_sort(f) == 0)
+        if np.isposinf(f[front]).all():  # every gait ranked last (+inf): all alike
+            return int(front[0])
         lo, hi = f[front].min(axis=0), f[front].max(axis=0)
         norm = (f[front] - lo) / np.where(hi > lo, hi - lo, 1.0)
         w = np.ones(f.shape[1]) if weights is None else np.asarray(weights, dtype=float)

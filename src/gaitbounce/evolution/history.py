@@ -94,8 +94,10 @@ def leaders(ga: GeneticAlgorithm, entry: EvolveObjective) -> Leaders:
     assert ga.fitness is not None
     front = ga.front()
     volume = None
-    if entry.reference is not None:
-        volume = hypervolume(ga.fitness[front], entry.reference)
+    if entry.reference is not None:  # gaits ranked last (+inf) add nothing to the volume
+        points = ga.fitness[front]
+        points = points[np.all(np.isfinite(points), axis=1)]
+        volume = hypervolume(points, entry.reference) if len(points) else 0.0
     return ga.best_index(), len(front), volume
 
 

@@ -228,7 +228,9 @@ def crowding_distance(objectives: np.ndarray, rank: np.ndarray) -> np.ndarray:
 
     """
     f = clean_fitness(objectives)
-    f = np.where(np.isfinite(f), f, np.nanmax(np.where(np.isfinite(f), f, np.nan)) + 1.0)
+    finite = np.isfinite(f)
+    worst = f[finite].max() + 1.0 if finite.any() else 0.0  # every value +inf: all alike
+    f = np.where(finite, f, worst)
     rank = np.asarray(rank, dtype=np.int64)
     if len(rank) and rank.min() < 0:  # any integer labels: renumber them 0, 1, ...
         rank = np.unique(rank, return_inverse=True)[1].astype(np.int64)

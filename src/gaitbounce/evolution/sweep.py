@@ -206,8 +206,8 @@ def finished(run: SweepRun, run_dir: Path) -> dict[str, Any] | None:
         return None
     if doc.get("status") != "done" or not (run_dir / "best_gait.json").is_file():
         return None
-    if doc.get("model_version") != MODEL_VERSION:  # a run of another model is not reused
-        return None
+    if doc.get("model_version") != MODEL_VERSION or doc.get("run_format", 1) != RUN_FORMAT:
+        return None  # a run of another model or run format (another GA) is not reused
     return doc
 
 
@@ -233,13 +233,9 @@ class RunOutcome:
     def objectives(self) -> dict[str, float]:
         """The run's best gait's objectives in user units, keyed as `OBJECTIVE_COLUMNS`.
 
-        Empty unless done. A done.json of run format 1 (SI values under bare names, written
-        before `RUN_FORMAT` 2) is converted.
+        Empty unless done (a done.json of an earlier run format is never reused: `finished`).
         """
-        values = dict(self.record.get("objectives") or {})
-        if self.record.get("run_format", 1) == 1 and set(values) <= set(obj.OBJECTIVE_KEYS):
-            return obj.in_user_units(values)
-        return values
+        return dict(self.record.get("objectives") or {})
 
     @property
     def error(self) -> str | None:
