@@ -671,5 +671,8 @@ def _write_outputs(
 
 
 def _fitness_json(values: np.ndarray) -> list[float | None]:
-    """A fitness row for JSON: null for +inf, a gait ranked last (`EvolveObjective.fitness`)."""
+    """A fitness row for JSON, null where a value is not finite (JSON cannot hold it).
+
+    +inf is a gait ranked last (`EvolveObjective.fitness`); NaN or -inf, a broken plug-in score.
+    """
     return [float(v) if np.isfinite(v) else None for v in values]
