@@ -11,7 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "src" / "gaitbounce"
 
-FOUNDATION = {"errors", "files", "limits", "settings", "_version"}
+FOUNDATION = {"errors", "files", "jit", "limits", "settings", "_version"}
 WINGS = ("model", "collision", "sensing", "evolution", "viewer", "physics")
 # What each part may import (besides itself). `plots` and `reference` are top-level helpers:
 # figures (matplotlib only, model types for annotations) and the naive reference evaluator.
@@ -118,7 +118,7 @@ def test_wings_import_only_downward():
 
 
 def test_the_kernel_is_a_leaf():
-    assert import_graph()["gaitbounce.model.kernel"] == set()
+    assert import_graph()["gaitbounce.model.kernel"] == {"gaitbounce.jit"}  # its decorator only
 
 
 def _private_imports(path: Path) -> list[str]:

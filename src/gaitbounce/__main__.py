@@ -2,6 +2,6 @@
 
 import sys
 
-from gaitbounce.cli import main
+from gaitbounce.cli import console
 
-sys.exit(main())
+sys.exit(console())

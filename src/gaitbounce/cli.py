@@ -19,6 +19,7 @@ import traceback
 from collections.abc import Sequence
 from typing import Any, TextIO
 
+from gaitbounce import jit
 from gaitbounce._version import __version__
 from gaitbounce.commands import Command
 from gaitbounce.errors import GaitbounceError, did_you_mean
@@ -125,12 +126,14 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def _command_named(argv: Sequence[str]) -> str | None:
-    """The command `argv` runs, or None (then every command is built).
-
-    Its first word not starting with "-": the options before the command take no value.
-    """
-    word = next((a for a in argv if not a.startswith("-")), None)
+    """The command `argv` runs, or None (then every command is built)."""
+    word = _first_word(argv)
     return word if word in {c[0] for c in commands()} else None
+
+
+def _first_word(argv: Sequence[str]) -> str | None:
+    """The first word of `argv` not starting with "-" (options before a command take no value)."""
+    return next((a for a in argv if not a.startswith("-")), None)
 
 
 def _add_loudness(
@@ -194,8 +197,54 @@ def configure_logging(verbosity: int) -> None:
         logger.propagate = False
 
 
+INTERPRETED_COMMANDS = frozenset({"robot", "soils", "evaluate", "check", "plot", "view"})
+"""Commands that score one gait (or a few): the console script runs their loops as Python
+(`gaitbounce.jit.interpret`), faster than loading numba's machine code and the same numbers,
+unless an option asks for dense sampling (`_DENSE`)."""
+
+_DENSE = {
+    "--rate-hz": (1000.0, "above"),
+    "--joint-speed": (0.5, "below"),
+    "--step-deg": (0.1, "below"),
+}
+"""Option values past which a one-gait command keeps numba: `evaluate swimming --rate-hz 1000`
+(3,400 samples) takes 1.0 s as Python against 1.2 s compiled, 10,000 Hz 7 s against 1.2 s;
+`check --step-deg 0.1` 0.9 s against 1.3 s, 0.01 3.5 s against 1.4 s (2026-12-23)."""
+
+
+def runs_as_python(argv: Sequence[str]) -> bool:
+    """True when `argv` runs a command of `INTERPRETED_COMMANDS` with no `_DENSE` option value.
+
+    A value that is not a number is left to the command's parser to report (then True).
+    """
+    if _first_word(argv) not in INTERPRETED_COMMANDS:
+        return False
+    for i, word in enumerate(argv):
+        option, has_value, value = word.partition("=")
+        if option not in _DENSE:
+            continue
+        if not has_value:
+            value = argv[i + 1] if i + 1 < len(argv) else ""
+        limit, side = _DENSE[option]
+        try:
+            number = float(value)
+        except ValueError:
+            continue
+        if (number > limit) if side == "above" else (number < limit):
+            return False
+    return True
+
+
+def console() -> int:
+    """Entry point of the `gaitbounce` console script (and `python -m gaitbounce`)."""
+    argv = sys.argv[1:]
+    if runs_as_python(argv):
+        jit.interpret()
+    return main(argv)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the `gaitbounce` console script; returns the exit code."""
+    """Run the command line `argv` (default `sys.argv[1:]`); returns the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(_command_named(argv))
     args = parser.parse_args(argv)

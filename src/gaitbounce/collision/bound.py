@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import coal
 import numpy as np
-from numba import njit
 
+from gaitbounce.jit import njit
 from gaitbounce.model.robot import MIRROR
 
 __all__ = [

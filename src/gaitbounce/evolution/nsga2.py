@@ -8,10 +8,10 @@ are those of the textbook O(M N^2) sort (tests/test_ga.py compares the two).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from gaitbounce.errors import GaitbounceError
 from gaitbounce.evolution.operators import clean_fitness
+from gaitbounce.jit import njit
 
 __all__ = ["crowding_distance", "non_dominated_sort", "nsga_positions"]
 

@@ -15,9 +15,9 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
 
 from gaitbounce.errors import ConfigError, unknown_text
+from gaitbounce.jit import njit
 from gaitbounce.model.gait import (
     DELTA_RANGE_DEG,
     N_VIAS,

@@ -34,9 +34,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from gaitbounce.errors import SimulationError
+from gaitbounce.jit import njit
 from gaitbounce.model.soils import Soil
 
 __all__ = ["BekkerGround", "TipForce", "lowest_surface_point"]

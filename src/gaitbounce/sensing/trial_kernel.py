@@ -24,8 +24,8 @@ import math
 from collections import OrderedDict
 
 import numpy as np
-from numba import njit
 
+from gaitbounce.jit import njit
 from gaitbounce.model.kernel import MIN_LEVER_M, N_RESAMPLE
 
 __all__ = [

@@ -1,0 +1,149 @@
+"""The loops run as Python (`gaitbounce.jit.interpret`) give the compiled loops' bits.
+
+The console script runs the one-gait commands that way (no numba import, no compile); these
+tests hold a batch of random gaits, culled and evaluated in a child process that interprets, to
+the same bits in this (compiled) process, and the command's output to the compiled command's.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gaitbounce import jit
+from gaitbounce.cli import main, runs_as_python
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Culls and evaluates 48 random gaits as closed and as open cycles; saves every array.
+_BATCH = """
+import sys
+import numpy as np
+from gaitbounce import jit
+interpret = sys.argv[2] == "python"
+if interpret:
+    assert jit.interpret()
+from gaitbounce.collision.cull import cull_genomes, make_culler
+from gaitbounce.model.evaluator import Evaluator, EvaluatorSettings
+from gaitbounce.model.gait import random_genomes
+from gaitbounce.model.robot import Robot
+from gaitbounce.model.soils import default_soils
+
+robot = Robot.default()
+genomes = random_genomes(robot, 48, np.random.default_rng(11))
+arrays = {"drawn": genomes, "culled": cull_genomes(robot, genomes).genomes}
+for cycle in ("closed", "open"):
+    settings = EvaluatorSettings(cycle=cycle)
+    culler = make_culler(robot, closed=settings.closed)
+    evaluation = Evaluator(robot, default_soils(), settings, cull=culler).evaluate(
+        genomes, keep_samples=True
+    )
+    arrays[f"{cycle}_genomes"] = evaluation.genomes
+    arrays[f"{cycle}_invalid"] = evaluation.invalid_samples
+    for key, value in evaluation.objectives.items():
+        arrays[f"{cycle}_{key}"] = value
+    for key, value in vars(evaluation.samples).items():
+        if isinstance(value, np.ndarray):
+            arrays[f"{cycle}_samples_{key}"] = value
+kinematics = robot.kinematics(np.radians(genomes[:, :3]).astype(float))
+arrays.update(tip=kinematics.fingertip, elbow=kinematics.elbow, com=kinematics.center_of_mass)
+assert jit.interpreted() == interpret
+assert ("numba" in sys.modules) != interpret, "numba imported while interpreting"
+np.savez(sys.argv[1], **arrays)
+"""
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")])
+    return env
+
+
+def _batch(tmp_path: Path, mode: str) -> dict[str, np.ndarray]:
+    out = tmp_path / f"{mode}.npz"
+    script = tmp_path / "batch.py"
+    script.write_text(_BATCH)
+    subprocess.run(
+        [sys.executable, str(script), str(out), mode], check=True, env=_child_env(), timeout=300
+    )
+    with np.load(out) as data:
+        return {key: data[key] for key in data.files}
+
+
+def test_interpreted_loops_give_the_compiled_bits(tmp_path):
+    python = _batch(tmp_path, "python")
+    compiled = _batch(tmp_path, "compiled")
+    assert sorted(python) == sorted(compiled)
+    assert len(python) > 20  # objectives, samples and kinematics of both cycles
+    differ = [key for key in python if not np.array_equal(python[key], compiled[key])]
+    assert differ == []
+    # the batch is not trivial: culling removed vias and the gaits move on every soil
+    assert np.any(python["culled"] != python["drawn"])
+    assert np.all(np.isfinite(python["closed_discriminability"]))
+    assert np.ptp(python["closed_distance"]) > 1e-3
+
+
+def test_interpret_after_a_compiled_loop_keeps_numba():
+    from gaitbounce.model import kernel
+
+    assert hasattr(kernel.arm_points, "__call__")
+    assert "numba" in sys.modules  # the conftest warm-up compiled the loops
+    assert jit.interpret() is False
+    assert jit.interpreted() is False
+
+
+@pytest.mark.parametrize(
+    ("argv", "python"),
+    [
+        (["evaluate", "swimming"], True),
+        (["-v", "evaluate", "swimming", "--rate-hz", "1000"], True),
+        (["evaluate", "swimming", "--rate-hz", "2000"], False),
+        (["evaluate", "swimming", "--rate-hz=2000"], False),
+        (["plot", "probe", "--joint-speed", "0.2"], False),
+        (["check", "swimming", "--step-deg", "0.05"], False),
+        (["check", "swimming", "--step-deg", "0.5"], True),
+        (["evaluate", "swimming", "--rate-hz", "fast"], True),  # the parser reports it
+        (["evolve", "--generations", "1"], False),
+        (["classify", "swimming"], False),
+        ([], False),
+    ],
+)
+def test_runs_as_python(argv, python):
+    assert runs_as_python(argv) is python
+
+
+def test_console_evaluate_prints_what_the_compiled_command_prints(tmp_path):
+    argv = ["evaluate", "swimming", "--json"]
+    child = textwrap.dedent(
+        f"""
+        import sys
+        sys.argv = ["gaitbounce", *{argv!r}]
+        from gaitbounce.cli import console
+        code = console()
+        print("numba" in sys.modules, file=sys.stderr)
+        sys.exit(code)
+        """
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", child],
+        capture_output=True,
+        text=True,
+        env=_child_env(),
+        timeout=120,
+        check=True,
+    )
+    assert done.stderr.strip().splitlines()[-1] == "False"
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(argv) == 0
+    assert done.stdout == printed.getvalue()
+    assert json.loads(done.stdout)["objectives"]  # a real result, not an empty line
