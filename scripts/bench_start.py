@@ -8,7 +8,10 @@ interpreter, the clone's `src` first on PYTHONPATH and numba's cache in a fresh,
 (NUMBA_CACHE_DIR), as a fresh install would: `cold_cli_s` is the wall time of that first run
 (numba compiles), `warm_cli_s` the best of `runs` runs after it (numba loads its cache). Python
 writes bytecode next to the clone's sources as it does after a normal install
-(PYTHONDONTWRITEBYTECODE is unset for the runs). `import_s` is the best wall time of
+(PYTHONDONTWRITEBYTECODE is unset for the runs). The command scores one gait, so its loops run
+as Python (`gaitbounce.jit`); `cold_compiled_cli_s` / `warm_compiled_cli_s` time the same
+command with `--rate-hz 1001`, past the rate where it keeps numba, right after (the numba cache
+still empty: the compile a first `evolve` pays too) and once warm. `import_s` is the best wall time of
 `import gaitbounce.cli`, `python_s` that of an empty interpreter; `*_cpu_s` are the runs' CPU
 seconds (user + system), steadier than wall time on a shared machine. Prints one JSON line.
 """
@@ -27,6 +30,7 @@ import time
 from pathlib import Path
 
 COMMAND = ("evaluate", "swimming")
+COMPILED = ("--rate-hz", "1001")  # past `cli._DENSE`'s 1,000 Hz: the command keeps numba
 
 
 def _run(args: list[str], cwd: Path, env: dict[str, str]) -> tuple[float, float, bytes]:
@@ -51,7 +55,8 @@ def _best(args: list[str], cwd: Path, env: dict[str, str], runs: int) -> tuple[f
 def measure_start(repo_root: str | Path, runs: int = 5) -> dict:
     """Cold and warm wall times of `gaitbounce evaluate swimming` from a fresh clone, s.
 
-    Returns a dict with `cold_cli_s`, `warm_cli_s`, `import_s`, `python_s`, their CPU
+    Returns a dict with `cold_cli_s`, `warm_cli_s`, `cold_compiled_cli_s`,
+    `warm_compiled_cli_s`, `import_s`, `python_s`, the first two's CPU
     seconds (`cold_cli_cpu_s`, `warm_cli_cpu_s`), the clone's commit and the SHA-256 of the
     command's output (the same for the cold and the warm runs, else RuntimeError).
     """
@@ -79,6 +84,9 @@ def measure_start(repo_root: str | Path, runs: int = 5) -> dict:
         warm_runs = [_run(cli, clone, env) for _ in range(runs)]
         if any(out != output for _, _, out in warm_runs):
             raise RuntimeError("the warm runs printed something else than the cold run")
+        compiled = [*cli, *COMPILED]
+        cold_compiled = _run(compiled, clone, env)[0]
+        warm_compiled = _best(compiled, clone, env, runs)[0]
         imported = _best([sys.executable, "-c", "import gaitbounce.cli"], clone, env, runs)
         bare = _best([sys.executable, "-c", "pass"], clone, env, runs)
     return {
@@ -88,6 +96,8 @@ def measure_start(repo_root: str | Path, runs: int = 5) -> dict:
         "warm_cli_s": round(min(w for w, _, _ in warm_runs), 3),
         "cold_cli_cpu_s": round(cold_cpu, 3),
         "warm_cli_cpu_s": round(min(c for _, c, _ in warm_runs), 3),
+        "cold_compiled_cli_s": round(cold_compiled, 3),
+        "warm_compiled_cli_s": round(warm_compiled, 3),
         "import_s": round(imported[0], 3),
         "python_s": round(bare[0], 3),
         "runs": runs,
