@@ -11,9 +11,10 @@ writes bytecode next to the clone's sources as it does after a normal install
 (PYTHONDONTWRITEBYTECODE is unset for the runs). The command scores one gait, so its loops run
 as Python (`gaitbounce.jit`); `cold_compiled_cli_s` / `warm_compiled_cli_s` time the same
 command with `--rate-hz 1001`, past the rate where it keeps numba, right after (the numba cache
-still empty: the compile a first `evolve` pays too) and once warm. `import_s` is the best wall time of
-`import gaitbounce.cli`, `python_s` that of an empty interpreter; `*_cpu_s` are the runs' CPU
-seconds (user + system), steadier than wall time on a shared machine. Prints one JSON line.
+still empty: the compile a first `evolve` pays too) and once warm. `import_s` is the best wall
+time of `import gaitbounce.cli`, `python_s` that of an empty interpreter; `*_cpu_s` are the
+runs' CPU seconds (user + system), steadier than wall time on a shared machine. Prints one JSON
+line.
 """
 
 from __future__ import annotations

@@ -486,9 +486,7 @@ def test_baldwinian_runs_write_the_culled_gaits_they_scored(tmp_path, monkeypatc
     pool = random_genomes(robot, 600, np.random.default_rng(0))
     needs = pool[(cull_genomes(robot, pool).genomes != pool).any(axis=1)]
     assert len(needs) >= 16
-    monkeypatch.setattr(
-        runner, "random_genomes", lambda robot, count, rng, pose_is_free=None: needs[:count]
-    )
+    monkeypatch.setattr(runner, "random_genomes", lambda robot, count, rng, **hooks: needs[:count])
     config = RunConfig.from_dict(
         {"objective": "pareto", "population": 16, "generations": 0, "ga": {"lamarckian": False}}
     )

@@ -56,6 +56,21 @@ def test_parallel_chunks_give_identical_values_in_population_order(robot, setup)
         assert np.array_equal(split.objectives[key], value), key  # bit for bit
 
 
+def test_parallel_ik_and_random_starts_are_those_of_one_process(robot, setup):
+    evaluator = Evaluator(robot, setup[0])
+    targets = np.random.default_rng(3).uniform([-0.2, -0.1, -0.06], [0.0, 0.15, -0.03], (90, 3))
+    whole = robot.inverse_kinematics_batch(targets)
+    with ParallelEvaluator(evaluator, workers=2, min_chunk=4) as parallel:
+        split = parallel.inverse_kinematics(targets)
+        starts = random_genomes(
+            robot, 60, np.random.default_rng(8), inverse_kinematics=parallel.inverse_kinematics
+        )
+    assert 0.1 < whole[1].mean() < 0.9  # targets in and out of reach
+    for a, b in zip(whole, split, strict=True):
+        assert np.array_equal(a, b)  # bit for bit
+    assert np.array_equal(starts, random_genomes(robot, 60, np.random.default_rng(8)))
+
+
 @pytest.mark.parametrize("workers", [0, -1, 2.5, True, 10_000])
 def test_parallel_rejects_a_bad_worker_count(robot, setup, workers):
     with pytest.raises(ConfigError, match="workers"):

@@ -95,7 +95,7 @@ def test_interpreted_loops_give_the_compiled_bits(tmp_path):
 def test_interpret_after_a_compiled_loop_keeps_numba():
     from gaitbounce.model import kernel
 
-    assert hasattr(kernel.arm_points, "__call__")
+    assert hasattr(kernel._sample_count, "py_func")  # a numba dispatcher, not the function
     assert "numba" in sys.modules  # the conftest warm-up compiled the loops
     assert jit.interpret() is False
     assert jit.interpreted() is False

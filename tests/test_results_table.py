@@ -8,7 +8,7 @@ import json
 import numpy as np
 
 from gaitbounce.cli import main
-from gaitbounce.evolution.evaluations import GENE_COLUMNS, evaluation_rows
+from gaitbounce.evolution.evaluations import GENE_COLUMNS, evaluation_fields, evaluation_lines
 from gaitbounce.model.objectives import OBJECTIVE_COLUMNS
 
 RUN = ["--seed", "1", "--population", "12", "--generations", "4", "--no-progress", "--no-figures"]
@@ -66,7 +66,10 @@ def test_rows_are_in_user_units():
     genomes[0, :3] = (10, -20, 30)
     values = {"discriminability": [2e-4], "distance": [0.0125], "probe": [3e-6], "energy": [0.5]}
     values["efficiency"] = [0.025]
-    (row,) = evaluation_rows(7, genomes, {k: np.array(v) for k, v in values.items()}, [1.5])
+    fields = evaluation_fields(genomes, {k: np.array(v) for k, v in values.items()}, [1.5])
+    (line,) = evaluation_lines(7, fields)
+    assert line.endswith("\n") and line.count("\n") == 1
+    row = line[:-1].split(",")
     assert row[:5] == ["7", "0", "10", "-20", "30"]
     # mm per cycle, mm^2, J per cycle, mm per J
     assert [float(v) for v in row[29:]] == [2e-4, 12.5, 3.0, 0.5, 25.0, 1.5]

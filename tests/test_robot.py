@@ -336,6 +336,48 @@ def test_inverse_kinematics_is_deterministic_and_honours_the_initial_guess(robot
     np.testing.assert_allclose(robot.fingertip_position(c), target, atol=1e-6)
 
 
+def test_the_reach_ball_is_the_shoulder_and_the_arm_length_and_holds_every_tip(robot):
+    centre, radius = robot._reach_ball
+    np.testing.assert_allclose(centre, SHOULDER, atol=1e-15)  # the URDF's shoulder
+    assert radius == pytest.approx(UPPER + FORE, abs=1e-15)  # upper arm + forearm, 130 mm
+    rng = np.random.default_rng(4)
+    q = rng.uniform(-np.pi, np.pi, (20_000, 3))  # any angles, beyond the limits too
+    tips = robot.fingertip_position(q)
+    assert robot.within_reach(tips, tol_m=0.0).all()
+    distance = np.linalg.norm(tips - SHOULDER, axis=1)
+    assert distance.max() > 0.995 * radius  # a straight arm comes close: the bound is tight
+    outward = (tips - SHOULDER) / distance[:, None]
+    beyond = SHOULDER + outward * (radius + 2e-6)
+    assert not robot.within_reach(beyond).any()  # 2 um past the ball, beyond IK's 1 um
+    assert robot.within_reach(SHOULDER + outward[:5] * (radius + 0.5e-6)).all()
+
+
+def test_targets_out_of_reach_never_come_out_of_ik_ok(robot):
+    rng = np.random.default_rng(12)
+    targets = rng.uniform([-0.25, -0.2, -0.1], [0.1, 0.25, 0.05], (600, 3))
+    outside = ~robot.within_reach(targets)
+    assert 100 < outside.sum() < 500
+    _, ok, residual = robot.inverse_kinematics_batch(targets)
+    assert not ok[outside].any()
+    assert ok[~outside].any()
+    # the closest approach is at least the distance past the ball
+    past = np.linalg.norm(targets - SHOULDER, axis=1) - (UPPER + FORE)
+    assert np.all(residual[outside] >= past[outside] - 1e-12)
+
+
+def test_ik_solves_each_target_on_its_own(robot):
+    """A subset's (q, ok, residual) are those of the whole batch, bit for bit (the reach
+    check of `random_genomes` and the IK on workers rely on it)."""
+    rng = np.random.default_rng(13)
+    targets = rng.uniform([-0.16, -0.06, -0.047], [-0.06, 0.10, -0.041], (300, 3))
+    whole = robot.inverse_kinematics_batch(targets)
+    pick = rng.permutation(300)[:97]
+    part = robot.inverse_kinematics_batch(targets[pick])
+    for a, b in zip(whole, part, strict=True):
+        assert np.array_equal(a[pick], b)
+    assert 0.2 < whole[1].mean() < 1.0  # reachable and unreachable targets both
+
+
 def test_an_out_of_reach_target_raises_with_the_closest_approach(robot):
     far = np.array(SHOULDER) + [0.0, 0.2, 0.0]  # 200 mm from the shoulder, arm is 130 mm
     with pytest.raises(UnreachableTargetError, match="out of reach") as info:

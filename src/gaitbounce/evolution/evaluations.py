@@ -30,7 +30,15 @@ from gaitbounce.errors import ConfigError
 from gaitbounce.evolution.registry import EvolveObjective
 from gaitbounce.model import objectives as obj
 
-__all__ = ["EVALUATIONS_FILE", "GENE_COLUMNS", "evaluation_rows", "evaluations_header"]
+__all__ = [
+    "EVALUATIONS_FILE",
+    "GENE_COLUMNS",
+    "evaluation_fields",
+    "evaluation_lines",
+    "evaluations_header",
+    "evaluations_text",
+    "read_evaluations",
+]
 
 EVALUATIONS_FILE = "evaluations.csv"
 
@@ -50,19 +58,22 @@ def evaluations_header(entry: EvolveObjective) -> list[str]:
     return ["generation", "individual", *GENE_COLUMNS, *objectives, *fitness]
 
 
-def evaluation_rows(
-    generation: int,
-    genomes: np.ndarray,
-    objectives: Mapping[str, np.ndarray],
-    fitness: np.ndarray,
-) -> list[list[str]]:
-    """evaluations.csv rows of one generation's evaluated gaits.
+def evaluation_fields(
+    genomes: np.ndarray, objectives: Mapping[str, np.ndarray], fitness: np.ndarray
+) -> np.ndarray:
+    """Each gait's evaluations.csv fields after `generation,individual`, as one text.
+
+    A gait's text depends on that gait alone, so `gaitbounce evolve --workers N` formats each
+    chunk on its worker.
 
     Args:
-        generation: the generation that evaluated them.
         genomes: (n, 27) int, degrees, as evaluated.
         objectives: (n,) SI arrays keyed as `OBJECTIVE_KEYS`.
         fitness: (n,) or (n, M) values the GA minimised.
+
+    Returns:
+        (n,) object array of str: the genes, the objectives in user units and the fitness,
+        comma-separated (shortest round-trip floats).
 
     """
     f = np.asarray(fitness, dtype=float).reshape(len(genomes), -1)
@@ -73,22 +84,31 @@ def evaluation_rows(
         ],
         axis=1,
     )
-    return [
-        [
-            str(generation),
-            str(i),
-            *map(str, genome.tolist()),
-            *map(repr, v.tolist()),
-            *map(repr, fi.tolist()),
-        ]
-        for i, (genome, v, fi) in enumerate(zip(np.asarray(genomes), values, f, strict=True))
+    texts = [
+        ",".join([*map(str, genome), *map(repr, v), *map(repr, fi)])
+        for genome, v, fi in zip(
+            np.asarray(genomes).tolist(), values.tolist(), f.tolist(), strict=True
+        )
     ]
+    out = np.empty(len(texts), dtype=object)
+    out[:] = texts
+    return out
+
+
+def evaluation_lines(generation: int, fields: np.ndarray) -> list[str]:
+    """evaluations.csv lines of one generation: `generation,individual,` + `evaluation_fields`."""
+    return [f"{generation},{i},{text}\n" for i, text in enumerate(fields)]
+
+
+def evaluations_text(entry: EvolveObjective, lines: list[str]) -> str:
+    """The whole evaluations.csv: its header, then `lines` (as `evaluation_lines` returns)."""
+    return ",".join(evaluations_header(entry)) + "\n" + "".join(lines)
 
 
 def read_evaluations(
     out: Path, entry: EvolveObjective, generation: int, evaluations: int
-) -> list[list[str]]:
-    """A resumed run's evaluations.csv rows up to its checkpoint's `generation`.
+) -> list[str]:
+    """A resumed run's evaluations.csv lines up to its checkpoint's `generation`.
 
     Raises:
         ConfigError: the file is missing, has other columns, or its rows up to `generation` do
@@ -108,7 +128,7 @@ def read_evaluations(
             if not row or not row[0].isdigit():
                 raise ConfigError(f"cannot resume {out}: {EVALUATIONS_FILE} has a malformed row")
             if int(row[0]) <= generation:
-                rows.append(row)
+                rows.append(",".join(row) + "\n")  # numbers: no field is ever quoted
     if len(rows) != evaluations:
         raise ConfigError(
             f"cannot resume {out}: {EVALUATIONS_FILE} holds {len(rows)} rows up to generation "

@@ -65,8 +65,9 @@ from gaitbounce.evolution.checkpoint import (
 from gaitbounce.evolution.config import RUN_FORMAT, RunConfig, resumed_config
 from gaitbounce.evolution.evaluations import (
     EVALUATIONS_FILE,
-    evaluation_rows,
-    evaluations_header,
+    evaluation_fields,
+    evaluation_lines,
+    evaluations_text,
     read_evaluations,
 )
 from gaitbounce.evolution.folder import OUTPUT_FILES, prepare_out_dir, stale_temp_files
@@ -134,7 +135,8 @@ class RunSetup:
         soils: the soils in Eq. 5 order (`gaitbounce.model.soils.soils_for`).
         evaluator: the model layer on them, with `config.evaluator`.
         entry: the `--objective` registry entry.
-        initialize: `(count, rng) -> genomes`, the paper's random starts (collision-free).
+        initialize: `(count, rng[, inverse_kinematics]) -> genomes`, the paper's random starts
+            (collision-free; `random_genomes`, its IK optionally on the workers).
         mutate_start: the start move of the GA.
         cull: the culling function applied before fitness, or None (`cull = "none"`).
         urdf_path: the URDF file (hashed into config.json).
@@ -145,7 +147,7 @@ class RunSetup:
     soils: list[Soil]
     evaluator: Evaluator
     entry: EvolveObjective
-    initialize: Callable[[int, np.random.Generator], np.ndarray]
+    initialize: Callable[..., np.ndarray]
     mutate_start: StartMutation
     cull: Callable[[np.ndarray], np.ndarray] | None
     urdf_path: Path
@@ -182,8 +184,14 @@ def setup_run(config: RunConfig) -> RunSetup:
             robot, config.cull, swept=config.cull_swept, closed=config.evaluator.closed
         )
 
-    def initialize(count: int, rng: np.random.Generator) -> np.ndarray:
-        return random_genomes(robot, count, rng, pose_is_free=pose_is_free)
+    def initialize(
+        count: int,
+        rng: np.random.Generator,
+        inverse_kinematics: Callable[[np.ndarray], tuple[np.ndarray, ...]] | None = None,
+    ) -> np.ndarray:
+        return random_genomes(
+            robot, count, rng, pose_is_free=pose_is_free, inverse_kinematics=inverse_kinematics
+        )
 
     return RunSetup(
         robot=robot,
@@ -284,7 +292,7 @@ class _Finished:
         self.setup: RunSetup | None = None
         self.last: tuple[tuple[dict[str, np.ndarray], dict[str, Any]], int, int, int] | None
         self.last = None  # (GA state, rows of history, timings, evaluations)
-        self.evaluations: list[list[str]] = []  # evaluations.csv rows
+        self.evaluations: list[str] = []  # evaluations.csv lines
         self.resumed_from: int | None = None
 
 
@@ -429,16 +437,19 @@ def _run(
             genomes, keep_intermediates=entry.keep_intermediates, keep_samples=entry.keep_samples
         )
         fitness = entry.fitness(evaluation, config.weights, evaluator, config.seed)
-        return fitness, evaluation.genomes, evaluation.objectives
+        fields = evaluation_fields(evaluation.genomes, evaluation.objectives, fitness)
+        return fitness, evaluation.genomes, evaluation.objectives, fields
 
     parallel = ParallelEvaluator(setup.evaluator, workers, min_chunk=1, task=task, cull=setup.cull)
     if workers > 1 and ga.cull is not None:  # the GA culls each batch it asks for: on N workers
         ga.cull = parallel.cull
-    evaluated: list[Any] = []  # (genomes, objectives, fitness) of this generation, until told
+    if workers > 1:  # the random starts' IK too (the same starts, see `inverse_kinematics`)
+        ga.initialize = lambda count, rng: setup.initialize(count, rng, parallel.inverse_kinematics)
+    evaluated: list[Any] = []  # evaluations.csv fields of this generation's gaits, until told
 
     def problem(genomes: np.ndarray):
-        fitness, genes, values = parallel.run(genomes)
-        evaluated[:] = [genes, values, fitness]
+        fitness, genes, values, fields = parallel.run(genomes)
+        evaluated[:] = [fields]
         return fitness, genes, values
 
     if checkpoint is not None:  # the stored scores must be this run's: re-score the population
@@ -474,11 +485,11 @@ def _run(
         lead = leaders(g, entry)  # one sort each for the row and the progress line
         history.append(history_row(g, entry, lead))
         timings.append([str(g.generation), f"{wall0 + now - clock0:.3f}", f"{rate:.1f}"])
-        finished.evaluations += evaluation_rows(g.generation, *evaluated)
+        finished.evaluations += evaluation_lines(g.generation, *evaluated)
         finished.last = (g.state(), len(history), len(timings), len(finished.evaluations))
         if g.generation % config.checkpoint_every == 0 or termination.reason(g) is not None:
             # before the checkpoint: a resume finds at least the checkpoint's rows
-            files.write_text(out / EVALUATIONS_FILE, csv_text(header, finished.evaluations))
+            files.write_text(out / EVALUATIONS_FILE, evaluations_text(entry, finished.evaluations))
             write_checkpoint(out, g, history, timings)
             LOG.info("checkpoint of generation %d (%d evaluations) in %s", g.generation,
                      g.evaluations, out)  # fmt: skip
@@ -489,7 +500,6 @@ def _run(
             bar.set_postfix_str(progress_text(g, entry, rate, lead), refresh=False)
             bar.refresh()
 
-    header = evaluations_header(entry)
     try:
         result = minimize(ga, problem, termination, callback)
     finally:
@@ -540,7 +550,7 @@ def _interrupted(
     (arrays, meta), rows, steps, count = finished.last
     ga = GeneticAlgorithm.from_state(arrays, meta, setup.initialize, setup.mutate_start, setup.cull)
     kept, times = history[:rows], timings[:steps]
-    table = csv_text(evaluations_header(setup.entry), finished.evaluations[:count])
+    table = evaluations_text(setup.entry, finished.evaluations[:count])
     files.write_text(out / EVALUATIONS_FILE, table)
     write_checkpoint(out, ga, kept, times)
     run = _write_outputs(out, config, setup, ga, "interrupted", kept, times)

@@ -8,6 +8,8 @@ pushes the fingertip, elbow and arm COM outward joint by joint. Frames and units
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pinocchio as pin
 
@@ -112,6 +114,19 @@ class LeftArmChain:
         """Whole-robot COM from the left arm's mass moment, using the right arm as its mirror."""
         both = arm_moment + arm_moment * MIRROR
         return (self.root_mass * self.root_com + both) / self.total_mass
+
+    def reach_ball(self) -> tuple[np.ndarray, float]:
+        """(centre (3,) m, radius m) of a ball holding every fingertip position.
+
+        The centre is the first joint (it turns about an axis through itself); the radius the
+        sum of the distances joint to joint to fingertip, which no joint angle changes (each
+        joint turns what lies outboard of it rigidly).
+        """
+        _, poss = self._transforms(np.zeros((1, 3)))
+        tip = self.points(np.zeros((1, 3)))[0][0]
+        chain = [p[0] for p in poss] + [tip]
+        radius = sum(float(np.linalg.norm(b - a)) for a, b in itertools.pairwise(chain))
+        return chain[0], radius
 
     def tip_jacobian(self, q: np.ndarray) -> np.ndarray:
         """(N, 3, 3) translational Jacobian of the fingertip."""

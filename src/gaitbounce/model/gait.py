@@ -183,6 +183,7 @@ def random_genomes(
     pose_is_free: Callable[[np.ndarray], np.ndarray] | None = None,
     region_m: tuple[tuple[float, float], ...] = START_REGION_M,
     max_rounds: int = 50,
+    inverse_kinematics: Callable[[np.ndarray], tuple[np.ndarray, ...]] | None = None,
 ) -> np.ndarray:
     """Draw random genomes with the paper's initialisation.
 
@@ -204,6 +205,9 @@ def random_genomes(
             (e.g. `gaitbounce.collision.exact.collides_exact` negated); None skips the check.
         region_m: ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)) of the start box, m.
         max_rounds: batches of candidate starts tried before giving up.
+        inverse_kinematics: `targets (N, 3) m -> (q, ok, residual)` as
+            `Robot.inverse_kinematics_batch` (the default) computes them, e.g. on several
+            processes (`ParallelEvaluator.inverse_kinematics`).
 
     Returns:
         (count, 27) int64 genomes, degrees.
@@ -225,7 +229,14 @@ def random_genomes(
             break
         n = max(2 * (count - have), 16)
         target = rng.uniform(box[:, 0], box[:, 1], size=(n, 3))
-        q, ok, _ = robot.inverse_kinematics_batch(target)
+        # IK only for targets in reach: the others cannot come out ok (`Robot.within_reach`),
+        # and each target is solved on its own, so the starts are those of IK on all of them
+        reach = robot.within_reach(target)
+        q, ok = np.zeros_like(target), np.zeros(n, dtype=bool)
+        if reach.any():
+            q[reach], ok[reach], _ = (inverse_kinematics or robot.inverse_kinematics_batch)(
+                target[reach]
+            )
         q_deg = np.round(np.degrees(q)).astype(np.int64)
         q_rad = np.radians(q_deg.astype(float))
         keep = ok & np.all((q_deg >= lower) & (q_deg <= upper), axis=1)

@@ -6,7 +6,8 @@ on the whole population bit for bit (each genome's value is computed from that g
 the same operations whatever the batch), so runs do not depend on the `workers` setting.
 Workers are forked once and keep their copy of the evaluator; only the integer genomes and the
 objective arrays cross process boundaries (no pickle of user data from disk). `run` applies any
-per-gait task (e.g. evaluate and score, as `gaitbounce evolve --workers N` does) in the same way.
+per-gait task (e.g. evaluate and score, as `gaitbounce evolve --workers N` does) in the same way,
+`cull` the culling and `inverse_kinematics` the IK of a batch of random starts.
 Workers ignore Ctrl-C: the main process stops them.
 """
 
@@ -53,6 +54,11 @@ def _run_chunk(genomes: np.ndarray) -> tuple[Any, ...]:
 def _cull_chunk(genomes: np.ndarray) -> np.ndarray:
     assert _WORKER_CULL is not None
     return np.asarray(_WORKER_CULL(genomes))
+
+
+def _inverse_kinematics_chunk(targets_m: np.ndarray) -> tuple[np.ndarray, ...]:
+    assert _WORKER_EVALUATOR is not None
+    return _WORKER_EVALUATOR.robot.inverse_kinematics_batch(targets_m)
 
 
 def check_workers(workers: object) -> None:
@@ -170,6 +176,18 @@ class ParallelEvaluator:
             return np.asarray(self._cull(genomes))
         cull = self._cull
         return np.concatenate(self._in_chunks(genomes, _cull_chunk, lambda c: np.asarray(cull(c))))
+
+    def inverse_kinematics(self, targets_m: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The evaluator's `Robot.inverse_kinematics_batch` of (N, 3) targets, chunk by chunk.
+
+        The same (q, ok, residual) bit for bit: each target is solved on its own (the damped
+        least squares iterate per target, and stop per target).
+        """
+        solve = self.evaluator.robot.inverse_kinematics_batch
+        targets = np.asarray(targets_m, dtype=float)
+        if self._pool is None or targets.ndim != 2 or len(targets) < self.workers * self.min_chunk:
+            return solve(targets)
+        return _join(self._in_chunks(targets, _inverse_kinematics_chunk, solve))
 
     def _in_chunks(
         self, genomes: np.ndarray, remote: Callable[[np.ndarray], Any], local: Callable[[Any], Any]

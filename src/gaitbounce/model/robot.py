@@ -40,6 +40,7 @@ from gaitbounce.model.urdf import (
 
 __all__ = [
     "ARM_JOINTS",
+    "IK_TOLERANCE_M",
     "MIRROR",
     "SIDES",
     "ArmKinematics",
@@ -48,6 +49,10 @@ __all__ = [
     "default_urdf_path",
     "robot_identity",
 ]
+
+
+IK_TOLERANCE_M = 1e-6
+"""Fingertip error below which IK counts as reached, m (`Robot.inverse_kinematics`)."""
 
 
 @dataclass(frozen=True)
@@ -162,6 +167,7 @@ class Robot:
         self._chain = LeftArmChain(model)
         ends, radius = _tip_cylinder(model, collision_model)
         self._chain.arrays["contact_ends"] = ends
+        self._reach_ball = self._chain.reach_ball()
         self.tip_radius_m = radius
         self._lower = np.array(params.joint_lower_rad)
         self._upper = np.array(params.joint_upper_rad)
@@ -334,6 +340,17 @@ class Robot:
         """Centre of mass of the whole robot (body and both mirrored arms), (..., 3) m."""
         return self.kinematics(q).center_of_mass
 
+    def within_reach(self, target_m: np.ndarray, tol_m: float = IK_TOLERANCE_M) -> np.ndarray:
+        """False where no pose puts the left fingertip within `tol_m` of `target_m` (..., 3) m.
+
+        A bound, not IK: the fingertip stays in a ball about the first joint
+        (`LeftArmChain.reach_ball`), so a target farther than its radius + `tol_m` is out of
+        reach; True does not promise that IK reaches the target (joint limits).
+        """
+        centre, radius = self._reach_ball
+        distance = np.linalg.norm(np.asarray(target_m, dtype=float) - centre, axis=-1)
+        return distance <= radius + tol_m
+
     def in_contact(self, tip_position_m: np.ndarray) -> np.ndarray:
         """True where the fingertip is below the resting ground plane z = -r (the paper's alpha)."""
         return np.asarray(tip_position_m)[..., 2] < -self.params.body_radius_m
@@ -386,7 +403,7 @@ class Robot:
 
     # ----------------------------------------------------------------- inverse kinematics
     def inverse_kinematics(
-        self, target_m: np.ndarray, q_init: np.ndarray | None = None, tol_m: float = 1e-6
+        self, target_m: np.ndarray, q_init: np.ndarray | None = None, tol_m: float = IK_TOLERANCE_M
     ) -> np.ndarray:
         """Joint angles that put the left fingertip at `target_m`.
 
@@ -423,7 +440,7 @@ class Robot:
         return q
 
     def inverse_kinematics_batch(
-        self, target_m: np.ndarray, q_init: np.ndarray | None = None, tol_m: float = 1e-6
+        self, target_m: np.ndarray, q_init: np.ndarray | None = None, tol_m: float = IK_TOLERANCE_M
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Batched IK that reports failures instead of raising.
 
