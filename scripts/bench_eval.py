@@ -314,6 +314,7 @@ def _classification_fitness(robot, soils, cull, genomes, quick):
     worst = float(np.max(np.abs(fast[: len(looped)] - loop) / np.maximum(np.abs(loop), 1e-300)))
     assert worst < 1e-9, f"the compiled objective disagrees with the loop ({worst:.2e})"
     per_gait = seconds / len(genomes)
+    ceiling = _spectrum_product_ceiling(evaluation, noise, repeats)
     return emit(
         kind="classification_fitness",
         population=len(genomes),
@@ -328,6 +329,27 @@ def _classification_fitness(robot, soils, cull, genomes, quick):
         ratio_vs_loop=loop_s / len(looped) / per_gait,
         max_relative_diff_vs_loop=worst,
         target_gaits_per_s=5000,
+        **ceiling,
+    )
+
+
+def _spectrum_product_ceiling(evaluation, noise, repeats):
+    """The objective's one unavoidable product, alone: F of every trial cycle of a gait (rows:
+    trials x cycles x soils; columns: the cycle's samples; 256 real outputs) as one BLAS matrix
+    product at the population's mean sample count, and the gaits/s it alone allows on one core
+    (an upper bound on the whole objective's speed, whatever else is made faster)."""
+    rows = CLASSIFICATION_TRIALS * noise.cycles * len(evaluation.soil_names)
+    length = int(round(float(evaluation.samples.lengths.mean())))
+    rng = np.random.default_rng(0)
+    signal, transform = rng.random((rows, length)), rng.random((length, 256))
+    count = 200
+    seconds = best_time(lambda: [signal @ transform for _ in range(count)], repeats) / count
+    return dict(
+        spectrum_product_rows=rows,
+        spectrum_product_samples=length,
+        spectrum_product_us_per_gait=seconds * 1e6,
+        spectrum_product_gmac_per_s=rows * length * 256 / seconds / 1e9,
+        spectrum_product_ceiling_gaits_per_s=1.0 / seconds,
     )
 
 
