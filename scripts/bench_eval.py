@@ -339,11 +339,17 @@ def _spectrum_product_ceiling(evaluation, noise, repeats):
     product at the population's mean sample count, and the gaits/s it alone allows on one core
     (an upper bound on the whole objective's speed, whatever else is made faster)."""
     rows = CLASSIFICATION_TRIALS * noise.cycles * len(evaluation.soil_names)
-    length = int(round(float(evaluation.samples.lengths.mean())))
+    length = round(float(evaluation.samples.lengths.mean()))
     rng = np.random.default_rng(0)
     signal, transform = rng.random((rows, length)), rng.random((length, 256))
+    out = np.empty((rows, 256))
     count = 200
-    seconds = best_time(lambda: [signal @ transform for _ in range(count)], repeats) / count
+
+    def products():
+        for _ in range(count):
+            np.dot(signal, transform, out=out)  # into one buffer, as the compiled loop reuses
+
+    seconds = best_time(products, repeats) / count
     return dict(
         spectrum_product_rows=rows,
         spectrum_product_samples=length,
