@@ -383,9 +383,10 @@ def _closed_cycles(robot, soils, cull, genomes, default, repeats):
     )
 
 
-def _evolve_workers(cpus, quick):
+def _evolve_workers(cpus, quick, runs=3):
     """`gaitbounce evolve --workers 1` and `2` at population 1,024, wall time on both cores:
-    the whole command and its generations (timings.csv), with identical output files."""
+    the whole command and its generations (timings.csv), each the best of `runs` runs (this
+    shared VM's two cores vary from run to run), with identical output files."""
     import subprocess
     import sys
     import tempfile
@@ -400,14 +401,17 @@ def _evolve_workers(cpus, quick):
                 out = Path(tmp) / f"w{workers}"
                 argv = [sys.executable, "-m", "gaitbounce", "evolve", "--objective", objective,
                         "--population", "1024", "--generations", str(generations), "--seed", "1",
-                        "--out", str(out), "--no-progress", "--no-figures",
+                        "--out", str(out), "--no-progress", "--no-figures", "--force",
                         "--workers", str(workers)]  # fmt: skip
-                start = time.perf_counter()
-                subprocess.run(argv, check=True, capture_output=True)
-                wall = time.perf_counter() - start
-                rows = (out / "timings.csv").read_text().split()[1:]
-                loop = float(rows[-1].split(",")[1]) - float(rows[0].split(",")[1])
-                walls[workers] = (wall, loop)
+                times = []
+                for _ in range(1 if quick else runs):
+                    start = time.perf_counter()
+                    subprocess.run(argv, check=True, capture_output=True)
+                    wall = time.perf_counter() - start
+                    rows = (out / "timings.csv").read_text().split()[1:]
+                    loop = float(rows[-1].split(",")[1]) - float(rows[0].split(",")[1])
+                    times.append((wall, loop))
+                walls[workers] = (min(t[0] for t in times), min(t[1] for t in times))
             same = all(
                 (Path(tmp) / "w1" / name).read_bytes() == (Path(tmp) / "w2" / name).read_bytes()
                 for name in ("history.csv", "evaluations.csv", "best_gait.json")

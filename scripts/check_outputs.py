@@ -2,8 +2,10 @@
 
 Runs the three reference jobs of the regrouping issue with the gaitbounce importable here:
 
-- `gaitbounce reproduce --out X` (table.csv, summary.json and the three best_gait.json),
-- `gaitbounce evolve --seed 3 --generations 10 --out Y` (best_gait.json, history.csv),
+- `gaitbounce reproduce --out X` (table.csv, summary.json and every run's best_gait.json,
+  history.csv and evaluations.csv),
+- `gaitbounce evolve --seed 3 --generations 10 --out Y` (best_gait.json, history.csv,
+  evaluations.csv),
 - `gaitbounce classify swimming --out Z` (report.json),
 
 then compares those files with the same jobs run by another revision of the package: a git
@@ -35,17 +37,20 @@ JOBS = {
     "evolve": ["evolve", "--seed", "3", "--generations", "10", "--no-progress"],
     "classify": ["classify", "swimming"],
 }
+KINDS = ("efficiency", "disc_distance", "discriminability")
+SEEDS = range(5)  # reproduce's default seeds
 FILES = (
     "reproduce/table.csv",
     "reproduce/summary.json",
-    "reproduce/runs/efficiency/best_gait.json",
-    "reproduce/runs/disc_distance/best_gait.json",
-    "reproduce/runs/discriminability/best_gait.json",
-    "reproduce/runs/efficiency/history.csv",
-    "reproduce/runs/disc_distance/history.csv",
-    "reproduce/runs/discriminability/history.csv",
+    *(
+        f"reproduce/runs/{kind}/seed-{seed}/{name}"
+        for kind in KINDS
+        for seed in SEEDS
+        for name in ("best_gait.json", "history.csv", "evaluations.csv")
+    ),
     "evolve/best_gait.json",
     "evolve/history.csv",
+    "evolve/evaluations.csv",
     "classify/report.json",
 )
 
