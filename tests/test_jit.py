@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaitbounce import jit
+from gaitbounce import cli, jit
 from gaitbounce.cli import main, runs_as_python
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,10 +93,10 @@ def test_interpreted_loops_give_the_compiled_bits(tmp_path):
 
 
 def test_interpret_after_a_compiled_loop_keeps_numba():
-    from gaitbounce.model import kernel
+    import gaitbounce.model.kernel  # noqa: F401  (its loops are compiled, as the conftest's)
 
-    assert hasattr(kernel._sample_count, "py_func")  # a numba dispatcher, not the function
-    assert "numba" in sys.modules  # the conftest warm-up compiled the loops
+    assert "numba" in sys.modules
+    assert hasattr(jit.njit(lambda x: x + 1), "py_func")  # numba's dispatcher, not the function
     assert jit.interpret() is False
     assert jit.interpreted() is False
 
@@ -105,12 +105,19 @@ def test_interpret_after_a_compiled_loop_keeps_numba():
     ("argv", "python"),
     [
         (["evaluate", "swimming"], True),
-        (["-v", "evaluate", "swimming", "--rate-hz", "1000"], True),
-        (["evaluate", "swimming", "--rate-hz", "2000"], False),
-        (["evaluate", "swimming", "--rate-hz=2000"], False),
-        (["plot", "probe", "--joint-speed", "0.2"], False),
-        (["check", "swimming", "--step-deg", "0.05"], False),
+        (["-v", "evaluate", "swimming", "--rate-hz", "200"], True),
+        (["evaluate", "swimming", "--rate-hz", "201"], False),
+        (["evaluate", "swimming", "--rate-hz=1000"], False),
+        (["evaluate", "swimming", "--rate", "1000"], False),  # argparse's abbreviations
+        (["evaluate", "swimming", "--rate-h=1000", "--json"], False),
+        (["evaluate", "swimming", "--rate-hz", "400", "--joint-speed", "2"], True),  # 200/rad
+        (["plot", "probe", "--joint-speed", "0.2"], False),  # 250 samples per rad
+        (["plot", "probe", "--joint", "0.2"], False),
+        (["check", "swimming", "--step-deg", "0.1"], False),
+        (["check", "swimming", "--step", "0.1"], False),
         (["check", "swimming", "--step-deg", "0.5"], True),
+        (["view", "swimming", "--speed", "0.1"], True),  # playback speed, not the joints'
+        (["evaluate", "swimming", "--rate-hz", "nan"], False),
         (["evaluate", "swimming", "--rate-hz", "fast"], True),  # the parser reports it
         (["evolve", "--generations", "1"], False),
         (["classify", "swimming"], False),
@@ -121,8 +128,19 @@ def test_runs_as_python(argv, python):
     assert runs_as_python(argv) is python
 
 
-def test_console_evaluate_prints_what_the_compiled_command_prints(tmp_path):
-    argv = ["evaluate", "swimming", "--json"]
+def test_the_console_assumes_the_model_defaults():
+    from gaitbounce.collision.exact import DEFAULT_STEP_DEG
+    from gaitbounce.model.evaluator import EvaluatorSettings
+
+    defaults = EvaluatorSettings()
+    assert cli.DEFAULT_RATE_HZ == defaults.sample_rate_hz
+    assert cli.DEFAULT_JOINT_SPEED_RAD_S == defaults.joint_speed_rad_s
+    assert cli.DEFAULT_STEP_DEG == DEFAULT_STEP_DEG
+
+
+def _console(argv: list[str]) -> subprocess.CompletedProcess:
+    """`argv` through the console script's entry point in a child; its last stderr line says
+    whether numba was imported."""
     child = textwrap.dedent(
         f"""
         import sys
@@ -133,17 +151,50 @@ def test_console_evaluate_prints_what_the_compiled_command_prints(tmp_path):
         sys.exit(code)
         """
     )
-    done = subprocess.run(
-        [sys.executable, "-c", child],
-        capture_output=True,
-        text=True,
-        env=_child_env(),
-        timeout=120,
-        check=True,
+    return subprocess.run(
+        [sys.executable, "-c", child], capture_output=True, text=True, env=_child_env(), timeout=120
     )
-    assert done.stderr.strip().splitlines()[-1] == "False"
-    printed = io.StringIO()
-    with contextlib.redirect_stdout(printed):
-        assert main(argv) == 0
-    assert done.stdout == printed.getvalue()
+
+
+def _compiled(argv: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    return code, out.getvalue(), err.getvalue()
+
+
+def test_console_evaluate_prints_what_the_compiled_command_prints():
+    argv = ["evaluate", "swimming", "--json"]
+    done = _console(argv)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.strip().splitlines()[-1] == "False"  # numba never imported
+    code, printed, _ = _compiled(argv)
+    assert code == 0 and done.stdout == printed
     assert json.loads(done.stdout)["objectives"]  # a real result, not an empty line
+
+
+def test_zero_load_and_overflowing_sinkage_end_as_the_compiled_loops_end(
+    tmp_path, shipped_urdf_text
+):
+    """log(0) = -inf and exp overflow to inf in numba; Python's math raises (found in review)."""
+    body = '<origin xyz="0 -0.1016 0" rpy="0 0 0"/>'
+    assert body in shipped_urdf_text
+    back = tmp_path / "back_com.urdf"  # the centre of mass behind the back edge: Eq. 2 gives 0
+    back.write_text(shipped_urdf_text.replace(body, '<origin xyz="0 -0.40 0" rpy="0 0 0"/>', 1))
+    soil = tmp_path / "mush.toml"  # Eq. 1 overflows: s = (W / (b (k_c / b + k_phi)))^(1/n)
+    soil.write_text(
+        '[[soil]]\nkey = "mush"\nname = "Mush"\nn = 0.1\nk_c_kN = 0.0\nk_phi_kN = 1e-290\n'
+        "cohesion_kPa = 1.0\nfriction_angle_deg = 10.0\n"
+    )
+    cases = [
+        ["evaluate", "swimming", "--json", "--urdf", str(back)],
+        ["evaluate", "swimming", "--soil-file", str(soil), "--soils", "mush,dry_sand_lll"],
+    ]
+    for argv in cases:
+        done = _console(argv)
+        code, printed, errors = _compiled(argv)
+        assert done.stderr.strip().splitlines()[-1] == "False"
+        assert (done.returncode, done.stdout) == (code, printed), done.stderr
+        assert done.stderr.strip().splitlines()[:-1] == errors.strip().splitlines()  # no warning
+    assert json.loads(_compiled(cases[0])[1])["objectives"]["discriminability_rad2"] == 0.0
+    assert "Eq. 1 overflowed" in _compiled(cases[1])[2]

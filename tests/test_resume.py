@@ -245,3 +245,24 @@ def test_ctrl_c_in_reproduce_keeps_finished_runs_and_the_printed_command_resumes
     reproduce(alone, config, seeds=(0,), progress=False, figures=False)
     for name in ("table.csv", "table.md", "summary.json"):
         assert (out / name).read_bytes() == (alone / name).read_bytes(), name
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [
+        lambda line: line.replace(",", ',"5,1",', 1),  # a quoted field holding a comma
+        lambda line: line.rsplit(",", 1)[0],  # a field short
+        lambda line: line + ",7",  # a field more
+    ],
+)
+def test_a_resume_refuses_an_evaluations_row_that_was_edited(tmp_path, capsys, edit):
+    out = tmp_path / "run"
+    assert main(["evolve", *RUN, "--generations", "2", "--out", str(out), "--no-figures"]) == 0
+    path = out / "evaluations.csv"
+    lines = path.read_text().splitlines()
+    lines[3] = edit(lines[3])
+    path.write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    code = main(["evolve", "--resume", str(out), "--generations", "3", "--no-progress"])
+    assert code == 1
+    assert "evaluations.csv has a malformed row" in capsys.readouterr().err

@@ -337,7 +337,7 @@ def test_inverse_kinematics_is_deterministic_and_honours_the_initial_guess(robot
 
 
 def test_the_reach_ball_is_the_shoulder_and_the_arm_length_and_holds_every_tip(robot):
-    centre, radius = robot._reach_ball
+    centre, radius = robot.reach_ball()
     np.testing.assert_allclose(centre, SHOULDER, atol=1e-15)  # the URDF's shoulder
     assert radius == pytest.approx(UPPER + FORE, abs=1e-15)  # upper arm + forearm, 130 mm
     rng = np.random.default_rng(4)

@@ -200,39 +200,48 @@ def configure_logging(verbosity: int) -> None:
 INTERPRETED_COMMANDS = frozenset({"robot", "soils", "evaluate", "check", "plot", "view"})
 """Commands that score one gait (or a few): the console script runs their loops as Python
 (`gaitbounce.jit.interpret`), faster than loading numba's machine code and the same numbers,
-unless an option asks for dense sampling (`_DENSE`)."""
+unless their options ask for dense sampling (`runs_as_python`)."""
 
-_DENSE = {
-    "--rate-hz": (1000.0, "above"),
-    "--joint-speed": (0.5, "below"),
-    "--step-deg": (0.1, "below"),
-}
-"""Option values past which a one-gait command keeps numba: `evaluate swimming --rate-hz 1000`
-(3,400 samples) takes 1.0 s as Python against 1.2 s compiled, 10,000 Hz 7 s against 1.2 s;
-`check --step-deg 0.1` 0.9 s against 1.3 s, 0.01 3.5 s against 1.4 s (2026-12-23)."""
+DEFAULT_RATE_HZ, DEFAULT_JOINT_SPEED_RAD_S, DEFAULT_STEP_DEG = 50.0, 1.0, 1.0
+"""`EvaluatorSettings`' and the swept check's defaults, which cannot be imported before the
+choice (a test holds them equal)."""
+
+MAX_PYTHON_SAMPLES_PER_RAD = 200.0
+"""Above this sensor rate / joint speed (samples per radian of joint motion; 50 by default) a
+one-gait command keeps numba: a long legal gait (50 s at 1 rad/s) at 200 Hz has 10,000 samples,
+about 2 s as Python against 1.3 s compiled; at 1,000 Hz 8.4 s against 1.3 s (2026-12-23)."""
+
+MIN_PYTHON_STEP_DEG = 0.5
+"""Below this `--step-deg` (default 1) `check` keeps numba: the long gait's swept check at 0.1 deg
+took 5.0 s as Python against 1.5 s compiled."""
+
+_SAMPLING = ("--rate-hz", "--joint-speed", "--step-deg")
 
 
 def runs_as_python(argv: Sequence[str]) -> bool:
-    """True when `argv` runs a command of `INTERPRETED_COMMANDS` with no `_DENSE` option value.
+    """True when `argv` runs a command of `INTERPRETED_COMMANDS` without dense sampling.
 
-    A value that is not a number is left to the command's parser to report (then True).
+    Dense: `--rate-hz` / `--joint-speed` above `MAX_PYTHON_SAMPLES_PER_RAD` or `--step-deg`
+    below `MIN_PYTHON_STEP_DEG`, each also as the abbreviations argparse accepts (`--rate`). A
+    value that is not a number is left to the command's parser to report.
     """
     if _first_word(argv) not in INTERPRETED_COMMANDS:
         return False
+    given = {"--rate-hz": DEFAULT_RATE_HZ, "--joint-speed": DEFAULT_JOINT_SPEED_RAD_S}
+    given["--step-deg"] = DEFAULT_STEP_DEG
     for i, word in enumerate(argv):
         option, has_value, value = word.partition("=")
-        if option not in _DENSE:
+        names = [n for n in _SAMPLING if len(option) > 2 and n.startswith(option)]
+        if len(names) != 1:
             continue
         if not has_value:
             value = argv[i + 1] if i + 1 < len(argv) else ""
-        limit, side = _DENSE[option]
         try:
-            number = float(value)
+            given[names[0]] = float(value)
         except ValueError:
             continue
-        if (number > limit) if side == "above" else (number < limit):
-            return False
-    return True
+    sparse = given["--rate-hz"] <= MAX_PYTHON_SAMPLES_PER_RAD * given["--joint-speed"]
+    return sparse and given["--step-deg"] >= MIN_PYTHON_STEP_DEG  # False for a NaN
 
 
 def console() -> int:

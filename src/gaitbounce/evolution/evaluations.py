@@ -124,11 +124,14 @@ def read_evaluations(
         if header != evaluations_header(entry):
             raise ConfigError(f"cannot resume {out}: {EVALUATIONS_FILE} has other columns")
         rows = []
+        width = len(header)
         for row in reader:
-            if not row or not row[0].isdigit():
+            line = ",".join(row)  # as written: numbers, no field ever quoted
+            plain = line.count(",") == width - 1 and not any(c in line for c in '"\r\n')
+            if not row or not row[0].isdigit() or not plain:
                 raise ConfigError(f"cannot resume {out}: {EVALUATIONS_FILE} has a malformed row")
             if int(row[0]) <= generation:
-                rows.append(",".join(row) + "\n")  # numbers: no field is ever quoted
+                rows.append(line + "\n")
     if len(rows) != evaluations:
         raise ConfigError(
             f"cannot resume {out}: {EVALUATIONS_FILE} holds {len(rows)} rows up to generation "

@@ -207,7 +207,9 @@ def random_genomes(
         max_rounds: batches of candidate starts tried before giving up.
         inverse_kinematics: `targets (N, 3) m -> (q, ok, residual)` as
             `Robot.inverse_kinematics_batch` (the default) computes them, e.g. on several
-            processes (`ParallelEvaluator.inverse_kinematics`).
+            processes (`ParallelEvaluator.inverse_kinematics`); it gets only the targets
+            within `IK_TOLERANCE_M` of the arm's reach (`Robot.within_reach`), so one solving
+            to a looser tolerance would not see the targets just beyond.
 
     Returns:
         (count, 27) int64 genomes, degrees.

@@ -49,6 +49,7 @@ point gives a finite angle (no real pose of TerminatorBot reaches that far back)
 LOAD_LEVER_M = 1e-9
 """Levers l + y_tip at or below this carry the whole half weight in Eq. 2, m (no division by 0)."""
 
+_LOG_MAX = 709.782712893384  # log of the largest double: exp of more overflows to inf
 _SAMPLE_TOLERANCE = 1e-9  # a cycle of T f = 26.9999999999 samples has 27, not 26, whole periods
 _SMALL_STEP_RAD = 0.05  # joint steps up to this use the rotation recurrence for cos / sin
 _TRIG_REFRESH = 32  # samples between direct cos / sin evaluations (bounds the drift)
@@ -453,11 +454,14 @@ def _kernel(
                 load = min(max(load, 0.0), half_weight)
                 if keep:
                     samples[p, k, 2] = load
-                log_load = math.log(load)
+                # log(0) = -inf and exp(> 709.78...) = inf, as numba's libm calls give them
+                # (Python's math raises instead: the loops also run as Python, gaitbounce.jit)
+                log_load = math.log(load) if load > 0.0 else -math.inf
                 depth = -body_radius - tip_z
                 lever = max(body_length + tip_y, MIN_LEVER_M)
                 for soil in range(n_soils):
-                    sink = math.exp(soil_exponent[soil] * (log_load + log_scale[soil]))
+                    power = soil_exponent[soil] * (log_load + log_scale[soil])
+                    sink = math.inf if power > _LOG_MAX else math.exp(power)
                     if sink > max_sinkage and not end_of_cycle:
                         invalid[soil, p] += 1
                     if paper_model:

@@ -340,6 +340,14 @@ class Robot:
         """Centre of mass of the whole robot (body and both mirrored arms), (..., 3) m."""
         return self.kinematics(q).center_of_mass
 
+    def reach_ball(self) -> tuple[np.ndarray, float]:
+        """(centre (3,) m, radius m): the ball every left fingertip position lies in.
+
+        `LeftArmChain.reach_ball`: the first joint, and the arm's length.
+        """
+        centre, radius = self._reach_ball
+        return centre.copy(), radius
+
     def within_reach(self, target_m: np.ndarray, tol_m: float = IK_TOLERANCE_M) -> np.ndarray:
         """False where no pose puts the left fingertip within `tol_m` of `target_m` (..., 3) m.
 

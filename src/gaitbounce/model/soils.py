@@ -568,7 +568,8 @@ def sinkage_table(
         raise SoilError(f"soils must be a non-empty sequence of Soil, got {soils!r}")
     scale, exponent = eq1_coefficients(soils, width, diameter)
     per_soil = (len(soils),) + (1,) * load.ndim
-    sinkage = np.power(load * scale.reshape(per_soil), exponent.reshape(per_soil))
+    with np.errstate(over="ignore"):  # reported below, in one line
+        sinkage = np.power(load * scale.reshape(per_soil), exponent.reshape(per_soil))
     if not np.isfinite(sinkage).all():
         raise GaitbounceError("Eq. 1 overflowed: the load is far too large for these soils")
     return sinkage, sinkage <= MAX_SINKAGE_FRACTION * diameter
