@@ -5,12 +5,12 @@ Usage: python scripts/bench_start.py [--repo PATH] [--runs N]
 `measure_start(repo_root)` clones the repository (`git clone`, so its committed HEAD) into a
 temporary folder and runs `python -m gaitbounce evaluate swimming` there with the current
 interpreter, the clone's `src` first on PYTHONPATH and numba's cache in a fresh, empty folder
-(NUMBA_CACHE_DIR), as a fresh install would: `cold_cli_s` is the wall time of that first run
-(numba compiles), `warm_cli_s` the best of `runs` runs after it (numba loads its cache). Python
+(NUMBA_CACHE_DIR), as a fresh install would: `cold_cli_s` is the wall time of that first run,
+`warm_cli_s` the best of `runs` runs after it. Python
 writes bytecode next to the clone's sources as it does after a normal install
 (PYTHONDONTWRITEBYTECODE is unset for the runs). The command scores one gait, so its loops run
 as Python (`gaitbounce.jit`); `cold_compiled_cli_s` / `warm_compiled_cli_s` time the same
-command with `--rate-hz 1001`, past the rate where it keeps numba, right after (the numba cache
+command with `--rate-hz 1001`, a rate at which it keeps numba, right after (the numba cache
 still empty: the compile a first `evolve` pays too) and once warm. `import_s` is the best wall
 time of `import gaitbounce.cli`, `python_s` that of an empty interpreter; `*_cpu_s` are the
 runs' CPU seconds (user + system), steadier than wall time on a shared machine. Prints one JSON
@@ -31,7 +31,7 @@ import time
 from pathlib import Path
 
 COMMAND = ("evaluate", "swimming")
-COMPILED = ("--rate-hz", "1001")  # past `cli._DENSE`'s 1,000 Hz: the command keeps numba
+COMPILED = ("--rate-hz", "1001")  # past `cli.MAX_PYTHON_SAMPLES_PER_RAD`: it keeps numba
 
 
 def _run(args: list[str], cwd: Path, env: dict[str, str]) -> tuple[float, float, bytes]:
