@@ -198,3 +198,19 @@ def test_zero_load_and_overflowing_sinkage_end_as_the_compiled_loops_end(
         assert done.stderr.strip().splitlines()[:-1] == errors.strip().splitlines()  # no warning
     assert json.loads(_compiled(cases[0])[1])["objectives"]["discriminability_rad2"] == 0.0
     assert "Eq. 1 overflowed" in _compiled(cases[1])[2]
+
+
+def test_exp_or_inf_is_libm_exp_with_its_overflow_as_python_and_compiled():
+    import math
+
+    from gaitbounce.model.kernel import LOG_MAX, exp_or_inf
+
+    for function in (exp_or_inf, exp_or_inf.py_func):  # numba's, then the plain Python one
+        assert function(LOG_MAX) == math.exp(LOG_MAX) < math.inf
+        assert function(math.nextafter(LOG_MAX, 1e3)) == math.inf
+        assert function(1e300) == math.inf
+        assert function(-math.inf) == 0.0
+        assert math.isnan(function(math.nan))
+        assert function(0.5) == math.exp(0.5)
+    with pytest.raises(OverflowError):
+        math.exp(math.nextafter(LOG_MAX, 1e3))  # why the guard: Python raises where libm gives inf

@@ -28,12 +28,14 @@ from gaitbounce.jit import njit
 
 __all__ = [
     "LOAD_LEVER_M",
+    "LOG_MAX",
     "MIN_LEVER_M",
     "N_RESAMPLE",
     "amplitudes",
     "arm_points",
     "contact_points",
     "evaluate_vias",
+    "exp_or_inf",
     "period_count",
     "resample_cycles",
     "sample_count",
@@ -49,7 +51,8 @@ point gives a finite angle (no real pose of TerminatorBot reaches that far back)
 LOAD_LEVER_M = 1e-9
 """Levers l + y_tip at or below this carry the whole half weight in Eq. 2, m (no division by 0)."""
 
-_LOG_MAX = 709.782712893384  # log of the largest double: exp of more overflows to inf
+LOG_MAX = 709.782712893384
+"""log of the largest double: exp of more overflows to inf (numba's libm call; Python raises)."""
 _SAMPLE_TOLERANCE = 1e-9  # a cycle of T f = 26.9999999999 samples has 27, not 26, whole periods
 _SMALL_STEP_RAD = 0.05  # joint steps up to this use the rotation recurrence for cos / sin
 _TRIG_REFRESH = 32  # samples between direct cos / sin evaluations (bounds the drift)
@@ -89,6 +92,12 @@ def period_count(duration_s: object, rate_hz: float) -> np.ndarray:
 def _python(function):
     """The Python function of a compiled one (the function itself under NUMBA_DISABLE_JIT)."""
     return getattr(function, "py_func", function)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def exp_or_inf(x):  # pragma: no cover - compiled
+    """exp(x), and inf past `LOG_MAX` as numba's libm call gives it (Python's math raises)."""
+    return math.inf if x > LOG_MAX else math.exp(x)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -460,8 +469,7 @@ def _kernel(
                 depth = -body_radius - tip_z
                 lever = max(body_length + tip_y, MIN_LEVER_M)
                 for soil in range(n_soils):
-                    power = soil_exponent[soil] * (log_load + log_scale[soil])
-                    sink = math.inf if power > _LOG_MAX else math.exp(power)
+                    sink = exp_or_inf(soil_exponent[soil] * (log_load + log_scale[soil]))
                     if sink > max_sinkage and not end_of_cycle:
                         invalid[soil, p] += 1
                     if paper_model:

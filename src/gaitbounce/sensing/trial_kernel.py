@@ -26,7 +26,7 @@ from collections import OrderedDict
 import numpy as np
 
 from gaitbounce.jit import njit
-from gaitbounce.model.kernel import MIN_LEVER_M, N_RESAMPLE
+from gaitbounce.model.kernel import MIN_LEVER_M, N_RESAMPLE, exp_or_inf
 
 __all__ = [
     "MATRIX_CACHE_BYTES",
@@ -179,7 +179,7 @@ def _cycle_amplitudes(
                 lever = max(body_length + tip_y[g, k], MIN_LEVER_M)
                 d = depth[g, k]
                 # Eq. 1 on the nominal soil, as the evaluator's compiled loop computes it
-                nominal = math.exp(soil_exponent[t] * (log_load[g, k] + soil_log_scale[t]))
+                nominal = exp_or_inf(soil_exponent[t] * (log_load[g, k] + soil_log_scale[t]))
                 row = ideal[k]
                 if same_exponent and not paper_model:  # the default: a loop that vectorises
                     for r in range(n_rows):
@@ -190,7 +190,7 @@ def _cycle_amplitudes(
                     if same_exponent:
                         sink = nominal * patch_factor[r]
                     else:
-                        sink = math.exp(
+                        sink = exp_or_inf(
                             exponent[patch[r], t] * (log_load[g, k] + log_scale[patch[r], t])
                         )
                     if paper_model:
