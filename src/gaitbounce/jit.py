@@ -13,10 +13,10 @@ no fast-math flag except on `sensing.trial_kernel`'s distance sums, which only t
 classification objective uses, and which no one-gait command runs); tests/test_jit.py holds a
 batch of gaits evaluated both ways, and the commands' output, to identical bits. Two things make
 that hold: Python's `math` raises where numba's libm calls return -inf or inf (log(0), exp
-overflow), so the loops guard those cases themselves (`model.kernel.exp_or_inf`); and numba must not vectorise `math`
-functions with Intel's SVML (it does when the `icc_rt` package is installed, which this
-package does not ask for): that would change the compiled loops' last bits, and the test would
-say so.
+overflow), so the loops guard those cases themselves (`model.kernel.exp_or_inf`); and numba
+must not vectorise `math` functions with Intel's SVML (it does when the `icc_rt` package is
+installed, which this package does not ask for): that would change the compiled loops' last
+bits, and the test would say so.
 """
 
 from __future__ import annotations
