@@ -215,7 +215,12 @@ MIN_PYTHON_STEP_DEG = 0.5
 """Below this `--step-deg` (default 1) `check` keeps numba: the long gait's swept check at 0.1 deg
 took 5.0 s as Python against 1.5 s compiled."""
 
-_SAMPLING = ("--rate-hz", "--joint-speed", "--step-deg")
+_SAMPLING = {
+    "--rate-hz": DEFAULT_RATE_HZ,
+    "--joint-speed": DEFAULT_JOINT_SPEED_RAD_S,
+    "--step-deg": DEFAULT_STEP_DEG,
+}
+"""The options `runs_as_python` reads, with the value each has when not given."""
 
 
 def runs_as_python(argv: Sequence[str]) -> bool:
@@ -227,8 +232,7 @@ def runs_as_python(argv: Sequence[str]) -> bool:
     """
     if _first_word(argv) not in INTERPRETED_COMMANDS:
         return False
-    given = {"--rate-hz": DEFAULT_RATE_HZ, "--joint-speed": DEFAULT_JOINT_SPEED_RAD_S}
-    given["--step-deg"] = DEFAULT_STEP_DEG
+    given = dict(_SAMPLING)
     for i, word in enumerate(argv):
         option, has_value, value = word.partition("=")
         names = [n for n in _SAMPLING if len(option) > 2 and n.startswith(option)]

@@ -18,7 +18,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Iterable
 from dataclasses import astuple, dataclass
-from functools import cache
+from functools import cache, cached_property
 from importlib import resources
 from pathlib import Path
 
@@ -167,7 +167,6 @@ class Robot:
         self._chain = LeftArmChain(model)
         ends, radius = _tip_cylinder(model, collision_model)
         self._chain.arrays["contact_ends"] = ends
-        self._reach_ball = self._chain.reach_ball()
         self.tip_radius_m = radius
         self._lower = np.array(params.joint_lower_rad)
         self._upper = np.array(params.joint_upper_rad)
@@ -339,6 +338,10 @@ class Robot:
     def center_of_mass(self, q: np.ndarray) -> np.ndarray:
         """Centre of mass of the whole robot (body and both mirrored arms), (..., 3) m."""
         return self.kinematics(q).center_of_mass
+
+    @cached_property
+    def _reach_ball(self) -> tuple[np.ndarray, float]:
+        return self._chain.reach_ball()  # on first use: most commands never ask
 
     def reach_ball(self) -> tuple[np.ndarray, float]:
         """(centre (3,) m, radius m): the ball every left fingertip position lies in.
